@@ -1,0 +1,15 @@
+"""warp-paper: paper tearing by FEM, a separation tensor and a crack-following mesh rebuild.
+
+The core (this package) never imports moderngl or glfw; the Warp kernels live in
+``warp_paper.kernels`` and the display in ``warp_paper.viewer``.
+"""
+
+from .mesh import Mesh, MeshError, equilateral_mesh, grid_mesh, polygon_mesh
+from .model import Control, CrackEdges, FractureEvent, InputError, Material, Model, NodeMap, State
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Mesh", "MeshError", "grid_mesh", "equilateral_mesh", "polygon_mesh",
+    "Model", "Control", "State", "Material", "CrackEdges", "NodeMap", "FractureEvent", "InputError",
+]

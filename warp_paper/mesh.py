@@ -1,0 +1,440 @@
+"""Sheet meshes: the paper's grids, equilateral lattices and quality meshes of any outline.
+
+A :class:`Mesh` is a value object: rest positions and counter-clockwise triangles, validated on
+construction (PAPER.md section 2). Generators return a new mesh; nothing here mutates one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+__all__ = [
+    "Mesh",
+    "MeshError",
+    "grid_mesh",
+    "equilateral_mesh",
+    "polygon_mesh",
+    "cut_along_edges",
+    "signed_areas",
+    "edge_key",
+]
+
+
+class MeshError(ValueError):
+    """A mesh that cannot be simulated: degenerate, inverted, non-manifold or malformed."""
+
+
+def signed_areas(node_position: np.ndarray, tri_nodes: np.ndarray) -> np.ndarray:
+    """Signed area of each triangle (positive when counter-clockwise), shape (M,)."""
+    a, b, c = (node_position[tri_nodes[:, k]] for k in range(3))
+    return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+
+
+def edge_key(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Order-independent int64 key of the undirected edges (a, b)."""
+    lo = np.minimum(a, b).astype(np.int64)
+    hi = np.maximum(a, b).astype(np.int64)
+    return (hi << 32) | lo
+
+
+@dataclass(frozen=True, eq=False)
+class Mesh:
+    """A validated 2D triangle mesh.
+
+    node_position: (N, 2) float64, rest positions [m].
+    tri_nodes: (M, 3) int32, counter-clockwise node indices.
+    """
+
+    node_position: np.ndarray
+    tri_nodes: np.ndarray
+
+    def __post_init__(self):
+        pos = np.ascontiguousarray(self.node_position, dtype=np.float64)
+        tri = np.asarray(self.tri_nodes)
+        if pos.ndim != 2 or pos.shape[1] != 2:
+            raise MeshError(f"node_position must have shape (N, 2), got {pos.shape}")
+        if tri.ndim != 2 or tri.shape[1] != 3 or tri.shape[0] == 0:
+            raise MeshError(f"tri_nodes must have shape (M, 3) with M > 0, got {tri.shape}")
+        if not np.issubdtype(tri.dtype, np.integer):
+            raise MeshError(f"tri_nodes must be integers, got dtype {tri.dtype}")
+        tri = np.ascontiguousarray(tri, dtype=np.int32)
+        object.__setattr__(self, "node_position", pos)
+        object.__setattr__(self, "tri_nodes", tri)
+        check_mesh(pos, tri)
+
+    @property
+    def node_count(self) -> int:
+        return self.node_position.shape[0]
+
+    @property
+    def tri_count(self) -> int:
+        return self.tri_nodes.shape[0]
+
+    def area(self) -> float:
+        """Total rest area [m^2]."""
+        return float(signed_areas(self.node_position, self.tri_nodes).sum())
+
+    def edge_length(self) -> float:
+        """Median edge length [m]."""
+        t = self.tri_nodes
+        d = self.node_position[t[:, [1, 2, 0]]] - self.node_position[t]
+        return float(np.median(np.linalg.norm(d, axis=2)))
+
+    def boundary_nodes(self) -> np.ndarray:
+        """Indices of the nodes on a boundary edge (outer boundary, holes, slits)."""
+        a, b = _directed_edges(self.tri_nodes)
+        keys, counts = np.unique(edge_key(a, b), return_counts=True)
+        once = np.isin(edge_key(a, b), keys[counts == 1])
+        return np.unique(np.concatenate([a[once], b[once]]))
+
+    def transformed(self, matrix: np.ndarray, offset=(0.0, 0.0)) -> "Mesh":
+        """A new mesh with positions x -> matrix @ x + offset (orientation-preserving only)."""
+        matrix = np.asarray(matrix, dtype=np.float64)
+        if np.linalg.det(matrix) <= 0:
+            raise MeshError("transform must preserve orientation (det > 0)")
+        return Mesh(self.node_position @ matrix.T + np.asarray(offset), self.tri_nodes)
+
+
+def _directed_edges(tri_nodes: np.ndarray):
+    a = tri_nodes.reshape(-1)
+    b = tri_nodes[:, [1, 2, 0]].reshape(-1)
+    return a, b
+
+
+def check_mesh(node_position: np.ndarray, tri_nodes: np.ndarray) -> None:
+    """Raise :class:`MeshError` naming the first problem found, or return None."""
+    n = node_position.shape[0]
+    if not np.all(np.isfinite(node_position)):
+        bad = int(np.flatnonzero(~np.isfinite(node_position).all(axis=1))[0])
+        raise MeshError(f"node {bad} has a non-finite position {node_position[bad].tolist()}")
+    if tri_nodes.min() < 0 or tri_nodes.max() >= n:
+        raise MeshError(f"tri_nodes index out of range [0, {n}): min {tri_nodes.min()}, max {tri_nodes.max()}")
+    t = np.sort(tri_nodes, axis=1)
+    rep = np.flatnonzero((t[:, 0] == t[:, 1]) | (t[:, 1] == t[:, 2]))
+    if rep.size:
+        raise MeshError(f"triangle {int(rep[0])} repeats a node: {tri_nodes[rep[0]].tolist()}")
+    area = signed_areas(node_position, tri_nodes)
+    scale = np.ptp(node_position, axis=0).max() ** 2
+    tiny = np.flatnonzero(np.abs(area) <= 1e-14 * scale)
+    if tiny.size:
+        raise MeshError(f"triangle {int(tiny[0])} is degenerate (area {area[tiny[0]]:.3g})")
+    inv = np.flatnonzero(area < 0)
+    if inv.size:
+        raise MeshError(f"triangle {int(inv[0])} is inverted (clockwise, area {area[inv[0]]:.3g})")
+    _, first, counts = np.unique(t, axis=0, return_index=True, return_counts=True)
+    if (counts > 1).any():
+        raise MeshError(f"triangle {int(first[counts > 1][0])} appears more than once")
+    a, b = _directed_edges(tri_nodes)
+    directed = (a.astype(np.int64) << 32) | b
+    _, dcount = np.unique(directed, return_counts=True)
+    if (dcount > 1).any():
+        raise MeshError("non-manifold mesh: an edge is used twice in the same direction "
+                        "(more than two triangles on an edge, or inconsistent orientation)")
+    used = np.zeros(n, dtype=bool)
+    used[tri_nodes.reshape(-1)] = True
+    if not used.all():
+        raise MeshError(f"node {int(np.flatnonzero(~used)[0])} belongs to no triangle")
+    _check_vertex_fans(tri_nodes, n)
+
+
+def _check_vertex_fans(tri_nodes: np.ndarray, n: int) -> None:
+    """Each node's triangles must form one fan (no bow-tie vertices)."""
+    m = tri_nodes.shape[0]
+    corner_node = tri_nodes.reshape(-1)
+    # Around node v, the corner of triangle t links to the corner of the triangle across edge (v, next).
+    nxt = tri_nodes[:, [1, 2, 0]].reshape(-1)
+    prv = tri_nodes[:, [2, 0, 1]].reshape(-1)
+    out_key = (corner_node.astype(np.int64) << 32) | nxt
+    # The triangle across edge (v, nxt) of t sees that edge as (prv, v): match (v, nxt) with (v, prv).
+    in_key = (corner_node.astype(np.int64) << 32) | prv
+    order = np.argsort(in_key)
+    pos = np.searchsorted(in_key[order], out_key)
+    pos = np.minimum(pos, in_key.size - 1)
+    hit = in_key[order][pos] == out_key
+    # Union corners around each node: each node's corners form chains; count components per node.
+    parent = np.arange(3 * m)
+    src = np.flatnonzero(hit)
+    dst = order[pos[hit]]
+    parent = _union_find(parent, src, dst)
+    roots = parent[np.arange(3 * m)]
+    comps = np.unique(np.stack([corner_node, roots], axis=1), axis=0)[:, 0]
+    count = np.bincount(comps, minlength=n)
+    bad = np.flatnonzero(count > 1)
+    if bad.size:
+        raise MeshError(f"node {int(bad[0])} joins {int(count[bad[0]])} separate fans of triangles "
+                        "(a bow-tie vertex); split it or remove a triangle")
+
+
+def _union_find(parent: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """Vectorised union-find by repeated min-label propagation; returns each item's root label."""
+    label = parent.copy()
+    while True:
+        lo = np.minimum(label[src], label[dst])
+        changed = False
+        for idx in (src, dst):
+            before = label[idx]
+            np.minimum.at(label, idx, lo)
+            changed |= bool((label[idx] != before).any())
+        label = label[label]  # pointer jumping
+        if not changed:
+            return label
+
+
+def grid_mesh(width: float, height: float, nx: int, ny: int, diagonal: str = "one") -> Mesh:
+    """The paper's structured grid: nx x ny nodes on a width x height rectangle at the origin.
+
+    diagonal="one": every square split by the same diagonal (the paper's mesh: 8 x 8 nodes give
+    98 triangles); "alternating": the diagonal flips from square to square (a less anisotropic
+    truss).
+    """
+    if nx < 2 or ny < 2:
+        raise MeshError(f"grid needs at least 2 x 2 nodes, got {nx} x {ny}")
+    if not (width > 0 and height > 0):
+        raise MeshError(f"grid width and height must be positive, got {width} x {height}")
+    if diagonal not in ("one", "alternating"):
+        raise MeshError(f"diagonal must be 'one' or 'alternating', got {diagonal!r}")
+    x, y = np.meshgrid(np.linspace(0, width, nx), np.linspace(0, height, ny))
+    pos = np.stack([x.ravel(), y.ravel()], axis=1)
+    i, j = np.meshgrid(np.arange(nx - 1), np.arange(ny - 1))
+    i, j = i.ravel(), j.ravel()
+    n00 = j * nx + i
+    n10, n01, n11 = n00 + 1, n00 + nx, n00 + nx + 1
+    flip = ((i + j) % 2 == 1) if diagonal == "alternating" else np.zeros_like(i, dtype=bool)
+    # Unflipped squares split along (n00, n11); flipped ones along (n10, n01).
+    t1 = np.where(flip[:, None], np.stack([n00, n10, n01], 1), np.stack([n00, n10, n11], 1))
+    t2 = np.where(flip[:, None], np.stack([n10, n11, n01], 1), np.stack([n00, n11, n01], 1))
+    tri = np.stack([t1, t2], axis=1).reshape(-1, 3)
+    return Mesh(pos, tri)
+
+
+def equilateral_mesh(width: float, height: float, edge_length: float) -> Mesh:
+    """A triangular lattice (near-equilateral triangles) filling a width x height rectangle.
+
+    Odd rows are offset by half a spacing and closed by nodes on the side edges, so the outline is
+    exactly the rectangle.
+    """
+    if not (width > 0 and height > 0 and edge_length > 0):
+        raise MeshError(f"equilateral mesh needs positive sizes, got {width} x {height}, h={edge_length}")
+    nx = max(1, int(round(width / edge_length)))
+    ny = max(1, int(round(height / (edge_length * np.sqrt(3) / 2))))
+    rows = []
+    for r in range(ny + 1):
+        if r % 2 == 0:
+            xs = np.linspace(0, width, nx + 1)
+        else:
+            xs = np.concatenate([[0.0], (np.arange(nx) + 0.5) * width / nx, [width]])
+        rows.append(xs)
+    pos, start = [], []
+    for r, xs in enumerate(rows):
+        start.append(len(pos))
+        pos.extend((x, r * height / ny) for x in xs)
+    tris = []
+    for r in range(ny):
+        tris.extend(_zip_rows(rows[r], rows[r + 1], start[r], start[r + 1]))
+    return Mesh(np.array(pos), np.array(tris))
+
+
+def _zip_rows(lower: np.ndarray, upper: np.ndarray, lo0: int, up0: int):
+    """Triangulate the strip between two sorted rows of nodes sharing both end x-coordinates."""
+    i = j = 0
+    out = []
+    while i < len(lower) - 1 or j < len(upper) - 1:
+        advance_lower = j == len(upper) - 1 or (i < len(lower) - 1 and lower[i + 1] <= upper[j + 1])
+        if advance_lower:
+            out.append((lo0 + i, lo0 + i + 1, up0 + j))
+            i += 1
+        else:
+            out.append((lo0 + i, up0 + j + 1, up0 + j))
+            j += 1
+    return out
+
+
+def polygon_mesh(outline: Sequence, edge_length: float, holes: Sequence = (), slits: Sequence = (),
+                 min_angle: float = 28.0) -> Mesh:
+    """A quality mesh (Shewchuk's Triangle) of a polygon with holes and pre-cut slits.
+
+    outline: (K, 2) polygon vertices, either orientation, not self-intersecting.
+    holes: polygons cut out of the sheet. slits: (2, 2) segments along which the sheet is cut
+    (nodes along a slit are duplicated; a slit ending on the outline opens the boundary there).
+    edge_length: target edge length [m]; triangles have no angle below ``min_angle`` degrees.
+    """
+    import triangle as tr
+
+    outline = _as_polygon(outline, "outline")
+    if not edge_length > 0:
+        raise MeshError(f"edge_length must be positive, got {edge_length}")
+    verts, segs = [], []
+    for poly in [outline] + [_as_polygon(h, f"holes[{k}]") for k, h in enumerate(holes)]:
+        poly = _resample(poly, edge_length)
+        base = len(verts)
+        verts.extend(poly.tolist())
+        segs.extend((base + k, base + (k + 1) % len(poly)) for k in range(len(poly)))
+    slit_segs = []
+    for k, s in enumerate(slits):
+        s = np.asarray(s, dtype=np.float64)
+        if s.shape != (2, 2) or not np.isfinite(s).all():
+            raise MeshError(f"slits[{k}] must be two finite points [[x0, y0], [x1, y1]], got {s.tolist()}")
+        pts = _resample(s, edge_length, closed=False)
+        base = len(verts)
+        verts.extend(pts.tolist())
+        segs.extend((base + i, base + i + 1) for i in range(len(pts) - 1))
+        slit_segs.append(pts)
+    verts, segs = _merge_duplicate_vertices(np.array(verts), np.array(segs), 1e-9 * edge_length)
+    data = {"vertices": verts, "segments": segs}
+    hole_points = [_interior_point(_as_polygon(h, "hole")) for h in holes]
+    if hole_points:
+        data["holes"] = np.array(hole_points)
+    area = np.sqrt(3) / 4 * edge_length ** 2
+    out = tr.triangulate(data, f"pq{min_angle:g}a{area:.17g}")
+    pos, tri = out["vertices"], out["triangles"]
+    tri = _orient_ccw(pos, tri)
+    if slit_segs:
+        cut = _edges_on_segments(pos, tri, slit_segs, edge_length)
+        pos, tri = cut_along_edges(pos, tri, cut)
+    return Mesh(pos, tri)
+
+
+def _merge_duplicate_vertices(verts: np.ndarray, segs: np.ndarray, tol: float):
+    """Merge coincident PSLG vertices (a slit ending on the outline), which Triangle cannot take."""
+    key = np.round(verts / tol).astype(np.int64)
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    segs = inverse.reshape(-1)[segs]
+    segs = segs[segs[:, 0] != segs[:, 1]]
+    return np.ascontiguousarray(verts[first]), np.ascontiguousarray(segs, dtype=np.int32)
+
+
+def _as_polygon(poly, name: str) -> np.ndarray:
+    poly = np.asarray(poly, dtype=np.float64)
+    if poly.ndim != 2 or poly.shape[1] != 2 or len(poly) < 3:
+        raise MeshError(f"{name} must be a list of at least 3 points [x, y], got shape {poly.shape}")
+    if not np.isfinite(poly).all():
+        raise MeshError(f"{name} has a non-finite coordinate")
+    if _self_intersects(poly):
+        raise MeshError(f"{name} intersects itself")
+    return poly
+
+
+def _self_intersects(poly: np.ndarray) -> bool:
+    """True when two non-adjacent edges of the closed polygon intersect (O(K^2), outlines are small)."""
+    k = len(poly)
+    a, b = poly, np.roll(poly, -1, axis=0)
+
+    def orient(p, q, r):
+        return np.sign((q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0]))
+
+    for i in range(k):
+        j = np.arange(i + 2, k)
+        if i == 0:
+            j = j[j != k - 1]
+        if j.size == 0:
+            continue
+        d1 = orient(a[i], b[i], a[j]) * orient(a[i], b[i], b[j])
+        d2 = orient(a[j], b[j], a[i]) * orient(a[j], b[j], b[i])
+        if np.any((d1 <= 0) & (d2 <= 0)):
+            return True
+    return False
+
+
+def _resample(poly: np.ndarray, h: float, closed: bool = True) -> np.ndarray:
+    """Insert points so that no polygon (or polyline) edge is longer than h."""
+    out = []
+    ends = np.roll(poly, -1, axis=0) if closed else poly[1:]
+    for p, q in zip(poly[: len(ends)], ends):
+        n = max(1, int(np.ceil(np.linalg.norm(q - p) / h - 1e-9)))
+        out.extend(p + (q - p) * (k / n) for k in range(n))
+    if not closed:
+        out.append(poly[-1])
+    return np.array(out)
+
+
+def _interior_point(poly: np.ndarray) -> np.ndarray:
+    """A point strictly inside a simple polygon (for Triangle's hole markers)."""
+    import triangle as tr
+
+    seg = np.array([(k, (k + 1) % len(poly)) for k in range(len(poly))])
+    t = tr.triangulate({"vertices": poly, "segments": seg}, "p")
+    tri = t["triangles"]
+    v = t["vertices"]
+    area = np.abs(signed_areas(v, tri))
+    return v[tri[np.argmax(area)]].mean(axis=0)
+
+
+def _orient_ccw(pos: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    tri = np.array(tri, dtype=np.int32)
+    neg = signed_areas(pos, tri) < 0
+    tri[neg] = tri[neg][:, [0, 2, 1]]
+    return tri
+
+
+def _edges_on_segments(pos, tri, segments, h) -> np.ndarray:
+    """Mesh edges lying on the given polylines, as (K, 2) node pairs."""
+    a, b = _directed_edges(tri)
+    mid = 0.5 * (pos[a] + pos[b])
+    on = np.zeros(a.size, dtype=bool)
+    for pts in segments:
+        for p, q in zip(pts[:-1], pts[1:]):
+            d = q - p
+            L2 = d @ d
+            s = ((mid - p) @ d) / L2
+            dist = np.abs((mid - p) @ np.array([-d[1], d[0]])) / np.sqrt(L2)
+            on |= (s > 0) & (s < 1) & (dist < 1e-9 * max(h, np.sqrt(L2)))
+    e = np.stack([a[on], b[on]], 1)
+    return np.unique(np.sort(e, axis=1), axis=0)
+
+
+def cut_along_edges(pos: np.ndarray, tri: np.ndarray, cut_edges: np.ndarray):
+    """Open the mesh along the given interior edges: each node gets one copy per fan of triangles
+    that stay connected around it through uncut edges (PAPER.md section 7's general rule).
+
+    Returns new (positions, triangles); copies are appended after the existing nodes.
+    """
+    m = tri.shape[0]
+    cut = set(map(tuple, np.sort(np.asarray(cut_edges, dtype=np.int64), axis=1).tolist()))
+    edge_tris: dict = {}
+    for t in range(m):
+        for k in range(3):
+            e = tuple(sorted((int(tri[t, k]), int(tri[t, (k + 1) % 3]))))
+            edge_tris.setdefault(e, []).append(t)
+    node_tris: dict = {}
+    for t in range(m):
+        for v in tri[t]:
+            node_tris.setdefault(int(v), []).append(t)
+    # Fans are found on the uncut topology first, then applied, so no lookup sees a renamed node.
+    splits = [(v, fan) for v in sorted({v for e in cut for v in e})
+              for fan in _fans_around(v, node_tris[v], tri, edge_tris, cut)[1:]]
+    new_pos = list(pos)
+    tri = tri.copy()
+    for v, fan in splits:
+        copy = len(new_pos)
+        new_pos.append(pos[v])
+        for t in fan:
+            tri[t][tri[t] == v] = copy
+    return np.array(new_pos), tri
+
+
+def _fans_around(v, tris, tri, edge_tris, cut):
+    """Group the triangles around v into fans connected through uncut edges incident to v."""
+    remaining = set(tris)
+    fans = []
+    while remaining:
+        stack = [remaining.pop()]
+        fan = []
+        while stack:
+            t = stack.pop()
+            fan.append(t)
+            for w in tri[t]:
+                w = int(w)
+                if w == v:
+                    continue
+                e = tuple(sorted((v, w)))
+                if e in cut:
+                    continue
+                for u in edge_tris[e]:
+                    if u in remaining:
+                        remaining.remove(u)
+                        stack.append(u)
+        fans.append(sorted(fan))
+    return fans

@@ -1,0 +1,272 @@
+"""The one data path: Model (topology, rest data, material), Control (loads, fixed nodes), State
+(positions, displacement, analysis outputs), and the NodeMap a rebuild returns.
+
+Arrays live on the host as NumPy; :mod:`warp_paper.analysis` mirrors what the kernels need on the
+device. Only :func:`warp_paper.rebuild.rebuild` changes topology.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, replace
+from typing import Optional
+
+import numpy as np
+
+from .mesh import Mesh, signed_areas
+
+__all__ = ["Material", "CrackEdges", "Model", "Control", "State", "NodeMap", "FractureEvent", "InputError"]
+
+
+class InputError(ValueError):
+    """Bad user input (an option, a load, a material value): the message names the field and value."""
+
+
+@dataclass(frozen=True)
+class FractureEvent:
+    """A node that fractures: the crack runs through it perpendicular to ``normal`` (PAPER.md 6).
+
+    node: node index. normal: (2,) unit crack normal (the separation tensor's eigenvector).
+    eigenvalue: the separation tensor's largest eigenvalue there [N].
+    """
+
+    node: int
+    normal: tuple
+    eigenvalue: float = 0.0
+
+
+@dataclass(frozen=True)
+class Material:
+    """Sheet material (PAPER.md section 2); SI units.
+
+    E: Young's modulus [Pa]. A: cross-section of every truss bar [m^2]. t: sheet thickness [m].
+    nu: Poisson ratio (CST model only). tau: toughness, the separation-eigenvalue threshold [N].
+    """
+
+    E: float = 3.0e9
+    A: float = 1.0e-6
+    t: float = 1.0e-4
+    nu: float = 0.3
+    tau: float = 2.0
+
+    def __post_init__(self):
+        for name in ("E", "A", "t", "tau"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+                raise InputError(f"material.{name} must be a positive finite number, got {v!r}")
+        if not (isinstance(self.nu, (int, float)) and -1.0 < self.nu < 0.5):
+            raise InputError(f"material.nu must lie in (-1, 0.5), got {self.nu!r}")
+
+
+@dataclass
+class CrackEdges:
+    """Boundary edges made by fracture, in pairs (one per side of a crack).
+
+    nodes: (K, 2) int32, the edge's nodes ordered as in its triangle (counter-clockwise).
+    partner: (K,) int32, index of the edge on the other side of the crack (same material points).
+    crack: (K,) int32, the crack the edge belongs to.
+    arc: (K, 2) float64, material arc length along the crack at nodes[:, 0] and nodes[:, 1]; the
+    partner edge has the same values at the same material points, so both halves share texture.
+    """
+
+    nodes: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int32))
+    partner: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
+    crack: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
+    arc: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.float64))
+
+    @property
+    def count(self) -> int:
+        return int(self.nodes.shape[0])
+
+    def copy(self) -> "CrackEdges":
+        return CrackEdges(*(getattr(self, f.name).copy() for f in fields(self)))
+
+
+@dataclass(eq=False)
+class Model:
+    """Topology, rest data and material of a sheet.
+
+    node_rest_position: (N, 2) float64, material coordinates [m].
+    tri_nodes: (M, 3) int32, counter-clockwise triangles.
+    material: the sheet's :class:`Material`.
+    crack_edges: the fracture-made boundary edges, paired.
+    topology: incremental adjacency owned by the rebuild (None until first needed).
+    """
+
+    node_rest_position: np.ndarray
+    tri_nodes: np.ndarray
+    material: Material = field(default_factory=Material)
+    crack_edges: CrackEdges = field(default_factory=CrackEdges)
+    topology: Optional[object] = None
+
+    @classmethod
+    def from_mesh(cls, mesh: Mesh, material: Material | None = None) -> "Model":
+        return cls(mesh.node_position.copy(), mesh.tri_nodes.copy(), material or Material())
+
+    @property
+    def node_count(self) -> int:
+        return int(self.node_rest_position.shape[0])
+
+    @property
+    def tri_count(self) -> int:
+        return int(self.tri_nodes.shape[0])
+
+    def tri_rest_area(self) -> np.ndarray:
+        """(M,) float64 rest area of each triangle [m^2]."""
+        return signed_areas(self.node_rest_position, self.tri_nodes)
+
+    def rest_area(self) -> float:
+        """Total rest area [m^2]; every rebuild conserves it."""
+        return float(self.tri_rest_area().sum())
+
+    def edges(self) -> np.ndarray:
+        """(E, 2) int32 unique undirected edges, sorted pairs."""
+        t = self.tri_nodes
+        e = np.sort(np.stack([t, t[:, [1, 2, 0]]], axis=2).reshape(-1, 2), axis=1)
+        return np.unique(e, axis=0).astype(np.int32)
+
+    def pieces(self) -> np.ndarray:
+        """(N,) int32 connected-component label of each node (triangles joined through nodes)."""
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        t = self.tri_nodes
+        rows = np.concatenate([t[:, 0], t[:, 1], t[:, 2]])
+        cols = np.concatenate([t[:, 1], t[:, 2], t[:, 0]])
+        g = coo_matrix((np.ones(rows.size, np.int8), (rows, cols)), shape=(self.node_count,) * 2)
+        return connected_components(g, directed=False)[1].astype(np.int32)
+
+
+@dataclass
+class Control:
+    """What drives the sheet.
+
+    node_fixed: (N,) bool, nodes whose both displacement components are prescribed.
+    node_fixed_displacement: (N, 2) float64, the prescribed displacement of fixed nodes [m]
+    (zero for clamped nodes; in paper mode an increment per step, in elastic mode scaled by the
+    load factor).
+    node_load: (N, 2) float64 applied nodal force [N] (per step in paper mode; scaled by the load
+    factor in elastic mode).
+    load_rate: growth of the load factor per simulated second (elastic mode) [1/s].
+    """
+
+    node_fixed: np.ndarray
+    node_load: np.ndarray
+    node_fixed_displacement: Optional[np.ndarray] = None
+    load_rate: float = 1.0
+
+    def __post_init__(self):
+        self.node_fixed = np.ascontiguousarray(self.node_fixed, dtype=bool)
+        self.node_load = np.ascontiguousarray(self.node_load, dtype=np.float64)
+        n = self.node_fixed.shape[0]
+        if self.node_fixed_displacement is None:
+            self.node_fixed_displacement = np.zeros((n, 2))
+        self.node_fixed_displacement = np.ascontiguousarray(self.node_fixed_displacement, dtype=np.float64)
+        if self.node_load.shape != (n, 2) or self.node_fixed_displacement.shape != (n, 2):
+            raise InputError(f"control arrays disagree on the node count: node_fixed {self.node_fixed.shape}, "
+                             f"node_load {self.node_load.shape}, node_fixed_displacement "
+                             f"{self.node_fixed_displacement.shape}")
+        for name in ("node_load", "node_fixed_displacement"):
+            v = getattr(self, name)
+            if not np.isfinite(v).all():
+                bad = int(np.flatnonzero(~np.isfinite(v).all(axis=1))[0])
+                raise InputError(f"control.{name} of node {bad} is not finite: {v[bad].tolist()}")
+        if not (np.isfinite(self.load_rate) and self.load_rate > 0):
+            raise InputError(f"control.load_rate must be positive, got {self.load_rate!r}")
+
+    @property
+    def node_count(self) -> int:
+        return int(self.node_fixed.shape[0])
+
+    def remapped(self, node_map: "NodeMap") -> "Control":
+        """The control after a rebuild: copies of a fixed node stay fixed (with its prescribed
+        displacement); a node inserted on an edge between two fixed nodes is fixed; a loaded node's
+        load is divided equally among its copies so that the total load is unchanged."""
+        s, w = node_map.node_source, node_map.node_weight
+        is_copy = (s[:, 0] == s[:, 1]) | (w == 0.0)
+        src = np.where(w == 0.0, s[:, 0], s[:, 1])
+        fixed_new = np.where(is_copy, self.node_fixed[s[:, 0]], self.node_fixed[s[:, 0]] & self.node_fixed[s[:, 1]])
+        disp_new = node_map.interpolate(self.node_fixed_displacement)[node_map.old_node_count:]
+        copies = np.ones(node_map.old_node_count, dtype=np.int64)
+        np.add.at(copies, src[is_copy], 1)
+        load = self.node_load / copies[:, None]
+        load_new = np.where(is_copy[:, None], load[src], 0.0)
+        return Control(
+            node_fixed=np.concatenate([self.node_fixed, fixed_new]),
+            node_load=np.concatenate([load, load_new]),
+            node_fixed_displacement=np.concatenate([self.node_fixed_displacement, disp_new]),
+            load_rate=self.load_rate,
+        )
+
+
+@dataclass
+class NodeMap:
+    """How a rebuild renumbered nodes and triangles.
+
+    Existing nodes keep their index; nodes appended by the rebuild (copies of a cut node, nodes
+    inserted on a cut edge) take values (1 - w) * old[source[:, 0]] + w * old[source[:, 1]].
+    Sources always name nodes that existed before the rebuild; a copy has source (p, p), w = 0.
+    Triangles: existing indices are kept (``tri_changed`` lists those whose nodes changed);
+    appended triangles come from ``tri_source``.
+
+    old_node_count: nodes before the rebuild. node_source: (K, 2) int64. node_weight: (K,) float64.
+    old_tri_count: triangles before. tri_source: (J,) int64 parent of each appended triangle.
+    tri_changed: (C,) int64 existing triangles whose node list changed.
+    """
+
+    old_node_count: int
+    node_source: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
+    node_weight: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float64))
+    old_tri_count: int = 0
+    tri_source: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    tri_changed: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+
+    @property
+    def new_node_count(self) -> int:
+        return self.old_node_count + int(self.node_source.shape[0])
+
+    def interpolate(self, old_values: np.ndarray) -> np.ndarray:
+        """Per-node values (positions, displacements) on the new numbering."""
+        s, w = self.node_source, self.node_weight.reshape((-1,) + (1,) * (old_values.ndim - 1))
+        new = (1.0 - w) * old_values[s[:, 0]] + w * old_values[s[:, 1]]
+        return np.concatenate([old_values, new.astype(old_values.dtype)])
+
+    def tri_values(self, old_values: np.ndarray) -> np.ndarray:
+        """Per-triangle values on the new numbering (appended triangles inherit their parent's)."""
+        return np.concatenate([old_values, old_values[self.tri_source]])
+
+
+@dataclass
+class State:
+    """Time-varying data of one step.
+
+    time: simulated time [s]; step: step counter.
+    node_position: (N, 2) float64, the configuration K is assembled on [m].
+    node_displacement: (N, 2) float64, the last solve's displacement [m].
+    The analysis fills tri_stress, tri_stress_tensile, tri_stress_compressive ((M, 2, 2) [Pa]),
+    node_force_tensile, node_force_compressive ((N, 2) [N]) and node_separation ((N, 2, 2) [N]).
+    """
+
+    node_position: np.ndarray
+    node_displacement: np.ndarray
+    time: float = 0.0
+    step: int = 0
+    tri_stress: Optional[np.ndarray] = None
+    tri_stress_tensile: Optional[np.ndarray] = None
+    tri_stress_compressive: Optional[np.ndarray] = None
+    node_force_tensile: Optional[np.ndarray] = None
+    node_force_compressive: Optional[np.ndarray] = None
+    node_separation: Optional[np.ndarray] = None
+
+    @classmethod
+    def at_rest(cls, model: Model) -> "State":
+        return cls(model.node_rest_position.copy(), np.zeros_like(model.node_rest_position))
+
+    def remapped(self, node_map: NodeMap) -> "State":
+        """Positions and displacements on the rebuilt numbering; analysis outputs are dropped."""
+        return replace(
+            self,
+            node_position=node_map.interpolate(self.node_position),
+            node_displacement=node_map.interpolate(self.node_displacement),
+            tri_stress=None, tri_stress_tensile=None, tri_stress_compressive=None,
+            node_force_tensile=None, node_force_compressive=None, node_separation=None,
+        )
