@@ -110,6 +110,10 @@ class Model:
     def tri_count(self) -> int:
         return int(self.tri_nodes.shape[0])
 
+    def copy(self) -> "Model":
+        """An independent copy (arrays copied, incremental topology dropped and rebuilt lazily)."""
+        return Model(self.node_rest_position.copy(), self.tri_nodes.copy(), self.material, self.crack_edges.copy())
+
     def tri_rest_area(self) -> np.ndarray:
         """(M,) float64 rest area of each triangle [m^2]."""
         return signed_areas(self.node_rest_position, self.tri_nodes)

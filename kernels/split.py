@@ -1,0 +1,38 @@
+"""Tensile / compressive split of the element stress (PAPER.md section 4, O'Brien & Hodgins 1999):
+sigma+ = sum_i max(0, v_i) n_i n_i^T, sigma- = sum_i min(0, v_i) n_i n_i^T.
+"""
+
+
+import functools
+
+import warp as wp
+
+from .types import linalg
+
+__all__ = ["split_tri_stress"]
+
+
+@functools.lru_cache(maxsize=None)
+def _kernel(scalar):
+    la = linalg(scalar)
+    mat22 = la.mat22
+    zero = scalar(0.0)
+
+    @wp.kernel(module="unique")
+    def split_tri_stress_kernel(tri_stress: wp.array(dtype=mat22), tri_stress_tensile: wp.array(dtype=mat22),
+                                tri_stress_compressive: wp.array(dtype=mat22)):
+        t = wp.tid()
+        l1, l2, n1, n2 = la.eig_sym2(tri_stress[t])
+        p1 = wp.outer(n1, n1)
+        p2 = wp.outer(n2, n2)
+        tri_stress_tensile[t] = p1 * wp.max(zero, l1) + p2 * wp.max(zero, l2)
+        tri_stress_compressive[t] = p1 * wp.min(zero, l1) + p2 * wp.min(zero, l2)
+
+    return split_tri_stress_kernel
+
+
+def split_tri_stress(tri_stress: wp.array, tri_stress_tensile: wp.array, tri_stress_compressive: wp.array) -> None:
+    """Split each (M,) mat22 stress [Pa] into its tensile and compressive parts."""
+    kernel = _kernel(tri_stress.dtype._wp_scalar_type_)
+    wp.launch(kernel, dim=tri_stress.shape[0], inputs=[tri_stress, tri_stress_tensile, tri_stress_compressive],
+              device=tri_stress.device)

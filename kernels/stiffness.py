@@ -1,0 +1,132 @@
+"""Element stiffness: the paper's truss triangle and the plane-stress CST (PAPER.md section 2).
+
+Each triangle contributes six 2x2 blocks, K_00, K_11, K_22 (diagonal) and K_01, K_12, K_20; the
+global K is their sum, so an edge shared by two triangles carries two bars, as in the paper.
+``eval_tri_stiffness`` writes them as COO values at slots the host computed once per topology;
+``apply_stiffness`` multiplies K by a vector without forming it (reactions, CG on the GPU).
+"""
+
+
+import functools
+
+import numpy as np
+import warp as wp
+
+from .material import material_struct
+from .types import TRUSS, linalg
+
+__all__ = ["tri_stiffness_func", "eval_tri_stiffness", "apply_stiffness", "BLOCK_PAIRS"]
+
+BLOCK_PAIRS = np.array([[0, 0], [1, 1], [2, 2], [0, 1], [1, 2], [2, 0]], dtype=np.int32)
+"""Local node pair (i, j) of each of the six blocks a triangle emits, in emission order."""
+
+
+@functools.lru_cache(maxsize=None)
+def tri_stiffness_func(scalar):
+    """``wp.func`` (x0, x1, x2, params) -> (K00, K11, K22, K01, K12, K20) at positions x."""
+    la = linalg(scalar)
+    vec2, mat22 = la.vec2, la.mat22
+    Params = material_struct(scalar)
+    one = scalar(1.0)
+
+    @wp.func
+    def bar(xa: vec2, xb: vec2, p: Params) -> mat22:
+        d = xb - xa
+        length = wp.length(d)
+        n = d / length
+        return wp.outer(n, n) * (p.E * p.A / length)
+
+    @wp.func
+    def cst_block(gi: vec2, gj: vec2, lam: scalar, mu: scalar, st: scalar) -> mat22:
+        # K_ij = s t [lam g_i g_j^T + mu g_j g_i^T + mu (g_i . g_j) I], plane-stress Lame constants.
+        eye = wp.identity(n=2, dtype=scalar)
+        return (wp.outer(gi, gj) * lam + wp.outer(gj, gi) * mu + eye * (mu * wp.dot(gi, gj))) * st
+
+    @wp.func
+    def blocks(x0: vec2, x1: vec2, x2: vec2, p: Params):
+        if p.model == TRUSS:
+            b0 = bar(x1, x2, p)  # the bar opposite node 0
+            b1 = bar(x2, x0, p)
+            b2 = bar(x0, x1, p)
+            return b1 + b2, b0 + b2, b0 + b1, -b2, -b0, -b1
+        g0, g1, g2, area = la.shape_gradients(x0, x1, x2)
+        lam = p.E * p.nu / (one - p.nu * p.nu)
+        mu = p.E / (scalar(2.0) * (one + p.nu))
+        st = area * p.t
+        return (cst_block(g0, g0, lam, mu, st), cst_block(g1, g1, lam, mu, st), cst_block(g2, g2, lam, mu, st),
+                cst_block(g0, g1, lam, mu, st), cst_block(g1, g2, lam, mu, st), cst_block(g2, g0, lam, mu, st))
+
+    return blocks
+
+
+@functools.lru_cache(maxsize=None)
+def _kernels(scalar):
+    la = linalg(scalar)
+    vec2, mat22 = la.vec2, la.mat22
+    Params = material_struct(scalar)
+    blocks = tri_stiffness_func(scalar)
+
+    @wp.func
+    def emit(vals: wp.array(dtype=scalar), slot: wp.array2d(dtype=wp.int32), t: int, b: int, k: mat22):
+        for r in range(2):
+            for c in range(2):
+                s = slot[t, 4 * b + 2 * r + c]
+                if s >= 0:
+                    vals[s] = k[r, c]
+
+    @wp.kernel(module="unique")
+    def eval_tri_stiffness_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
+                                  params: Params, slot: wp.array2d(dtype=wp.int32),
+                                  values: wp.array(dtype=scalar)):
+        t = wp.tid()
+        x0 = node_position[tri_nodes[t, 0]]
+        x1 = node_position[tri_nodes[t, 1]]
+        x2 = node_position[tri_nodes[t, 2]]
+        k00, k11, k22, k01, k12, k20 = blocks(x0, x1, x2, params)
+        emit(values, slot, t, 0, k00)
+        emit(values, slot, t, 1, k11)
+        emit(values, slot, t, 2, k22)
+        emit(values, slot, t, 3, k01)
+        emit(values, slot, t, 4, k12)
+        emit(values, slot, t, 5, k20)
+
+    @wp.kernel(module="unique")
+    def apply_stiffness_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
+                               params: Params, tri_active: wp.array(dtype=wp.int32),
+                               u: wp.array(dtype=vec2), out: wp.array(dtype=vec2)):
+        t = wp.tid()
+        if tri_active[t] == 0:
+            return
+        i0 = tri_nodes[t, 0]
+        i1 = tri_nodes[t, 1]
+        i2 = tri_nodes[t, 2]
+        k00, k11, k22, k01, k12, k20 = blocks(node_position[i0], node_position[i1], node_position[i2], params)
+        u0 = u[i0]
+        u1 = u[i1]
+        u2 = u[i2]
+        wp.atomic_add(out, i0, k00 * u0 + k01 * u1 + wp.transpose(k20) * u2)
+        wp.atomic_add(out, i1, wp.transpose(k01) * u0 + k11 * u1 + k12 * u2)
+        wp.atomic_add(out, i2, k20 * u0 + wp.transpose(k12) * u1 + k22 * u2)
+
+    return eval_tri_stiffness_kernel, apply_stiffness_kernel
+
+
+def eval_tri_stiffness(node_position: wp.array, tri_nodes: wp.array, params, slot: wp.array,
+                       values: wp.array) -> None:
+    """Write each triangle's stiffness entries into ``values`` at ``slot``.
+
+    node_position: (N,) vec2 configuration K is assembled on [m]. tri_nodes: (M, 3) int32.
+    slot: (M, 24) int32, the COO index of entry (r, c) of block b at column 4 b + 2 r + c, or -1
+    to drop it (an eliminated DOF, or the upper half of a diagonal block). values: COO values [N/m].
+    """
+    kernel = _kernels(values.dtype)[0]
+    wp.launch(kernel, dim=tri_nodes.shape[0], inputs=[node_position, tri_nodes, params, slot, values],
+              device=values.device)
+
+
+def apply_stiffness(node_position: wp.array, tri_nodes: wp.array, params, tri_active: wp.array,
+                    u: wp.array, out: wp.array) -> None:
+    """Accumulate out += K u over the triangles with ``tri_active`` != 0 (u, out: (N,) vec2)."""
+    kernel = _kernels(out.dtype._wp_scalar_type_)[1]
+    wp.launch(kernel, dim=tri_nodes.shape[0], inputs=[node_position, tri_nodes, params, tri_active, u, out],
+              device=out.device)

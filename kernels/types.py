@@ -1,0 +1,86 @@
+"""Scalar-generic Warp types and the small linear-algebra functions every kernel shares.
+
+Kernels are built per scalar type (float32 or float64) by factories cached here, so precision is a
+parameter and never a fork of the code (STYLE.md).
+"""
+
+
+import functools
+from types import SimpleNamespace
+
+import numpy as np
+import warp as wp
+
+__all__ = ["scalar_type", "linalg", "to_device", "TRUSS", "CST"]
+
+TRUSS = 0
+"""Element model id: the paper's truss triangle, three bars of stiffness E A / l (PAPER.md 2)."""
+CST = 1
+"""Element model id: linear elastic constant-strain triangle in plane stress."""
+
+wp.config.quiet = True
+
+
+def scalar_type(dtype) -> type:
+    """The Warp scalar type for a NumPy dtype or name ('float32' / 'float64')."""
+    dt = np.dtype(dtype)
+    if dt == np.float32:
+        return wp.float32
+    if dt == np.float64:
+        return wp.float64
+    raise ValueError(f"dtype must be float32 or float64, got {dt}")
+
+
+def to_device(array: np.ndarray, dtype, device) -> wp.array:
+    """A Warp array of ``dtype`` holding ``array``; zero-copy on the CPU when the layout allows."""
+    return wp.array(np.ascontiguousarray(array), dtype=dtype, device=device)
+
+
+@functools.lru_cache(maxsize=None)
+def linalg(scalar) -> SimpleNamespace:
+    """Types and ``wp.func`` helpers for one scalar type: vec2, mat22 and
+
+    shape_gradients(x0, x1, x2) -> (g0, g1, g2, area): linear shape-function gradients of a
+        triangle (the rows of beta in PAPER.md section 5) and its signed area;
+    eig_sym2(m) -> (l1, l2, n1, n2): closed-form eigenpairs of a symmetric 2x2, l1 >= l2, unit
+        eigenvectors (wp.svd2 returns |eigenvalues| and cannot be used);
+    outer_over_norm(a) -> a a^T / |a|, zero for a = 0 (the m(a) of PAPER.md section 4).
+    """
+    vec2 = wp.types.vector(2, dtype=scalar)
+    mat22 = wp.types.matrix((2, 2), dtype=scalar)
+    zero = scalar(0.0)
+    half = scalar(0.5)
+
+    @wp.func
+    def shape_gradients(x0: vec2, x1: vec2, x2: vec2):
+        area2 = (x1[0] - x0[0]) * (x2[1] - x0[1]) - (x1[1] - x0[1]) * (x2[0] - x0[0])
+        inv = scalar(1.0) / area2
+        g0 = vec2(x1[1] - x2[1], x2[0] - x1[0]) * inv
+        g1 = vec2(x2[1] - x0[1], x0[0] - x2[0]) * inv
+        g2 = vec2(x0[1] - x1[1], x1[0] - x0[0]) * inv
+        return g0, g1, g2, area2 * half
+
+    @wp.func
+    def eig_sym2(m: mat22):
+        a = m[0, 0]
+        b = half * (m[0, 1] + m[1, 0])
+        c = m[1, 1]
+        mean = half * (a + c)
+        d = half * (a - c)
+        r = wp.sqrt(d * d + b * b)
+        theta = half * wp.atan2(b, d)
+        n1 = vec2(wp.cos(theta), wp.sin(theta))
+        n2 = vec2(-n1[1], n1[0])
+        return mean + r, mean - r, n1, n2
+
+    @wp.func
+    def outer_over_norm(a: vec2) -> mat22:
+        length = wp.length(a)
+        if length > zero:
+            return wp.outer(a, a) / length
+        return mat22(zero)
+
+    return SimpleNamespace(
+        scalar=scalar, vec2=vec2, mat22=mat22,
+        shape_gradients=shape_gradients, eig_sym2=eig_sym2, outer_over_norm=outer_over_norm,
+    )

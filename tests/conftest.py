@@ -1,0 +1,26 @@
+"""Shared fixtures: the Warp devices to test on (cpu always, cuda when present)."""
+
+import os
+import sys
+
+import numpy as np
+import pytest
+import warp as wp
+
+sys.path.insert(0, os.path.dirname(__file__))
+
+wp.config.quiet = True
+wp.init()
+
+DEVICES = ["cpu"] + (["cuda"] if wp.is_cuda_available() else [])
+
+
+def pytest_generate_tests(metafunc):
+    if "device" in metafunc.fixturenames:
+        metafunc.parametrize("device", DEVICES)
+
+
+@pytest.fixture
+def rng(request):
+    """A fresh random generator per test, seeded from the test name so failures reproduce."""
+    return np.random.default_rng(abs(hash(request.node.nodeid)) % (2 ** 32))

@@ -1,0 +1,76 @@
+"""Every kernel against the float64 NumPy reference (tests/reference.py) on fresh random meshes
+and displacements: float64 to rtol 1e-9, float32 to rtol 1e-4."""
+
+import numpy as np
+import pytest
+
+import reference as ref
+from warp_paper.analysis import FractureAnalysis
+from warp_paper.assembly import StiffnessPattern
+from warp_paper.model import Material
+
+RTOL = {"float64": 1e-9, "float32": 1e-4}
+MATERIAL = Material(E=2.5, A=0.3, t=0.1, nu=0.27)
+
+
+def _close(actual, expected, dtype, what):
+    scale = np.abs(expected).max()
+    np.testing.assert_allclose(actual, expected, rtol=RTOL[dtype], atol=RTOL[dtype] * scale, err_msg=what)
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+@pytest.mark.parametrize("element", ["truss", "cst"])
+@pytest.mark.parametrize("kind", ["grid", "equilateral", "polygon"])
+def test_analysis_kernels_match_reference(device, dtype, element, kind, rng):
+    mesh = ref.random_mesh(rng, kind, 6)
+    pos, tri = mesh.node_position, mesh.tri_nodes
+    u = rng.normal(size=pos.shape) * 1e-2
+    result = FractureAnalysis(device, dtype).evaluate(pos, tri, u, MATERIAL, element)
+    expected = ref.analysis(pos, tri, u, MATERIAL.E, MATERIAL.A, MATERIAL.t, MATERIAL.nu, element)
+    for key in ("tri_stress", "tri_stress_tensile", "tri_stress_compressive", "node_force_tensile",
+                "node_force_compressive", "node_separation", "node_separation_value"):
+        _close(getattr(result, key), expected[key], dtype, key)
+    # Eigenvectors are defined up to sign, and only where the two eigenvalues differ.
+    w = np.linalg.eigvalsh(expected["node_separation"])
+    gap = (w[:, 1] - w[:, 0]) > 1e-3 * np.abs(w).max()
+    n_got, n_ref = result.node_separation_normal[gap], expected["node_separation_normal"][gap]
+    cos = np.abs((n_got * n_ref).sum(axis=1))
+    np.testing.assert_allclose(cos, 1.0, atol=1e-3 if dtype == "float32" else 1e-9)
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+@pytest.mark.parametrize("element", ["truss", "cst"])
+def test_stiffness_kernel_matches_reference(device, dtype, element, rng):
+    mesh = ref.random_mesh(rng, "grid", 5)
+    pos, tri = mesh.node_position, mesh.tri_nodes
+    solved = rng.random(len(pos)) > 0.2
+    pattern = StiffnessPattern.build(tri, solved)
+    an = FractureAnalysis(device, dtype)
+    K = pattern.to_scipy(an.stiffness_values(pos, tri, MATERIAL, element, pattern)).toarray()
+    full = ref.global_stiffness(pos, tri, MATERIAL.E, MATERIAL.A, MATERIAL.t, MATERIAL.nu, element)
+    keep = np.repeat(solved, 2)
+    _close(K, full[np.ix_(keep, keep)], dtype, "K_ff")
+    u = rng.normal(size=pos.shape)
+    _close(an.apply_stiffness(pos, tri, MATERIAL, element, u).ravel(), full @ u.ravel(), dtype, "K u")
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_score_kernel(device, dtype, rng):
+    n = 200
+    value = rng.normal(size=n)
+    tau = rng.uniform(0.5, 2.0, n)
+    eligible = rng.random(n) > 0.3
+    score = FractureAnalysis(device, dtype).score(value, tau, eligible)
+    _close(score, np.where(eligible, value / tau, 0.0), dtype, "score")
+
+
+def test_stress_split_sums_to_stress(device, rng):
+    mesh = ref.random_mesh(rng, "polygon", 6)
+    u = rng.normal(size=mesh.node_position.shape)
+    r = FractureAnalysis(device).evaluate(mesh.node_position, mesh.tri_nodes, u, MATERIAL, "cst")
+    np.testing.assert_allclose(r.tri_stress_tensile + r.tri_stress_compressive, r.tri_stress,
+                               rtol=1e-12, atol=1e-12 * np.abs(r.tri_stress).max())
+    # sigma+ is positive semidefinite, sigma- negative semidefinite.
+    scale = np.abs(r.tri_stress).max()
+    assert np.linalg.eigvalsh(r.tri_stress_tensile).min() >= -1e-12 * scale
+    assert np.linalg.eigvalsh(r.tri_stress_compressive).max() <= 1e-12 * scale

@@ -1,0 +1,91 @@
+"""The reduced system and its solvers: agreement, factor reuse, singular systems named."""
+
+import numpy as np
+import pytest
+
+import reference as ref
+from warp_paper import Control, Material, Model, grid_mesh
+from warp_paper.analysis import FractureAnalysis
+from warp_paper.assembly import StiffnessPattern
+from warp_paper.simulation import SimConfig, Simulator
+from warp_paper.solver import CholmodSolver, ScipySolver, SingularSystemError, WarpCGSolver
+
+MATERIAL = Material(E=3.0e9, A=1.0e-6, t=1.0e-4, nu=0.3, tau=1e30)
+
+
+def _system(rng, n=8, element="truss"):
+    mesh = ref.random_mesh(rng, "grid", n)
+    pos = mesh.node_position
+    fixed = pos[:, 1] <= 1e-9
+    pattern = StiffnessPattern.build(mesh.tri_nodes, ~fixed)
+    values = FractureAnalysis("cpu").stiffness_values(pos, mesh.tri_nodes, MATERIAL, element, pattern)
+    rhs = rng.normal(size=pattern.free_count)
+    return mesh, pattern, values, rhs
+
+
+@pytest.mark.parametrize("element", ["truss", "cst"])
+def test_solvers_agree(element, rng):
+    _, pattern, values, rhs = _system(rng, element=element)
+    dense = pattern.to_scipy(values).toarray()
+    expected = np.linalg.solve(dense, rhs)
+    for solver in (CholmodSolver(), ScipySolver()):
+        np.testing.assert_allclose(solver.solve(pattern, values, rhs), expected, rtol=1e-9, atol=1e-12 * np.abs(expected).max())
+
+
+def test_warp_cg_solver_on_cpu(rng):
+    _, pattern, values, rhs = _system(rng, n=5)
+    expected = np.linalg.solve(pattern.to_scipy(values).toarray(), rhs)
+    x = WarpCGSolver(device="cpu", rtol=1e-12).solve(pattern, values, rhs)
+    np.testing.assert_allclose(x, expected, rtol=1e-7, atol=1e-9 * np.abs(expected).max())
+
+
+def test_factor_reused_for_same_key_and_stale_cg_for_changed_matrix(rng):
+    _, pattern, values, rhs = _system(rng)
+    solver = CholmodSolver(refactor_below=0)
+    x0 = solver.solve(pattern, values, rhs, key="k")
+    solver.solve(pattern, values, 2 * rhs, key="k")
+    assert solver.stats.factorizations == 1 and not solver.stats.last_factored
+    changed = values * (1 + 0.01 * rng.random(values.shape))  # a nearby matrix: stale-factor CG
+    x1 = solver.solve(pattern, changed, rhs)
+    assert solver.stats.factorizations == 1 and solver.stats.last_iterations > 0
+    expected = np.linalg.solve(pattern.to_scipy(changed).toarray(), rhs)
+    np.testing.assert_allclose(x1, expected, rtol=1e-8, atol=1e-9 * np.abs(expected).max())
+    assert not np.allclose(x0, x1)
+
+
+def test_singular_matrix_is_reported():
+    mesh = grid_mesh(1, 1, 3, 3)
+    pattern = StiffnessPattern.build(mesh.tri_nodes, np.ones(mesh.node_count, bool))  # nothing fixed
+    values = FractureAnalysis("cpu").stiffness_values(mesh.node_position, mesh.tri_nodes, MATERIAL, "truss", pattern)
+    with pytest.raises(SingularSystemError, match="not positive definite"):
+        CholmodSolver().solve(pattern, values, np.ones(pattern.free_count))
+
+
+def _two_pieces():
+    # Two squares side by side, not connected; only the left one is held.
+    a = grid_mesh(1, 1, 3, 3)
+    pos = np.concatenate([a.node_position, a.node_position + [2.0, 0.0]])
+    tri = np.concatenate([a.tri_nodes, a.tri_nodes + a.node_count])
+    fixed = np.zeros(len(pos), bool)
+    fixed[:3] = True
+    load = np.zeros_like(pos)
+    load[-1] = [1.0, 0.0]
+    load[7] = [1.0, 0.0]
+    return Model(pos, tri, MATERIAL), Control(fixed, load)
+
+
+def test_unheld_piece_is_named_when_detached_is_error():
+    model, control = _two_pieces()
+    sim = Simulator(model, control, SimConfig(mode="elastic", detached="error", device="cpu"))
+    with pytest.raises(SingularSystemError, match=r"piece starting at node 9 \(9 nodes\) is held by 0 fixed"):
+        sim.step()
+
+
+def test_unheld_piece_is_removed_from_the_solve():
+    model, control = _two_pieces()
+    sim = Simulator(model, control, SimConfig(mode="elastic", device="cpu"))
+    rec = sim.step()
+    u = rec.state.node_displacement
+    assert np.all(np.isfinite(u)) and np.all(u[9:] == 0) and np.abs(u[:9]).max() > 0
+    assert sim.detached == [{"first_node": 9, "node_count": 9, "fixed_nodes": 0, "step": 0}]
+    np.testing.assert_array_equal(sim.state.node_position[9:], model.node_rest_position[9:])

@@ -1,0 +1,150 @@
+"""The fracture analysis on a Warp device: stiffness values, element stress, its tensile /
+compressive split, nodal forces and the separation tensor (PAPER.md sections 2-6).
+
+:class:`FractureAnalysis` owns the device buffers and keeps them between calls (they are reused
+while the sizes fit), so a step allocates nothing once warmed up. On the CPU NumPy inputs are
+wrapped without copies.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from warp_paper.kernels import forces, separation, selection, split, stiffness, stress
+from warp_paper.kernels.material import make_material_params
+from warp_paper.kernels.types import linalg, scalar_type
+
+from .assembly import StiffnessPattern
+from .model import Material
+
+__all__ = ["AnalysisResult", "FractureAnalysis", "default_device"]
+
+
+def default_device() -> str:
+    """'cuda' when Warp sees a GPU, else 'cpu'."""
+    wp.init()
+    return "cuda" if wp.is_cuda_available() else "cpu"
+
+
+@dataclass
+class AnalysisResult:
+    """Host copies of one analysis (dtype of the analysis).
+
+    tri_stress, tri_stress_tensile, tri_stress_compressive: (M, 2, 2) [Pa].
+    node_force_tensile, node_force_compressive: (N, 2) [N], sums over each node's triangles.
+    node_separation: (N, 2, 2) [N]; node_separation_value: (N,) its largest eigenvalue [N];
+    node_separation_normal: (N, 2) the unit eigenvector (the crack normal).
+    """
+
+    tri_stress: np.ndarray
+    tri_stress_tensile: np.ndarray
+    tri_stress_compressive: np.ndarray
+    node_force_tensile: np.ndarray
+    node_force_compressive: np.ndarray
+    node_separation: np.ndarray
+    node_separation_value: np.ndarray
+    node_separation_normal: np.ndarray
+
+
+class FractureAnalysis:
+    """Launches the analysis kernels on ``device`` in precision ``dtype`` ('float32'/'float64')."""
+
+    def __init__(self, device: str | None = None, dtype: str = "float64"):
+        wp.init()
+        self.device = device or default_device()
+        if self.device.startswith("cuda") and not wp.is_cuda_available():
+            raise ValueError(f"device {self.device!r} requested but Warp sees no CUDA device")
+        self.dtype = np.dtype(dtype)
+        self.scalar = scalar_type(self.dtype)
+        la = linalg(self.scalar)
+        self.vec2, self.mat22 = la.vec2, la.mat22
+        self._buffers: dict = {}
+
+    # -- buffers ---------------------------------------------------------------------------
+    def _buffer(self, name: str, count: int, dtype) -> wp.array:
+        buf = self._buffers.get(name)
+        if buf is None or buf.shape[0] < count:
+            buf = wp.zeros(max(count, 16) * 5 // 4, dtype=dtype, device=self.device)
+            self._buffers[name] = buf
+        return buf[:count]
+
+    def _upload(self, name: str, array: np.ndarray, dtype) -> wp.array:
+        array = np.ascontiguousarray(array, dtype=self.dtype)
+        if self.device == "cpu":
+            return wp.array(array, dtype=dtype, device="cpu", copy=False)
+        buf = self._buffer(name, array.shape[0], dtype)
+        buf.assign(wp.array(array, dtype=dtype, device="cpu", copy=False))
+        return buf
+
+    def _tri_nodes(self, tri_nodes: np.ndarray) -> wp.array:
+        tri = np.ascontiguousarray(tri_nodes, dtype=np.int32)
+        if self.device == "cpu":
+            return wp.array(tri, dtype=wp.int32, device="cpu", copy=False)
+        return wp.array(tri, dtype=wp.int32, device=self.device)
+
+    def params(self, material: Material, element: str):
+        return make_material_params(self.scalar, material.E, material.A, material.t, material.nu, element)
+
+    # -- kernels ---------------------------------------------------------------------------
+    def stiffness_values(self, node_position: np.ndarray, tri_nodes: np.ndarray, material: Material,
+                         element: str, pattern: StiffnessPattern) -> np.ndarray:
+        """The reduced COO values of K at ``node_position``, float64 (nnz,) [N/m]."""
+        x = self._upload("x", node_position, self.vec2)
+        tri = self._tri_nodes(tri_nodes)
+        slot = wp.array(pattern.slot, dtype=wp.int32, device=self.device)
+        values = self._buffer("k_values", pattern.nnz, self.scalar)
+        stiffness.eval_tri_stiffness(x, tri, self.params(material, element), slot, values)
+        return values.numpy().astype(np.float64, copy=False)
+
+    def apply_stiffness(self, node_position: np.ndarray, tri_nodes: np.ndarray, material: Material, element: str,
+                        node_vector: np.ndarray, tri_active: np.ndarray | None = None) -> np.ndarray:
+        """K u for the full (N, 2) vector ``node_vector`` (reactions, prescribed displacements)."""
+        x = self._upload("x", node_position, self.vec2)
+        tri = self._tri_nodes(tri_nodes)
+        active = np.ones(len(tri_nodes), np.int32) if tri_active is None else tri_active.astype(np.int32)
+        u = self._upload("u_apply", node_vector, self.vec2)
+        out = wp.zeros(len(node_position), dtype=self.vec2, device=self.device)
+        stiffness.apply_stiffness(x, tri, self.params(material, element),
+                                  wp.array(active, dtype=wp.int32, device=self.device), u, out)
+        return out.numpy().astype(np.float64)
+
+    def evaluate(self, node_position: np.ndarray, tri_nodes: np.ndarray, node_displacement: np.ndarray,
+                 material: Material, element: str) -> AnalysisResult:
+        """Stress, split, nodal forces and separation tensor for one solved configuration."""
+        n, m = len(node_position), len(tri_nodes)
+        x = self._upload("x", node_position, self.vec2)
+        u = self._upload("u", node_displacement, self.vec2)
+        tri = self._tri_nodes(tri_nodes)
+        params = self.params(material, element)
+        s = self._buffer("tri_stress", m, self.mat22)
+        sp = self._buffer("tri_stress_tensile", m, self.mat22)
+        sm = self._buffer("tri_stress_compressive", m, self.mat22)
+        stress.eval_tri_stress(x, tri, u, params, s)
+        split.split_tri_stress(s, sp, sm)
+        fp = self._buffer("node_force_tensile", n, self.vec2)
+        fm = self._buffer("node_force_compressive", n, self.vec2)
+        op = self._buffer("node_tensile_outer", n, self.mat22)
+        om = self._buffer("node_compressive_outer", n, self.mat22)
+        for buf in (fp, fm, op, om):
+            buf.zero_()
+        forces.accumulate_node_forces(x, tri, params, sp, sm, fp, fm, op, om)
+        zeta = self._buffer("node_separation", n, self.mat22)
+        value = self._buffer("node_separation_value", n, self.scalar)
+        normal = self._buffer("node_separation_normal", n, self.vec2)
+        separation.eval_node_separation(fp, fm, op, om, zeta, value, normal)
+        return AnalysisResult(s.numpy().copy(), sp.numpy().copy(), sm.numpy().copy(), fp.numpy().copy(),
+                              fm.numpy().copy(), zeta.numpy().copy(), value.numpy().copy(), normal.numpy().copy())
+
+    def score(self, node_separation_value: np.ndarray, node_toughness: np.ndarray,
+              node_eligible: np.ndarray) -> np.ndarray:
+        """v / tau per node where eligible, else 0 (the fracture criterion's score), (N,)."""
+        n = len(node_separation_value)
+        value = self._upload("score_value", node_separation_value, self.scalar)
+        tau = self._upload("score_tau", node_toughness, self.scalar)
+        eligible = wp.array(node_eligible.astype(np.int32), dtype=wp.int32, device=self.device)
+        out = self._buffer("node_score", n, self.scalar)
+        selection.score_fracture_nodes(value, tau, eligible, out)
+        return out.numpy().copy()

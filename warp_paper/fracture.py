@@ -1,0 +1,100 @@
+"""The fracture criterion and the choice of fracturing nodes (PAPER.md section 6).
+
+A criterion turns the model into a per-node toughness tau_i; a node is a candidate when its
+largest separation eigenvalue v exceeds tau_i (score v / tau_i > 1, computed by a Warp kernel).
+The paper fractures the single best candidate per step; ``select_events`` can also take up to k
+per step that share no triangle, so simultaneous cuts never touch the same element.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .model import FractureEvent, InputError, Model
+
+__all__ = ["PaperCriterion", "ScaledCriterion", "make_criterion", "select_events", "node_edge_length"]
+
+
+@dataclass(frozen=True)
+class PaperCriterion:
+    """The paper's test: v > tau with the material's constant toughness tau [N]."""
+
+    name = "paper"
+
+    def node_toughness(self, model: Model) -> np.ndarray:
+        return np.full(model.node_count, model.material.tau)
+
+
+@dataclass(frozen=True)
+class ScaledCriterion:
+    """Resolution-independent test (PAPER.md section 6, beyond the paper).
+
+    At a crack tip zeta ~ K t sqrt(h), so a toughness scaled the same way,
+    tau_i = tau * sqrt(h_i / h_ref), tears a coarse and a fine mesh at the same load. h_i is the
+    mean rest length of the edges at node i; h_ref [m] is the edge length at which tau applies.
+    """
+
+    h_ref: float = 0.01
+    name = "scaled"
+
+    def __post_init__(self):
+        if not (np.isfinite(self.h_ref) and self.h_ref > 0):
+            raise InputError(f"run.h_ref must be positive, got {self.h_ref!r}")
+
+    def node_toughness(self, model: Model) -> np.ndarray:
+        return model.material.tau * np.sqrt(node_edge_length(model) / self.h_ref)
+
+
+def make_criterion(name: str, h_ref: float = 0.01):
+    """'paper' (constant tau) or 'scaled' (tau * sqrt(h / h_ref))."""
+    if name == "paper":
+        return PaperCriterion()
+    if name == "scaled":
+        return ScaledCriterion(h_ref)
+    raise InputError(f"run.criterion must be 'paper' or 'scaled', got {name!r}")
+
+
+def node_edge_length(model: Model) -> np.ndarray:
+    """(N,) mean rest length of the edges incident to each node [m]."""
+    e = model.edges()
+    length = np.linalg.norm(model.node_rest_position[e[:, 0]] - model.node_rest_position[e[:, 1]], axis=1)
+    total = np.bincount(e.ravel(), weights=np.repeat(length, 2), minlength=model.node_count)
+    count = np.bincount(e.ravel(), minlength=model.node_count)
+    return total / np.maximum(count, 1)
+
+
+def select_events(score: np.ndarray, value: np.ndarray, normal: np.ndarray, tri_nodes: np.ndarray,
+                  max_events: int = 1) -> list[FractureEvent]:
+    """The fracturing nodes: score > 1, best first, at most ``max_events`` of them, no two sharing
+    a triangle. score, value: (N,); normal: (N, 2) crack normals; tri_nodes: (M, 3)."""
+    candidates = np.flatnonzero(score > 1.0)
+    if candidates.size == 0:
+        return []
+    candidates = candidates[np.argsort(-score[candidates], kind="stable")]
+    if max_events == 1:
+        chosen = candidates[:1]
+    else:
+        chosen = _independent(candidates, tri_nodes, max_events)
+    return [FractureEvent(int(i), tuple(float(c) for c in normal[i]), float(value[i])) for i in chosen]
+
+
+def _independent(candidates: np.ndarray, tri_nodes: np.ndarray, k: int) -> list[int]:
+    """Greedy best-first choice of candidates that share no triangle."""
+    touches = np.isin(tri_nodes, candidates).any(axis=1)
+    local = tri_nodes[touches]
+    blocked: set = set()
+    chosen = []
+    neighbours: dict = {}
+    for tri in local:
+        for v in tri:
+            neighbours.setdefault(int(v), set()).update(int(w) for w in tri)
+    for c in candidates.tolist():
+        if c in blocked:
+            continue
+        chosen.append(c)
+        if len(chosen) == k:
+            break
+        blocked |= neighbours.get(c, {c})
+    return chosen

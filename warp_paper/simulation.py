@@ -1,0 +1,287 @@
+"""The step: FEM solve -> fracture test -> mesh rebuild (PAPER.md section 1).
+
+``paper`` mode follows the paper: K is assembled at the current positions, the load is applied
+once per step and the nodes move by the solved u, so deformation accumulates. ``elastic`` mode
+assembles K at the rest configuration and scales the loads by a factor that grows with simulated
+time (load_rate per second), so results depend on time, not on the step count.
+
+Pieces held by fewer than two fixed nodes (a rigid body could still move) are taken out of the
+solve and stay where they are; they are reported, never solved into a singular matrix.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from typing import Optional
+
+import numpy as np
+
+from .analysis import AnalysisResult, FractureAnalysis
+from .assembly import StiffnessPattern
+from .fracture import make_criterion, select_events
+from .model import Control, FractureEvent, InputError, Model, NodeMap, State
+from .solver import SingularSystemError, make_solver
+
+__all__ = ["SimConfig", "Simulator", "StepRecord", "SimulationError"]
+
+
+class SimulationError(RuntimeError):
+    """The simulation cannot go on (an inverted element, a singular system with detached='error')."""
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """How to simulate.
+
+    mode: 'paper' or 'elastic'. element: 'truss' or 'cst'. device: Warp device ('cpu', 'cuda',
+    None for the GPU when present). dtype: kernel precision. solver: 'cholmod', 'scipy' or
+    'warp-cg' (None: cholmod on the CPU, warp-cg on CUDA). events_per_step: at most this many
+    fractures per step. criterion: 'paper' or 'scaled' (h_ref [m] for 'scaled'). dt: simulated
+    seconds per step. detached: 'remove' takes unheld pieces out of the solve, 'error' raises.
+    """
+
+    mode: str = "paper"
+    element: str = "truss"
+    device: Optional[str] = None
+    dtype: str = "float64"
+    solver: Optional[str] = None
+    events_per_step: int = 1
+    criterion: str = "paper"
+    h_ref: float = 0.01
+    dt: float = 1.0
+    detached: str = "remove"
+
+    def __post_init__(self):
+        choices = {"mode": ("paper", "elastic"), "element": ("truss", "cst"), "dtype": ("float32", "float64"),
+                   "detached": ("remove", "error"), "criterion": ("paper", "scaled")}
+        for key, allowed in choices.items():
+            if getattr(self, key) not in allowed:
+                raise InputError(f"run.{key} must be one of {', '.join(allowed)}; got {getattr(self, key)!r}")
+        if self.solver not in (None, "cholmod", "scipy", "warp-cg"):
+            raise InputError(f"run.solver must be one of cholmod, scipy, warp-cg; got {self.solver!r}")
+        if self.device is not None and not (self.device == "cpu" or self.device.startswith("cuda")):
+            raise InputError(f"run.device must be 'cpu' or 'cuda', got {self.device!r}")
+        if not (isinstance(self.events_per_step, int) and self.events_per_step >= 1):
+            raise InputError(f"run.events_per_step must be an integer >= 1, got {self.events_per_step!r}")
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise InputError(f"run.dt must be positive, got {self.dt!r}")
+
+
+@dataclass
+class StepRecord:
+    """What one step did: the analysed state (before the rebuild), its events and timings [s]."""
+
+    step: int
+    time: float
+    load_factor: float
+    node_count: int
+    tri_count: int
+    state: State
+    events: list
+    node_load: np.ndarray
+    node_fixed: np.ndarray
+    detached_pieces: list = field(default_factory=list)
+    timings: dict = field(default_factory=dict)
+    model: Optional[Model] = None
+
+
+class Simulator:
+    """Owns a Model, its Control and State, and steps them.
+
+    model, control, state: the current data (replaced, not mutated, by each step's rebuild).
+    events: every fracture so far, as (step, FractureEvent).
+    """
+
+    def __init__(self, model: Model, control: Control, config: SimConfig = SimConfig()):
+        if control.node_count != model.node_count:
+            raise InputError(f"control has {control.node_count} nodes, the model {model.node_count}")
+        if not control.node_fixed.any():
+            raise InputError("boundary: no node is fixed; fix at least two nodes so the sheet is held")
+        self.config = config
+        self.analysis = FractureAnalysis(config.device, config.dtype)
+        solver_name = config.solver or ("warp-cg" if self.analysis.device.startswith("cuda") else "cholmod")
+        self.solver = make_solver(solver_name, self.analysis.device)
+        self.criterion = make_criterion(config.criterion, config.h_ref)
+        self._initial = (model, control)
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the initial model, control and rest state."""
+        model, control = self._initial
+        self.model = model.copy()
+        self.control = replace(control)
+        self.state = State.at_rest(self.model)
+        self.events: list = []
+        self.detached: list = []
+        self.drag: Optional[tuple] = None
+        self._topology_version = 0
+        self._pattern_cache = None
+        self._toughness = None
+        self._solved = None
+
+    # -- topology-derived data, recomputed only after a rebuild --------------------------------
+    def _solved_nodes(self):
+        """(N,) bool nodes in the solve, (M,) int32 active triangles, list of newly detached pieces."""
+        if self._solved is not None and self._solved[0] == self._topology_version:
+            return self._solved[1], self._solved[2], []
+        piece = self.model.pieces()
+        fixed_per_piece = np.bincount(piece, weights=self.control.node_fixed, minlength=piece.max() + 1)
+        held = fixed_per_piece >= 2
+        node_solved = held[piece]
+        tri_active = node_solved[self.model.tri_nodes[:, 0]].astype(np.int32)
+        new = []
+        for p in np.flatnonzero(~held):
+            nodes = np.flatnonzero(piece == p)
+            key = (int(nodes.min()), len(nodes))
+            if key not in {(d["first_node"], d["node_count"]) for d in self.detached}:
+                new.append({"first_node": key[0], "node_count": key[1], "fixed_nodes": int(fixed_per_piece[p])})
+        if new and self.config.detached == "error":
+            d = new[0]
+            raise SingularSystemError(f"piece starting at node {d['first_node']} ({d['node_count']} nodes) is "
+                                      f"held by {d['fixed_nodes']} fixed node(s); it needs at least two")
+        if not node_solved.any():
+            raise SingularSystemError("no piece of the sheet is held by two or more fixed nodes")
+        self._solved = (self._topology_version, node_solved, tri_active)
+        return node_solved, tri_active, new
+
+    def _pattern(self, node_solved: np.ndarray) -> StiffnessPattern:
+        if self._pattern_cache is None or self._pattern_cache[0] != self._topology_version:
+            solve_mask = node_solved & ~self.control.node_fixed
+            self._pattern_cache = (self._topology_version, StiffnessPattern.build(self.model.tri_nodes, solve_mask))
+        return self._pattern_cache[1]
+
+    def _node_toughness(self) -> np.ndarray:
+        if self._toughness is None or self._toughness[0] != self._topology_version:
+            self._toughness = (self._topology_version, self.criterion.node_toughness(self.model))
+        return self._toughness[1]
+
+    # -- the step --------------------------------------------------------------------------------
+    def load_factor(self, t: float) -> float:
+        """Load multiplier at simulated time t: 1 per step in paper mode, load_rate * t in elastic."""
+        return 1.0 if self.config.mode == "paper" else self.control.load_rate * t
+
+    def set_drag(self, node: Optional[int], target=None, stiffness: float = 0.0) -> None:
+        """A spring load stiffness * (target - x_node) [N] on ``node`` (None releases it)."""
+        self.drag = None if node is None else (int(node), np.asarray(target, dtype=np.float64), float(stiffness))
+
+    def step(self, keep_model: bool = False) -> StepRecord:
+        """One step: solve, analyse, select, move, rebuild. Returns the analysed step's record
+        (with a copy of the analysed model when ``keep_model``, for writing state files)."""
+        cfg, model, control = self.config, self.model, self.control
+        timings = {}
+        t0 = time.perf_counter()
+        node_solved, tri_active, newly_detached = self._solved_nodes()
+        self.detached.extend(dict(d, step=self.state.step) for d in newly_detached)
+        pattern = self._pattern(node_solved)
+        sim_time = self.state.time + cfg.dt
+        lam = self.load_factor(sim_time)
+        x = self.state.node_position if cfg.mode == "paper" else model.node_rest_position
+        load = control.node_load * lam + self._drag_load()
+        prescribed = np.where(control.node_fixed[:, None], control.node_fixed_displacement * lam, 0.0)
+        timings["prepare"] = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        values = self.analysis.stiffness_values(x, model.tri_nodes, model.material, cfg.element, pattern)
+        rhs = pattern.reduce(load)
+        if np.any(prescribed):
+            rhs -= pattern.reduce(self.analysis.apply_stiffness(x, model.tri_nodes, model.material, cfg.element,
+                                                                prescribed, tri_active))
+        timings["assemble"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        key = ("elastic", self._topology_version) if cfg.mode == "elastic" else None
+        u = pattern.expand(self.solver.solve(pattern, values, rhs, key=key), fill=prescribed)
+        u[~node_solved] = 0.0
+        if not np.all(np.isfinite(u)):
+            raise SimulationError(f"step {self.state.step}: the solve produced non-finite displacements")
+        timings["solve"] = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        result = self.analysis.evaluate(x, model.tri_nodes, u, model.material, cfg.element)
+        eligible = node_solved & ~control.node_fixed
+        score = self.analysis.score(result.node_separation_value, self._node_toughness(), eligible)
+        events = select_events(score, result.node_separation_value, result.node_separation_normal,
+                               model.tri_nodes, cfg.events_per_step)
+        timings["kernels"] = time.perf_counter() - t0
+
+        record = self._record(x, u, result, events, lam, load, timings, newly_detached)
+        if keep_model:
+            record.model = model.copy()
+        self._advance(x, u, node_solved, sim_time)
+        t0 = time.perf_counter()
+        if events:
+            self._rebuild(events)
+        timings["rebuild"] = time.perf_counter() - t0
+        self.events.extend((record.step, e) for e in events)
+        return record
+
+    def _drag_load(self) -> np.ndarray:
+        load = np.zeros((self.model.node_count, 2))
+        if self.drag is not None and self.drag[0] < self.model.node_count:
+            node, target, k = self.drag
+            load[node] = k * (target - self.state.node_position[node])
+        return load
+
+    def _record(self, x, u, result: AnalysisResult, events, lam, load, timings, detached) -> StepRecord:
+        state = State(node_position=x.copy(), node_displacement=u, time=self.state.time, step=self.state.step,
+                      tri_stress=result.tri_stress, tri_stress_tensile=result.tri_stress_tensile,
+                      tri_stress_compressive=result.tri_stress_compressive,
+                      node_force_tensile=result.node_force_tensile,
+                      node_force_compressive=result.node_force_compressive,
+                      node_separation=result.node_separation)
+        return StepRecord(self.state.step, self.state.time, lam, self.model.node_count, self.model.tri_count,
+                          state, events, load, self.control.node_fixed.copy(), list(detached), timings)
+
+    def _advance(self, x, u, node_solved, sim_time) -> None:
+        """Move the nodes: paper mode accumulates u; elastic mode shows rest + u (detached pieces
+        keep the position they had)."""
+        if self.config.mode == "paper":
+            position = x + u
+            displacement = self.state.node_displacement + u
+        else:
+            displacement = np.where(node_solved[:, None], u, self.state.node_displacement)
+            position = self.model.node_rest_position + displacement
+        self._check_orientation(position)
+        self.state = State(position, displacement, time=sim_time, step=self.state.step + 1)
+
+    def _check_orientation(self, position: np.ndarray) -> None:
+        from .mesh import signed_areas
+
+        area = signed_areas(position, self.model.tri_nodes)
+        if self.config.mode == "paper" and np.any(area <= 0):
+            t = int(np.flatnonzero(area <= 0)[0])
+            raise SimulationError(f"step {self.state.step}: triangle {t} inverted under the load "
+                                  "(reduce the load or the step size)")
+
+    def _rebuild(self, events: list[FractureEvent]) -> NodeMap:
+        from .rebuild import rebuild
+
+        self.model, node_map = rebuild(self.model, events)
+        self.control = self.control.remapped(node_map)
+        self.state = self.state.remapped(node_map)
+        self._topology_version += 1
+        return node_map
+
+    def drop_solver_cache(self) -> None:
+        """Forget the kept factorization (checkpoints do this so a resumed run matches bit for bit)."""
+        self.solver = make_solver(self.solver.name, self.analysis.device)
+
+    def run(self, steps: int, until: str = "steps", callback=None) -> list[StepRecord]:
+        """Step ``steps`` times (until='steps'), or stop early once the sheet has separated into
+        pieces (until='separated') or no node fractured in a step (until='events')."""
+        if until not in ("steps", "separated", "events"):
+            raise InputError(f"run.until must be steps, separated or events; got {until!r}")
+        records = []
+        for _ in range(steps):
+            rec = self.step()
+            records.append(rec)
+            if callback is not None:
+                callback(rec)
+            if until == "events" and not rec.events:
+                break
+            if until == "separated" and self.piece_count() > 1:
+                break
+        return records
+
+    def piece_count(self) -> int:
+        return int(self.model.pieces().max()) + 1
