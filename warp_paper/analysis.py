@@ -65,28 +65,46 @@ class FractureAnalysis:
 
     # -- buffers ---------------------------------------------------------------------------
     def _buffer(self, name: str, count: int, dtype) -> wp.array:
-        buf = self._buffers.get(name)
-        if buf is None or buf.shape[0] < count:
-            buf = wp.zeros(max(count, 16) * 5 // 4, dtype=dtype, device=self.device)
-            self._buffers[name] = buf
-        return buf[:count]
+        """A device array of exactly ``count`` items, reused while the count is unchanged."""
+        held = self._buffers.get(name)
+        if held is None or held.shape[0] != count:
+            held = wp.zeros(count, dtype=dtype, device=self.device)
+            self._buffers[name] = held
+        return held
 
     def _upload(self, name: str, array: np.ndarray, dtype) -> wp.array:
+        """``array`` on the device: wrapped without a copy on the CPU, copied into a buffer on a GPU."""
         array = np.ascontiguousarray(array, dtype=self.dtype)
         if self.device == "cpu":
             return wp.array(array, dtype=dtype, device="cpu", copy=False)
         buf = self._buffer(name, array.shape[0], dtype)
-        buf.assign(wp.array(array, dtype=dtype, device="cpu", copy=False))
+        wp.copy(buf, wp.array(array, dtype=dtype, device="cpu", copy=False))
         return buf
 
+    def _cached(self, name: str, source: np.ndarray, dtype) -> wp.array:
+        """Device copy of a topology array, refreshed only when the host array object changes."""
+        held = self._buffers.get(name)
+        if held is not None and held[0] is source and held[1] == source.shape:
+            return held[2]
+        arr = np.ascontiguousarray(source, dtype=np.int32)
+        dev = wp.array(arr, dtype=dtype, device=self.device, copy=self.device != "cpu")
+        self._buffers[name] = (source, source.shape, dev, arr)
+        return dev
+
+    def invalidate_topology(self) -> None:
+        """Forget the cached topology arrays (the Simulator calls this after every rebuild)."""
+        for name in ("tri_nodes", "slot"):
+            self._buffers.pop(name, None)
+
     def _tri_nodes(self, tri_nodes: np.ndarray) -> wp.array:
-        tri = np.ascontiguousarray(tri_nodes, dtype=np.int32)
-        if self.device == "cpu":
-            return wp.array(tri, dtype=wp.int32, device="cpu", copy=False)
-        return wp.array(tri, dtype=wp.int32, device=self.device)
+        return self._cached("tri_nodes", tri_nodes, wp.int32)
 
     def params(self, material: Material, element: str):
-        return make_material_params(self.scalar, material.E, material.A, material.t, material.nu, element)
+        key = ("params", material, element)
+        if key not in self._buffers:
+            self._buffers[key] = make_material_params(self.scalar, material.E, material.A, material.t, material.nu,
+                                                      element)
+        return self._buffers[key]
 
     # -- kernels ---------------------------------------------------------------------------
     def stiffness_values(self, node_position: np.ndarray, tri_nodes: np.ndarray, material: Material,
@@ -94,7 +112,7 @@ class FractureAnalysis:
         """The reduced COO values of K at ``node_position``, float64 (nnz,) [N/m]."""
         x = self._upload("x", node_position, self.vec2)
         tri = self._tri_nodes(tri_nodes)
-        slot = wp.array(pattern.slot, dtype=wp.int32, device=self.device)
+        slot = self._cached("slot", pattern.slot, wp.int32)
         values = self._buffer("k_values", pattern.nnz, self.scalar)
         stiffness.eval_tri_stiffness(x, tri, self.params(material, element), slot, values)
         return values.numpy().astype(np.float64, copy=False)

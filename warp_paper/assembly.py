@@ -9,6 +9,7 @@ edge shared by two triangles) are summed by the solver, as the paper's double-co
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,7 +19,7 @@ from warp_paper.kernels.stiffness import BLOCK_PAIRS
 __all__ = ["StiffnessPattern"]
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(eq=False)
 class StiffnessPattern:
     """COO pattern of the reduced stiffness matrix.
 
@@ -76,9 +77,30 @@ class StiffnessPattern:
         flat[m] = reduced[self.dof_free[m]]
         return flat.reshape(-1, 2)
 
+    @functools.cached_property
+    def _csr_map(self):
+        """Once per pattern: where each COO value lands in a CSR of the full symmetric matrix
+        (duplicates kept as separate entries, which a product sums)."""
+        off = np.flatnonzero(self.rows != self.cols)
+        rows = np.concatenate([self.rows, self.cols[off]])
+        cols = np.concatenate([self.cols, self.rows[off]])
+        source = np.concatenate([np.arange(self.nnz), off])
+        order = np.lexsort((cols, rows))
+        indptr = np.zeros(self.free_count + 1, dtype=np.int64)
+        np.cumsum(np.bincount(rows, minlength=self.free_count), out=indptr[1:])
+        return source[order], cols[order].astype(np.int32), indptr
+
     def to_scipy(self, values: np.ndarray):
-        """The full symmetric reduced matrix as scipy CSR (for checks and the scipy solver)."""
+        """The full symmetric reduced matrix as scipy CSR (for products, checks, the scipy solver).
+
+        The CSR object is kept per pattern and refilled, so a call costs one gather of the values.
+        """
         import scipy.sparse as sp
 
-        lower = sp.coo_matrix((values, (self.rows, self.cols)), shape=(self.free_count,) * 2).tocsr()
-        return lower + sp.tril(lower, k=-1).T.tocsr()
+        source, indices, indptr = self._csr_map
+        if getattr(self, "_csr", None) is None:
+            n = self.free_count
+            self._csr = sp.csr_matrix((values[source], indices, indptr), shape=(n, n))
+        else:
+            np.take(values, source, out=self._csr.data)
+        return self._csr

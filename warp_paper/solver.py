@@ -37,37 +37,54 @@ class SolveStats:
 class CholmodSolver:
     """Sparse Cholesky (CHOLMOD via cholespy) with factor reuse.
 
-    refactor_below: systems smaller than this many DOFs are refactored on every change (cheaper
-    than CG there). max_iterations / rtol: the stale-factor CG; past max_iterations the matrix is
-    refactored.
+    The factor of an earlier matrix is kept. A solve with the same ``key`` reuses it directly
+    (elastic mode between rebuilds); any other solve runs CG on the new matrix preconditioned by
+    the kept factor, which converges in a few iterations while the matrix is close to the
+    factored one (paper mode moves the nodes by small steps; a rebuild changes a few rows).
+    The matrix is refactored when CG needs more than ``refactor_after`` iterations, when the
+    kept factor's DOFs are not a prefix of the new system's, or below ``refactor_below`` DOFs.
     """
 
     name = "cholmod"
 
-    def __init__(self, refactor_below: int = 20000, max_iterations: int = 40, rtol: float = 1e-10):
+    def __init__(self, refactor_below: int = 256, refactor_after: int = 12, max_iterations: int = 60,
+                 rtol: float = 1e-10):
         self.refactor_below = refactor_below
+        self.refactor_after = refactor_after
         self.max_iterations = max_iterations
         self.rtol = rtol
         self.stats = SolveStats()
         self._factor = None
-        self._factor_size = 0
+        self._factor_dofs = None
         self._factor_key = None
+        self._previous = None  # the last solution: CG's starting guess for the next system
+
+    @property
+    def _factor_size(self) -> int:
+        return 0 if self._factor_dofs is None else int((self._factor_dofs >= 0).sum())
 
     def solve(self, pattern: StiffnessPattern, values: np.ndarray, rhs: np.ndarray, key=None) -> np.ndarray:
         """Solve for the reduced DOFs. ``key`` identifies the matrix: equal keys mean equal values."""
-        n = pattern.free_count
-        if n == 0:
+        if pattern.free_count == 0:
             return np.zeros(0)
-        if self._factor is not None and key is not None and key == self._factor_key and n == self._factor_size:
+        compatible = self._factor is not None and self._is_prefix(pattern)
+        if compatible and key is not None and key == self._factor_key and pattern.free_count == self._factor_size:
             self.stats.last_iterations, self.stats.last_factored = 0, False
             return self._apply_factor(rhs)
-        if self._factor is None or n < self.refactor_below or n < self._factor_size:
+        if not compatible or pattern.free_count < self.refactor_below:
             return self._factor_and_solve(pattern, values, rhs, key)
         x, iters, ok = self._stale_cg(pattern, values, rhs)
+        self.stats.last_iterations, self.stats.last_factored = iters, False
         if not ok:
             return self._factor_and_solve(pattern, values, rhs, key)
-        self.stats.last_iterations, self.stats.last_factored = iters, False
+        if iters > self.refactor_after:
+            self._factor = None  # the next solve refactors: CG has drifted too far from the factor
         return x
+
+    def _is_prefix(self, pattern: StiffnessPattern) -> bool:
+        """True when the factored DOFs keep their reduced index in the new pattern."""
+        old = self._factor_dofs
+        return old.shape[0] <= pattern.dof_free.shape[0] and np.array_equal(old, pattern.dof_free[: old.shape[0]])
 
     def _factor_and_solve(self, pattern, values, rhs, key):
         from cholespy import CholeskySolverD, MatrixType
@@ -83,27 +100,30 @@ class CholmodSolver:
         self.stats.factor_seconds += time.perf_counter() - t0
         self.stats.factorizations += 1
         self.stats.last_iterations, self.stats.last_factored = 0, True
-        self._factor_size, self._factor_key = pattern.free_count, key
-        return self._apply_factor(rhs)
+        self._factor_dofs, self._factor_key = pattern.dof_free.copy(), key
+        self._previous = self._apply_factor(rhs)
+        return self._previous
 
     def _apply_factor(self, rhs):
-        x = np.zeros(self._factor_size)
-        self._factor.solve(np.ascontiguousarray(rhs[: self._factor_size], dtype=np.float64), x)
+        n = self._factor_size
+        x = np.empty(n)
+        self._factor.solve(np.ascontiguousarray(rhs[:n], dtype=np.float64), x)
         return x
 
     def _stale_cg(self, pattern, values, rhs):
-        """CG on the new matrix, preconditioned by the stale factor (plus Jacobi on new DOFs)."""
+        """CG on the new matrix, preconditioned by the kept factor (Jacobi on DOFs added since)."""
         A = pattern.to_scipy(values)
         n_old = self._factor_size
-        diag = A.diagonal()
+        inv_diag = 1.0 / A.diagonal()[n_old:]
 
         def precondition(r):
             z = np.empty_like(r)
             z[:n_old] = self._apply_factor(r)
-            z[n_old:] = r[n_old:] / diag[n_old:]
+            z[n_old:] = r[n_old:] * inv_diag
             return z
 
-        x = np.zeros_like(rhs)
+        x0 = self._previous
+        x = x0.copy() if x0 is not None and x0.shape == rhs.shape else np.zeros_like(rhs)
         r = rhs - A @ x
         z = precondition(r)
         p = z.copy()
@@ -115,6 +135,7 @@ class CholmodSolver:
             x += alpha * p
             r -= alpha * Ap
             if np.linalg.norm(r) <= self.rtol * bnorm:
+                self._previous = x
                 return x, it, True
             z = precondition(r)
             rz_new = r @ z

@@ -1,0 +1,229 @@
+"""The ``warp-paper`` command line.
+
+Exit codes: 0 done; 2 bad input (one line naming what and where, no traceback, nothing written);
+1 an internal error or a simulation that cannot go on.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from .mesh import MeshError
+from .model import InputError
+
+__all__ = ["main", "build_parser"]
+
+
+def _add_scenario_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario", help="preset name (see 'warp-paper scenarios'); default paper-fig1b")
+    p.add_argument("--config", type=Path, help="a scenario TOML file (the 'custom' scenario)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override a config key, e.g. --set material.tau=2.5 (repeatable)")
+    p.add_argument("--grid", type=int, help="nodes per side of the grid mesh (mesh.grid)")
+    p.add_argument("--steps", type=int, help="number of steps (run.steps)")
+    p.add_argument("--model", choices=["truss", "cst"], help="element model (run.element)")
+    p.add_argument("--mode", choices=["paper", "elastic"], help="paper: accumulate u per step; elastic: ramp loads")
+    p.add_argument("--device", help="Warp device: cpu or cuda (default: the GPU when present)")
+    p.add_argument("--dtype", choices=["float32", "float64"], help="kernel precision (run.dtype)")
+    p.add_argument("--solver", choices=["cholmod", "scipy", "warp-cg"], help="linear solver (run.solver)")
+    p.add_argument("--until", choices=["steps", "separated", "events"], help="stop condition (run.until)")
+    p.add_argument("--seed", type=int, help="seed of the torn-edge noise (run.seed)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="warp-paper", description="Paper tearing simulation (FEM + separation tensor)")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="simulate a scenario and write its outputs")
+    _add_scenario_options(run)
+    _add_output_options(run)
+
+    res = sub.add_parser("resume", help="continue a run from a checkpoint")
+    res.add_argument("checkpoint", type=Path)
+    _add_output_options(res)
+
+    sub.add_parser("scenarios", help="list the preset scenarios")
+
+    demo = sub.add_parser("demo", help="the default scene: a window when a display exists, else PNG frames")
+    demo.add_argument("--out", type=Path, default=Path("out/demo"), help="where headless frames go")
+    demo.add_argument("--frames", type=int, default=60)
+    demo.add_argument("--overwrite", action="store_true", default=True, help=argparse.SUPPRESS)
+    demo.add_argument("--headless", action="store_true", help="render frames even when a display exists")
+
+    view = sub.add_parser("view", help="the interactive viewer (or --headless frames)")
+    _add_scenario_options(view)
+    view.add_argument("--headless", action="store_true")
+    view.add_argument("--frames", type=int, default=60)
+    view.add_argument("--out", type=Path)
+    view.add_argument("--overwrite", action="store_true")
+    view.add_argument("--steps-per-frame", type=int, default=1)
+
+    fig = sub.add_parser("figure", help="the paper's figures: noise comparison, mesh independence")
+    fig.add_argument("name", choices=["noise", "mesh-independence"])
+    fig.add_argument("--out", type=Path, required=True)
+    fig.add_argument("--overwrite", action="store_true")
+
+    bench = sub.add_parser("bench", help="run the benchmarks in bench/ (see python -m bench --help)")
+    bench.add_argument("args", nargs=argparse.REMAINDER)
+    return parser
+
+
+def _add_output_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", type=Path, help="output directory (summary.json, states/, checkpoints/, export/)")
+    p.add_argument("--save-states", action="store_true", help="write states/step_XXXXX.npz for each step")
+    p.add_argument("--save-every", type=int, default=1, help="with --save-states/--export: every k-th step")
+    p.add_argument("--checkpoint-every", type=int, default=0, help="write a checkpoint every K steps")
+    p.add_argument("--export", default="", help="comma list of obj, ply, vtu: meshes per saved step")
+    p.add_argument("--overwrite", action="store_true", help="replace a non-empty --out directory")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def scenario_from_args(args):
+    """Build the scenario the options describe (validates everything; writes nothing)."""
+    from .config import apply_overrides, build, load_config
+
+    if args.config is not None and args.scenario not in (None, "custom"):
+        raise InputError("give either --scenario or --config, not both")
+    name, config = load_config(None if args.scenario == "custom" else args.scenario, args.config)
+    flags = {"mesh.grid": args.grid, "run.steps": args.steps, "run.element": args.model, "run.mode": args.mode,
+             "run.device": args.device, "run.dtype": args.dtype, "run.solver": args.solver,
+             "run.until": args.until, "run.seed": args.seed}
+    overrides = list(args.overrides) + [f"{k}={json.dumps(v)}" for k, v in flags.items() if v is not None]
+    return build(name, apply_overrides(config, overrides))
+
+
+class Progress:
+    """A one-line progress bar on stderr, shown once a run has taken more than a second."""
+
+    def __init__(self, total: int, enabled: bool = True):
+        self.total, self.enabled = total, enabled
+        self.start = time.perf_counter()
+        self.last = 0.0
+        self.tty = sys.stderr.isatty()
+
+    def __call__(self, run) -> None:
+        now = time.perf_counter() - self.start
+        if not self.enabled or now < 1.0 or (now - self.last < (0.1 if self.tty else 5.0)):
+            return
+        self.last = now
+        sim = run.simulator
+        done = sim.state.step
+        bar = "#" * int(30 * done / max(self.total, 1))
+        line = (f"[{bar:<30}] step {done}/{self.total}  events {len(sim.events)}  nodes {sim.model.node_count}  "
+                f"{len(run.steps) / max(now, 1e-9):.1f} steps/s")
+        print(("\r" + line) if self.tty else line, end="" if self.tty else "\n", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.enabled and self.tty and self.last:
+            print(file=sys.stderr)
+
+
+def cmd_run(args) -> int:
+    from .runner import Run, RunOptions, prepare_out_dir
+
+    scenario = scenario_from_args(args)
+    options = _options(args)
+    prepare_out_dir(options.out_dir, options.overwrite)
+    return _execute(Run(scenario, options), args)
+
+
+def _options(args):
+    from .runner import RunOptions
+
+    export = tuple(f for f in args.export.split(",") if f) if args.export else ()
+    return RunOptions(out_dir=args.out, save_states=args.save_states, save_every=args.save_every,
+                      checkpoint_every=args.checkpoint_every, export=export, overwrite=args.overwrite)
+
+
+def _execute(run, args) -> int:
+    from .simulation import SimulationError
+    from .solver import SingularSystemError
+
+    progress = Progress(run.scenario.steps, enabled=not args.quiet)
+    try:
+        summary = run.execute(progress)
+    except (SimulationError, SingularSystemError) as exc:
+        progress.close()
+        print(f"warp-paper: simulation stopped: {exc}", file=sys.stderr)
+        return 1
+    progress.close()
+    final = summary["final"]
+    where = f"; outputs in {run.options.out_dir}" if run.options.out_dir else ""
+    if not args.quiet:
+        print(f"{summary['steps_run']} steps, {len(summary['events'])} fracture events, {final['nodes']} nodes, "
+              f"{final['triangles']} triangles, {final['pieces']} piece(s){where}")
+    return 0
+
+
+def cmd_resume(args) -> int:
+    from .runner import load_checkpoint, prepare_out_dir, resume
+
+    load_checkpoint(args.checkpoint)  # validate before touching --out
+    options = _options(args)
+    if options.out_dir is None:
+        raise InputError("resume needs --out DIR")
+    src = Path(args.checkpoint).resolve()
+    if Path(options.out_dir).resolve() in src.parents and options.overwrite:
+        raise InputError("--out would overwrite the directory that holds the checkpoint; choose another")
+    prepare_out_dir(options.out_dir, options.overwrite)
+    return _execute(resume(args.checkpoint, options), args)
+
+
+def cmd_scenarios(args) -> int:
+    from .config import list_presets
+
+    presets = list_presets()
+    width = max(map(len, presets)) + 2
+    for name, desc in presets.items():
+        print(f"{name:<{width}}{desc}")
+    print(f"{'custom':<{width}}your own TOML file: warp-paper run --config FILE (copy a preset to start)")
+    return 0
+
+
+def cmd_view(args) -> int:
+    from .viewer_launch import launch
+
+    return launch(args)
+
+
+def cmd_demo(args) -> int:
+    from .viewer_launch import demo
+
+    return demo(args)
+
+
+def cmd_figure(args) -> int:
+    from .runner import prepare_out_dir
+    from . import figures_cli
+
+    prepare_out_dir(args.out, args.overwrite)
+    return figures_cli.run_figure(args.name, args.out)
+
+
+def cmd_bench(args) -> int:
+    import runpy
+
+    sys.argv = ["bench"] + list(args.args)
+    runpy.run_module("bench", run_name="__main__")
+    return 0
+
+
+COMMANDS = {"run": cmd_run, "resume": cmd_resume, "scenarios": cmd_scenarios, "view": cmd_view, "demo": cmd_demo,
+            "figure": cmd_figure, "bench": cmd_bench}
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except (InputError, MeshError) as exc:
+        print(f"warp-paper: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,313 @@
+"""Scenario configuration: TOML files with sections [mesh], [material], [boundary], [load], [run].
+
+Every preset is such a file shipped in ``warp_paper/scenarios/``; ``--set section.key=value``
+overrides any key. :func:`build` validates the whole configuration before any work starts and
+raises :class:`~warp_paper.model.InputError` naming the field and the bad value.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import sys
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from . import mesh as meshes
+from .model import Control, InputError, Material, Model
+from .simulation import SimConfig
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["Scenario", "list_presets", "load_config", "parse_override", "apply_overrides", "build",
+           "dump_config"]
+
+SCHEMA = {
+    "mesh": {"kind", "width", "height", "nx", "ny", "grid", "edge_length", "outline", "holes", "slits", "file"},
+    "material": {"E", "A", "t", "nu", "tau"},
+    "boundary": {"fixed"},
+    "load": {"loads", "rate"},
+    "run": {"mode", "element", "steps", "seed", "events_per_step", "criterion", "h_ref", "dt", "detached",
+            "until", "dtype", "solver", "device"},
+}
+TOP_LEVEL = {"description"}
+REGION_KEYS = {"edge", "box", "circle", "nodes", "force", "total_force", "displacement"}
+
+
+@dataclass
+class Scenario:
+    """A built scenario: what a Simulator needs, plus the run length and the resolved config."""
+
+    name: str
+    model: Model
+    control: Control
+    sim_config: SimConfig
+    steps: int
+    until: str
+    seed: int
+    config: dict
+
+
+def _preset_dir():
+    return resources.files("warp_paper.scenarios")
+
+
+def list_presets() -> dict[str, str]:
+    """Preset name -> its one-line description."""
+    out = {}
+    for entry in sorted(_preset_dir().iterdir(), key=lambda p: p.name):
+        if entry.name.endswith(".toml"):
+            out[entry.name[:-5]] = tomllib.loads(entry.read_text()).get("description", "")
+    return out
+
+
+def _suggest(name: str, choices) -> str:
+    close = difflib.get_close_matches(name, list(choices), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def load_config(scenario: str | None = None, path: str | Path | None = None) -> tuple[str, dict]:
+    """The configuration of a preset (by name) or of a TOML file, as (name, dict)."""
+    if path is not None:
+        p = Path(path)
+        if not p.is_file():
+            raise InputError(f"--config: no such file {str(p)!r}")
+        try:
+            return p.stem, tomllib.loads(p.read_text())
+        except tomllib.TOMLDecodeError as exc:
+            raise InputError(f"--config {str(p)!r}: not valid TOML ({exc})") from None
+    presets = list_presets()
+    name = scenario or "paper-fig1b"
+    if name == "custom":
+        raise InputError("scenario 'custom' needs --config FILE (copy a preset's TOML and edit it)")
+    if name not in presets:
+        raise InputError(f"unknown scenario {name!r}{_suggest(name, presets)}; "
+                         f"known: {', '.join(presets)}, custom")
+    return name, tomllib.loads((_preset_dir() / f"{name}.toml").read_text())
+
+
+def parse_override(text: str) -> tuple[str, str, object]:
+    """'section.key=value' -> (section, key, value); the value is parsed as TOML, else a string."""
+    if "=" not in text or "." not in text.split("=", 1)[0]:
+        raise InputError(f"--set {text!r}: expected section.key=value, e.g. material.tau=2.5")
+    lhs, rhs = text.split("=", 1)
+    section, key = lhs.strip().split(".", 1)
+    try:
+        value = tomllib.loads(f"v = {rhs.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = rhs.strip()
+    return section, key, value
+
+
+def apply_overrides(config: dict, overrides) -> dict:
+    """A copy of ``config`` with each 'section.key=value' override applied (keys checked)."""
+    out = copy.deepcopy(config)
+    for text in overrides:
+        section, key, value = parse_override(text)
+        _check_key(section, key)
+        out.setdefault(section, {})[key] = value
+    return out
+
+
+def _check_key(section: str, key: str | None = None) -> None:
+    if section not in SCHEMA:
+        raise InputError(f"unknown config section [{section}]{_suggest(section, SCHEMA)}; "
+                         f"sections: {', '.join(SCHEMA)}")
+    if key is not None and key not in SCHEMA[section]:
+        raise InputError(f"unknown key {section}.{key}{_suggest(key, SCHEMA[section])}")
+
+
+def validate_keys(config: dict) -> None:
+    for section, body in config.items():
+        if section in TOP_LEVEL:
+            continue
+        _check_key(section)
+        if not isinstance(body, dict):
+            raise InputError(f"[{section}] must be a table, got {body!r}")
+        for key in body:
+            _check_key(section, key)
+
+
+def dump_config(config: dict) -> str:
+    """The configuration as TOML text (round-trips through :func:`load_config`)."""
+    import tomli_w
+
+    return tomli_w.dumps(config)
+
+
+def _number(section: str, body: dict, key: str, default=None, positive=False, integer=False):
+    value = body.get(key, default)
+    if value is None:
+        raise InputError(f"{section}.{key} is required")
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+        raise InputError(f"{section}.{key} must be a finite number, got {value!r}")
+    if integer and int(value) != value:
+        raise InputError(f"{section}.{key} must be an integer, got {value!r}")
+    if positive and value <= 0:
+        raise InputError(f"{section}.{key} must be positive, got {value!r}")
+    return int(value) if integer else float(value)
+
+
+def build_mesh(body: dict) -> meshes.Mesh:
+    """The sheet mesh of a [mesh] section."""
+    kind = body.get("kind", "grid")
+    kinds = ("grid", "alternating", "equilateral", "polygon", "file")
+    if kind not in kinds:
+        raise InputError(f"mesh.kind must be one of {', '.join(kinds)}; got {kind!r}{_suggest(str(kind), kinds)}")
+    try:
+        if kind == "file":
+            return _mesh_from_file(body)
+        if kind == "polygon":
+            return meshes.polygon_mesh(body.get("outline", ()), _number("mesh", body, "edge_length", positive=True),
+                                       holes=body.get("holes", ()), slits=body.get("slits", ()))
+        width = _number("mesh", body, "width", 0.2, positive=True)
+        height = _number("mesh", body, "height", 0.2, positive=True)
+        if kind == "equilateral":
+            return meshes.equilateral_mesh(width, height, _number("mesh", body, "edge_length", positive=True))
+        grid = body.get("grid", 24)
+        nx = _number("mesh", body, "nx", grid, integer=True)
+        ny = _number("mesh", body, "ny", grid, integer=True)
+        if nx < 2 or ny < 2:
+            raise InputError(f"mesh.grid (nx, ny) must be at least 2, got {nx} x {ny}")
+        return meshes.grid_mesh(width, height, nx, ny, "one" if kind == "grid" else "alternating")
+    except meshes.MeshError as exc:
+        raise InputError(f"mesh: {exc}") from None
+
+
+def _mesh_from_file(body: dict) -> meshes.Mesh:
+    path = Path(str(body.get("file", "")))
+    if not path.is_file():
+        raise InputError(f"mesh.file: no such file {str(path)!r}")
+    try:
+        import meshio
+    except ImportError:
+        raise InputError("mesh.file needs meshio (pip install 'warp-paper[export]')") from None
+    try:
+        m = meshio.read(path)
+    except Exception as exc:  # meshio raises many types for unreadable files
+        raise InputError(f"mesh.file {str(path)!r}: cannot read it ({exc})") from None
+    tri = [c.data for c in m.cells if c.type == "triangle"]
+    if not tri:
+        raise InputError(f"mesh.file {str(path)!r}: has no triangle cells")
+    try:
+        return meshes.Mesh(m.points[:, :2], np.concatenate(tri))
+    except meshes.MeshError as exc:
+        raise InputError(f"mesh.file {str(path)!r}: {exc}") from None
+
+
+def select_region(region: dict, position: np.ndarray, boundary: np.ndarray, where: str) -> np.ndarray:
+    """Node indices selected by a region table: edge = 'bottom'|'top'|'left'|'right'|'boundary',
+    box = [x0, y0, x1, y1], circle = [cx, cy, r], nodes = [i, ...]; several keys intersect."""
+    if not isinstance(region, dict):
+        raise InputError(f"{where} must be a table like {{ edge = \"bottom\" }}, got {region!r}")
+    unknown = set(region) - REGION_KEYS
+    if unknown:
+        key = sorted(unknown)[0]
+        raise InputError(f"{where}: unknown key {key!r}{_suggest(key, REGION_KEYS)}")
+    mask = np.ones(len(position), dtype=bool)
+    lo, hi = position.min(axis=0), position.max(axis=0)
+    tol = 1e-9 * max(1.0, float(np.max(hi - lo)))
+    if "edge" in region:
+        edges = {"bottom": position[:, 1] <= lo[1] + tol, "top": position[:, 1] >= hi[1] - tol,
+                 "left": position[:, 0] <= lo[0] + tol, "right": position[:, 0] >= hi[0] - tol}
+        name = region["edge"]
+        if name == "boundary":
+            on = np.zeros(len(position), bool)
+            on[boundary] = True
+            mask &= on
+        elif name in edges:
+            mask &= edges[name]
+        else:
+            raise InputError(f"{where}.edge must be bottom, top, left, right or boundary; got {name!r}")
+    if "box" in region:
+        box = _floats(region["box"], 4, f"{where}.box")
+        mask &= ((position[:, 0] >= box[0] - tol) & (position[:, 0] <= box[2] + tol)
+                 & (position[:, 1] >= box[1] - tol) & (position[:, 1] <= box[3] + tol))
+    if "circle" in region:
+        cx, cy, r = _floats(region["circle"], 3, f"{where}.circle")
+        mask &= np.hypot(position[:, 0] - cx, position[:, 1] - cy) <= r + tol
+    if "nodes" in region:
+        idx = np.asarray(region["nodes"])
+        if idx.ndim != 1 or not np.issubdtype(idx.dtype, np.integer) or (idx < 0).any() or (idx >= len(position)).any():
+            raise InputError(f"{where}.nodes must be node indices in [0, {len(position)}), got {region['nodes']!r}")
+        pick = np.zeros(len(position), bool)
+        pick[idx] = True
+        mask &= pick
+    if not ({"edge", "box", "circle", "nodes"} & set(region)):
+        raise InputError(f"{where} selects nothing: give edge, box, circle or nodes")
+    nodes = np.flatnonzero(mask)
+    if nodes.size == 0:
+        raise InputError(f"{where} = {region!r} selects no node")
+    return nodes
+
+
+def _floats(value, count: int, where: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=object)
+    try:
+        out = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise InputError(f"{where} must be {count} numbers, got {value!r}") from None
+    if out.size != count or not np.isfinite(out).all() or arr.dtype == bool:
+        raise InputError(f"{where} must be {count} finite numbers, got {value!r}")
+    return out
+
+
+def build_control(config: dict, m: meshes.Mesh) -> Control:
+    """Fixed nodes and loads from [boundary] and [load]."""
+    pos, boundary = m.node_position, m.boundary_nodes()
+    n = m.node_count
+    fixed = np.zeros(n, bool)
+    fixed_disp = np.zeros((n, 2))
+    load = np.zeros((n, 2))
+    regions = config.get("boundary", {}).get("fixed", [])
+    if not isinstance(regions, list) or not regions:
+        raise InputError("boundary.fixed is empty: fix at least one region, e.g. fixed = [{ edge = \"bottom\" }]")
+    for k, region in enumerate(regions):
+        for key in ("force", "total_force", "displacement"):
+            if key in region:
+                raise InputError(f"boundary.fixed[{k}].{key}: fixed regions take no {key}; put it under [load]")
+        fixed[select_region(region, pos, boundary, f"boundary.fixed[{k}]")] = True
+    for k, region in enumerate(config.get("load", {}).get("loads", [])):
+        where = f"load.loads[{k}]"
+        nodes = select_region(region, pos, boundary, where)
+        given = [key for key in ("force", "total_force", "displacement") if key in region]
+        if len(given) != 1:
+            raise InputError(f"{where} needs exactly one of force, total_force, displacement; got {given or 'none'}")
+        vec = _floats(region[given[0]], 2, f"{where}.{given[0]}")
+        if given[0] == "displacement":
+            fixed[nodes] = True
+            fixed_disp[nodes] = vec
+        else:
+            load[nodes] += vec / (len(nodes) if given[0] == "total_force" else 1)
+    rate = _number("load", config.get("load", {}), "rate", 1.0, positive=True)
+    if not fixed.any():
+        raise InputError("boundary: no node is fixed")
+    return Control(node_fixed=fixed, node_load=load, node_fixed_displacement=fixed_disp, load_rate=rate)
+
+
+def build(name: str, config: dict) -> Scenario:
+    """Validate ``config`` and build its model, control and simulation settings."""
+    validate_keys(config)
+    m = build_mesh(config.get("mesh", {}))
+    mat_body = config.get("material", {})
+    for key, value in mat_body.items():
+        _number("material", mat_body, key)
+    material = Material(**mat_body)
+    control = build_control(config, m)
+    run = dict(config.get("run", {}))
+    steps = _number("run", run, "steps", 100, integer=True)
+    if steps < 0:
+        raise InputError(f"run.steps must be >= 0, got {steps}")
+    seed = _number("run", run, "seed", 0, integer=True)
+    until = run.get("until", "steps")
+    if until not in ("steps", "separated", "events"):
+        raise InputError(f"run.until must be steps, separated or events; got {until!r}")
+    sim_keys = {k: v for k, v in run.items() if k not in ("steps", "seed", "until")}
+    sim_config = SimConfig(**sim_keys)
+    return Scenario(name, Model.from_mesh(m, material), control, sim_config, steps, until, seed, config)

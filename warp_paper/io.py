@@ -1,0 +1,111 @@
+"""Run outputs: per-step state files (.npz, no pickle), the run summary (JSON), and atomic writes.
+
+State file schema (``OUT/states/step_00000.npz``), one per analysed step:
+
+| array | shape, dtype | meaning |
+| --- | --- | --- |
+| node_position | (N, 2) f8 | configuration K was assembled on [m] |
+| node_rest_position | (N, 2) f8 | material coordinates [m] |
+| tri_nodes | (M, 3) i4 | counter-clockwise triangles |
+| node_fixed | (N,) bool | fixed nodes |
+| node_load | (N, 2) f8 | load applied in this step [N] |
+| node_displacement | (N, 2) f8 | solved displacement [m] |
+| tri_stress, tri_stress_tensile, tri_stress_compressive | (M, 2, 2) | stress and its split [Pa] |
+| node_force_tensile, node_force_compressive | (N, 2) | nodal f+ and f- [N] |
+| node_separation | (N, 2, 2) | separation tensor [N] |
+| fracture_node | (k,) i8 | nodes fractured in this step |
+| fracture_normal | (k, 2) f8 | their crack normals |
+| crack_edge_nodes, crack_edge_partner, crack_edge_crack, crack_edge_arc | | crack edges of the model analysed |
+| params | () str | JSON: E, A, t, nu, tau, model, mode, step, time, load_factor |
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .model import CrackEdges, Model
+from .simulation import StepRecord
+
+__all__ = ["STATE_ARRAYS", "write_state", "read_state", "atomic_write_bytes", "atomic_write_text",
+           "model_from_state"]
+
+STATE_ARRAYS = (
+    "node_position", "node_rest_position", "tri_nodes", "node_fixed", "node_load", "node_displacement",
+    "tri_stress", "tri_stress_tensile", "tri_stress_compressive", "node_force_tensile",
+    "node_force_compressive", "node_separation", "fracture_node", "fracture_normal", "params",
+)
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file and a rename, so a kill mid-write
+    never leaves a half-written file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    atomic_write_bytes(path, text.encode())
+
+
+def state_arrays(record: StepRecord, model: Model, params: dict) -> dict:
+    """The arrays of one state file (see the module docstring)."""
+    s = record.state
+    crack = model.crack_edges
+    return {
+        "node_position": s.node_position, "node_rest_position": model.node_rest_position,
+        "tri_nodes": model.tri_nodes.astype(np.int32), "node_fixed": record.node_fixed,
+        "node_load": record.node_load, "node_displacement": s.node_displacement,
+        "tri_stress": s.tri_stress, "tri_stress_tensile": s.tri_stress_tensile,
+        "tri_stress_compressive": s.tri_stress_compressive, "node_force_tensile": s.node_force_tensile,
+        "node_force_compressive": s.node_force_compressive, "node_separation": s.node_separation,
+        "fracture_node": np.array([e.node for e in record.events], dtype=np.int64),
+        "fracture_normal": np.array([e.normal for e in record.events], dtype=np.float64).reshape(-1, 2),
+        "crack_edge_nodes": crack.nodes, "crack_edge_partner": crack.partner, "crack_edge_crack": crack.crack,
+        "crack_edge_arc": crack.arc,
+        "params": np.array(json.dumps(dict(params, step=record.step, time=record.time,
+                                           load_factor=record.load_factor))),
+    }
+
+
+def write_state(path: Path, record: StepRecord, model: Model, params: dict) -> None:
+    """Write one step's state file atomically. ``model`` is the model that step analysed."""
+    import io
+
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **state_arrays(record, model, params))
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def read_state(path: Path) -> dict:
+    """A state file as a dict of arrays (``params`` decoded from JSON); never unpickles."""
+    with np.load(path, allow_pickle=False) as data:
+        out = {k: data[k] for k in data.files}
+    out["params"] = json.loads(str(out["params"]))
+    return out
+
+
+def model_from_state(state: dict) -> tuple[Model, np.ndarray]:
+    """(Model, node_position) of a state file's arrays, for figures, exports and viewing."""
+    from .model import Material
+
+    p = state["params"]
+    material = Material(E=p["E"], A=p["A"], t=p["t"], nu=p["nu"], tau=p["tau"])
+    crack = CrackEdges(state["crack_edge_nodes"], state["crack_edge_partner"], state["crack_edge_crack"],
+                       state["crack_edge_arc"]) if "crack_edge_nodes" in state else CrackEdges()
+    model = Model(state["node_rest_position"], state["tri_nodes"], material, crack)
+    return model, state["node_position"] + state["node_displacement"]

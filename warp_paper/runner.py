@@ -1,0 +1,238 @@
+"""A tearing run with its outputs: state files, summary.json, checkpoints and exports.
+
+Checkpoints (``OUT/checkpoints/step_00000.npz``) hold the complete run (model, control, state,
+counters, events, the summary so far and the resolved config) as plain arrays plus JSON, written
+atomically; :func:`resume` continues one to the configured step count. The solver's kept factor is
+dropped at every checkpoint, in the uninterrupted run too, so a resumed run on the CPU repeats the
+uninterrupted one bit for bit.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import shutil
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable, Optional
+
+import numpy as np
+
+from . import __version__
+from .config import Scenario, build
+from .io import atomic_write_bytes, atomic_write_text, write_state
+from .model import Control, CrackEdges, FractureEvent, InputError, Model, State
+from .simulation import Simulator, StepRecord
+
+__all__ = ["RunOptions", "Run", "prepare_out_dir", "resume", "load_checkpoint"]
+
+
+@dataclass
+class RunOptions:
+    """Output options: out_dir, save_states (every k-th step with save_every), checkpoint_every
+    (0 = never), export formats (subset of obj, ply, vtu), overwrite an existing out_dir."""
+
+    out_dir: Optional[Path] = None
+    save_states: bool = False
+    save_every: int = 1
+    checkpoint_every: int = 0
+    export: tuple = ()
+    overwrite: bool = False
+
+    def __post_init__(self):
+        if self.save_every < 1:
+            raise InputError(f"--save-every must be >= 1, got {self.save_every}")
+        if self.checkpoint_every < 0:
+            raise InputError(f"--checkpoint-every must be >= 0, got {self.checkpoint_every}")
+        bad = [f for f in self.export if f not in ("obj", "ply", "vtu")]
+        if bad:
+            raise InputError(f"--export: unknown format {bad[0]!r}; choose from obj, ply, vtu")
+        if self.export:
+            try:
+                import meshio  # noqa: F401
+            except ImportError:
+                raise InputError("--export needs meshio: pip install 'warp-paper[export]'") from None
+        if (self.save_states or self.checkpoint_every or self.export) and self.out_dir is None:
+            raise InputError("--save-states, --checkpoint-every and --export need --out DIR")
+
+
+def prepare_out_dir(out_dir: Optional[Path], overwrite: bool) -> None:
+    """Refuse a non-empty existing out_dir unless ``overwrite`` (then clear it); create it."""
+    if out_dir is None:
+        return
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(f"--out {str(out_dir)!r} exists and is not a directory")
+    if out_dir.exists() and any(out_dir.iterdir()):
+        if not overwrite:
+            raise InputError(f"--out {str(out_dir)!r} already exists and is not empty; pass --overwrite to replace it")
+        shutil.rmtree(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+
+@dataclass
+class Run:
+    """A scenario being simulated, with its outputs."""
+
+    scenario: Scenario
+    options: RunOptions
+    simulator: Simulator = None
+    steps: list = field(default_factory=list)
+    events: list = field(default_factory=list)
+    wall_seconds: float = 0.0
+
+    def __post_init__(self):
+        if self.simulator is None:
+            self.simulator = Simulator(self.scenario.model, self.scenario.control, self.scenario.sim_config)
+
+    @property
+    def params(self) -> dict:
+        m = self.simulator.model.material
+        cfg = self.scenario.sim_config
+        return {"E": m.E, "A": m.A, "t": m.t, "nu": m.nu, "tau": m.tau, "model": cfg.element, "mode": cfg.mode}
+
+    def execute(self, progress: Optional[Callable] = None) -> dict:
+        """Step to the configured count (or the until condition); returns the summary."""
+        sim, sc, opt = self.simulator, self.scenario, self.options
+        t_start = time.perf_counter()
+        while sim.state.step < sc.steps:
+            step_index = sim.state.step
+            save = opt.save_states and step_index % opt.save_every == 0
+            rec = sim.step(keep_model=save or bool(opt.export and step_index % opt.save_every == 0))
+            self._log(rec)
+            if rec.model is not None:
+                self._write_step(rec)
+            if opt.checkpoint_every and sim.state.step % opt.checkpoint_every == 0:
+                sim.drop_solver_cache()
+                self.write_checkpoint()
+            if progress is not None:
+                progress(self)
+            if self._stop(rec):
+                break
+        self.wall_seconds += time.perf_counter() - t_start
+        summary = self.summary()
+        if opt.out_dir is not None:
+            atomic_write_text(Path(opt.out_dir) / "summary.json", json.dumps(summary, indent=1))
+            if opt.export:
+                from .export import write_series
+
+                write_series(Path(opt.out_dir) / "export")
+        return summary
+
+    def _stop(self, rec: StepRecord) -> bool:
+        until = self.scenario.until
+        return (until == "events" and not rec.events) or (until == "separated" and self.simulator.piece_count() > 1)
+
+    def _log(self, rec: StepRecord) -> None:
+        # Existing nodes keep their index and rest position through a rebuild.
+        rest = self.simulator.model.node_rest_position
+        for e in rec.events:
+            self.events.append({"step": rec.step, "node": e.node, "normal": list(e.normal),
+                                "eigenvalue": e.eigenvalue, "position": rec.state.node_position[e.node].tolist(),
+                                "rest_position": rest[e.node].tolist()})
+        self.steps.append({"step": rec.step, "time": rec.time, "load_factor": rec.load_factor,
+                           "nodes": rec.node_count, "triangles": rec.tri_count, "events": len(rec.events),
+                           "detached": rec.detached_pieces, "timings": rec.timings})
+
+    def _write_step(self, rec: StepRecord) -> None:
+        opt = self.options
+        out = Path(opt.out_dir)
+        if opt.save_states:
+            write_state(out / "states" / f"step_{rec.step:05d}.npz", rec, rec.model, self.params)
+        if opt.export:
+            from .export import write_step
+
+            write_step(out / "export", rec, rec.model, opt.export)
+
+    def summary(self) -> dict:
+        sim = self.simulator
+        phases = {}
+        for s in self.steps:
+            for k, v in s["timings"].items():
+                phases.setdefault(k, []).append(v)
+        return {
+            "scenario": self.scenario.name,
+            "config": self.scenario.config,
+            "params": self.params,
+            "device": sim.analysis.device,
+            "solver": sim.solver.name,
+            "steps_run": len(self.steps),
+            "final": {"step": sim.state.step, "time": sim.state.time, "nodes": sim.model.node_count,
+                      "triangles": sim.model.tri_count, "pieces": sim.piece_count(),
+                      "crack_edges": sim.model.crack_edges.count},
+            "events": self.events,
+            "detached_pieces": sim.detached,
+            "steps": self.steps,
+            "timings_median": {k: float(np.median(v)) for k, v in phases.items()},
+            "timings_total": {k: float(np.sum(v)) for k, v in phases.items()},
+            "wall_seconds": self.wall_seconds,
+            "versions": {"warp_paper": __version__, "python": platform.python_version(), "numpy": np.__version__},
+        }
+
+    # -- checkpoints -------------------------------------------------------------------------
+    def write_checkpoint(self) -> Path:
+        import io
+
+        sim = self.simulator
+        arrays = checkpoint_arrays(sim.model, sim.control, sim.state)
+        meta = {"scenario": self.scenario.name, "config": self.scenario.config, "steps": self.steps,
+                "events": self.events, "sim_events": [(s, asdict(e)) for s, e in sim.events],
+                "detached": sim.detached, "state_time": sim.state.time, "state_step": sim.state.step,
+                "wall_seconds": self.wall_seconds, "options": {
+                    "save_states": self.options.save_states, "save_every": self.options.save_every,
+                    "checkpoint_every": self.options.checkpoint_every, "export": list(self.options.export)},
+                "topology_version": sim._topology_version}
+        arrays["meta"] = np.array(json.dumps(meta))
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **arrays)
+        path = Path(self.options.out_dir) / "checkpoints" / f"step_{sim.state.step:05d}.npz"
+        atomic_write_bytes(path, buf.getvalue())
+        return path
+
+
+def checkpoint_arrays(model: Model, control: Control, state: State) -> dict:
+    c = model.crack_edges
+    return {
+        "node_rest_position": model.node_rest_position, "tri_nodes": model.tri_nodes,
+        "crack_edge_nodes": c.nodes, "crack_edge_partner": c.partner, "crack_edge_crack": c.crack,
+        "crack_edge_arc": c.arc, "node_fixed": control.node_fixed, "node_load": control.node_load,
+        "node_fixed_displacement": control.node_fixed_displacement, "load_rate": np.array(control.load_rate),
+        "node_position": state.node_position, "node_displacement": state.node_displacement,
+    }
+
+
+def load_checkpoint(path: Path) -> dict:
+    """A checkpoint's arrays and its decoded ``meta``; raises InputError for a bad file."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"checkpoint {str(path)!r}: no such file")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            out = {k: data[k] for k in data.files}
+        out["meta"] = json.loads(str(out["meta"]))
+    except (OSError, ValueError, KeyError) as exc:
+        raise InputError(f"checkpoint {str(path)!r}: not a warp-paper checkpoint ({exc})") from None
+    return out
+
+
+def resume(path: Path, options: RunOptions) -> Run:
+    """A Run continuing from a checkpoint, its outputs going to ``options.out_dir``."""
+    data = load_checkpoint(path)
+    meta = data["meta"]
+    scenario = build(meta["scenario"], meta["config"])
+    model = Model(data["node_rest_position"], data["tri_nodes"], scenario.model.material,
+                  CrackEdges(data["crack_edge_nodes"], data["crack_edge_partner"], data["crack_edge_crack"],
+                             data["crack_edge_arc"]))
+    control = Control(data["node_fixed"], data["node_load"], data["node_fixed_displacement"],
+                      float(data["load_rate"]))
+    run = Run(scenario, options)
+    sim = run.simulator
+    sim.model, sim.control = model, control
+    sim.state = State(data["node_position"], data["node_displacement"], time=meta["state_time"],
+                      step=meta["state_step"])
+    sim.events = [(s, FractureEvent(e["node"], tuple(e["normal"]), e["eigenvalue"])) for s, e in meta["sim_events"]]
+    sim.detached = meta["detached"]
+    sim._topology_version = meta["topology_version"]
+    run.steps, run.events, run.wall_seconds = meta["steps"], meta["events"], meta["wall_seconds"]
+    return run
