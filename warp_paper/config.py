@@ -164,12 +164,14 @@ def build_mesh(body: dict) -> meshes.Mesh:
         if kind == "file":
             return _mesh_from_file(body)
         if kind == "polygon":
-            return meshes.polygon_mesh(body.get("outline", ()), _number("mesh", body, "edge_length", positive=True),
-                                       holes=body.get("holes", ()), slits=body.get("slits", ()))
+            h = _number("mesh", body, "edge_length", positive=True)
+            holes = [_hole_polygon(hole, h, k) for k, hole in enumerate(body.get("holes", ()))]
+            return meshes.polygon_mesh(body.get("outline", ()), h, holes=holes, slits=body.get("slits", ()))
         width = _number("mesh", body, "width", 0.2, positive=True)
         height = _number("mesh", body, "height", 0.2, positive=True)
         if kind == "equilateral":
-            return meshes.equilateral_mesh(width, height, _number("mesh", body, "edge_length", positive=True))
+            return meshes.equilateral_mesh(width, height, _number("mesh", body, "edge_length", positive=True),
+                                           slits=body.get("slits", ()))
         grid = body.get("grid", 24)
         nx = _number("mesh", body, "nx", grid, integer=True)
         ny = _number("mesh", body, "ny", grid, integer=True)
@@ -178,6 +180,19 @@ def build_mesh(body: dict) -> meshes.Mesh:
         return meshes.grid_mesh(width, height, nx, ny, "one" if kind == "grid" else "alternating")
     except meshes.MeshError as exc:
         raise InputError(f"mesh: {exc}") from None
+
+
+def _hole_polygon(hole, h: float, k: int):
+    """A hole is a polygon (a list of points) or a circle [cx, cy, r], traced at edge length h."""
+    arr = np.asarray(hole, dtype=object)
+    if arr.ndim == 1 and len(hole) == 3:
+        cx, cy, r = _floats(hole, 3, f"mesh.holes[{k}]")
+        if r <= 0:
+            raise InputError(f"mesh.holes[{k}]: circle radius must be positive, got {r}")
+        n = max(12, int(np.ceil(2 * np.pi * r / h)))
+        a = 2 * np.pi * np.arange(n) / n
+        return np.column_stack([cx + r * np.cos(a), cy + r * np.sin(a)])
+    return hole
 
 
 def _mesh_from_file(body: dict) -> meshes.Mesh:
@@ -283,12 +298,32 @@ def build_control(config: dict, m: meshes.Mesh) -> Control:
         if given[0] == "displacement":
             fixed[nodes] = True
             fixed_disp[nodes] = vec
+        elif given[0] == "total_force":
+            load[nodes] += vec * _traction_weights(m, nodes)[:, None]
         else:
-            load[nodes] += vec / (len(nodes) if given[0] == "total_force" else 1)
+            load[nodes] += vec
     rate = _number("load", config.get("load", {}), "rate", 1.0, positive=True)
     if not fixed.any():
         raise InputError("boundary: no node is fixed")
     return Control(node_fixed=fixed, node_load=load, node_fixed_displacement=fixed_disp, load_rate=rate)
+
+
+def _traction_weights(m: meshes.Mesh, nodes: np.ndarray) -> np.ndarray:
+    """Shares of a total force among ``nodes`` (sum 1): a uniform traction along the boundary
+    edges joining them (each edge gives half its length to each end), so the ends of a loaded
+    edge are not overloaded; equal shares when the nodes share no boundary edge."""
+    t = m.tri_nodes
+    a, b = t.reshape(-1), t[:, [1, 2, 0]].reshape(-1)
+    key = meshes.edge_key(a, b)
+    uniq, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+    boundary = counts[inverse] == 1
+    selected = np.zeros(m.node_count, bool)
+    selected[nodes] = True
+    use = boundary & selected[a] & selected[b]
+    length = np.linalg.norm(m.node_position[a[use]] - m.node_position[b[use]], axis=1)
+    weight = np.bincount(a[use], length / 2, m.node_count) + np.bincount(b[use], length / 2, m.node_count)
+    w = weight[nodes]
+    return w / w.sum() if w.sum() > 0 else np.full(len(nodes), 1.0 / len(nodes))
 
 
 def build(name: str, config: dict) -> Scenario:

@@ -210,11 +210,12 @@ def grid_mesh(width: float, height: float, nx: int, ny: int, diagonal: str = "on
     return Mesh(pos, tri)
 
 
-def equilateral_mesh(width: float, height: float, edge_length: float) -> Mesh:
+def equilateral_mesh(width: float, height: float, edge_length: float, slits: Sequence = ()) -> Mesh:
     """A triangular lattice (near-equilateral triangles) filling a width x height rectangle.
 
     Odd rows are offset by half a spacing and closed by nodes on the side edges, so the outline is
-    exactly the rectangle.
+    exactly the rectangle. slits: (2, 2) segments cut into the sheet; their ends snap to the
+    nearest nodes and the segment between must follow a lattice line (0, 60 or 120 degrees).
     """
     if not (width > 0 and height > 0 and edge_length > 0):
         raise MeshError(f"equilateral mesh needs positive sizes, got {width} x {height}, h={edge_length}")
@@ -234,7 +235,26 @@ def equilateral_mesh(width: float, height: float, edge_length: float) -> Mesh:
     tris = []
     for r in range(ny):
         tris.extend(_zip_rows(rows[r], rows[r + 1], start[r], start[r + 1]))
-    return Mesh(np.array(pos), np.array(tris))
+    pos, tri = np.array(pos), np.array(tris)
+    if len(slits):
+        pos, tri = _cut_lattice_slits(pos, tri, slits, edge_length)
+    return Mesh(pos, tri)
+
+
+def _cut_lattice_slits(pos, tri, slits, h):
+    segments = []
+    for k, s in enumerate(slits):
+        s = np.asarray(s, dtype=np.float64)
+        if s.shape != (2, 2) or not np.isfinite(s).all():
+            raise MeshError(f"slits[{k}] must be two finite points [[x0, y0], [x1, y1]], got {s.tolist()}")
+        ends = pos[[np.argmin(np.linalg.norm(pos - p, axis=1)) for p in s]]
+        cut = _edges_on_segments(pos, tri, [ends], h)
+        covered = np.linalg.norm(pos[cut[:, 0]] - pos[cut[:, 1]], axis=1).sum() if len(cut) else 0.0
+        if len(cut) == 0 or abs(covered - np.linalg.norm(ends[1] - ends[0])) > 1e-6 * h:
+            raise MeshError(f"slits[{k}] {s.tolist()} does not follow a line of the equilateral lattice "
+                            "(0, 60 or 120 degrees); use mesh kind 'polygon' for other angles")
+        segments.append(cut)
+    return cut_along_edges(pos, tri, np.concatenate(segments))
 
 
 def _zip_rows(lower: np.ndarray, upper: np.ndarray, lo0: int, up0: int):

@@ -65,8 +65,8 @@ class CholmodSolver:
 
     def solve(self, pattern: StiffnessPattern, values: np.ndarray, rhs: np.ndarray, key=None) -> np.ndarray:
         """Solve for the reduced DOFs. ``key`` identifies the matrix: equal keys mean equal values."""
-        if pattern.free_count == 0:
-            return np.zeros(0)
+        if pattern.free_count == 0 or not np.any(rhs):
+            return np.zeros(pattern.free_count)
         compatible = self._factor is not None and self._is_prefix(pattern)
         if compatible and key is not None and key == self._factor_key and pattern.free_count == self._factor_size:
             self.stats.last_iterations, self.stats.last_factored = 0, False
