@@ -16,17 +16,14 @@ __all__ = ["split_tri_stress"]
 def _kernel(scalar):
     la = linalg(scalar)
     mat22 = la.mat22
-    zero = scalar(0.0)
 
     @wp.kernel(module="unique")
     def split_tri_stress_kernel(tri_stress: wp.array(dtype=mat22), tri_stress_tensile: wp.array(dtype=mat22),
                                 tri_stress_compressive: wp.array(dtype=mat22)):
         t = wp.tid()
-        l1, l2, n1, n2 = la.eig_sym2(tri_stress[t])
-        p1 = wp.outer(n1, n1)
-        p2 = wp.outer(n2, n2)
-        tri_stress_tensile[t] = p1 * wp.max(zero, l1) + p2 * wp.max(zero, l2)
-        tri_stress_compressive[t] = p1 * wp.min(zero, l1) + p2 * wp.min(zero, l2)
+        plus, minus = la.split_sym2(tri_stress[t])
+        tri_stress_tensile[t] = plus
+        tri_stress_compressive[t] = minus
 
     return split_tri_stress_kernel
 

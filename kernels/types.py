@@ -18,7 +18,11 @@ TRUSS = 0
 CST = 1
 """Element model id: linear elastic constant-strain triangle in plane stress."""
 
-wp.config.quiet = True
+# Warp's start-up and module-load messages are noise in a CLI and in test logs.
+if hasattr(wp, "LOG_WARNING"):
+    wp.config.log_level = wp.LOG_WARNING
+else:  # warp < 1.12
+    wp.config.quiet = True
 
 
 def scalar_type(dtype) -> type:
@@ -44,6 +48,7 @@ def linalg(scalar) -> SimpleNamespace:
         triangle (the rows of beta in PAPER.md section 5) and its signed area;
     eig_sym2(m) -> (l1, l2, n1, n2): closed-form eigenpairs of a symmetric 2x2, l1 >= l2, unit
         eigenvectors (wp.svd2 returns |eigenvalues| and cannot be used);
+    split_sym2(m) -> (m+, m-): the tensile / compressive parts of a symmetric 2x2 (PAPER.md 4);
     outer_over_norm(a) -> a a^T / |a|, zero for a = 0 (the m(a) of PAPER.md section 4).
     """
     vec2 = wp.types.vector(2, dtype=scalar)
@@ -62,16 +67,45 @@ def linalg(scalar) -> SimpleNamespace:
 
     @wp.func
     def eig_sym2(m: mat22):
+        # Trig-free: the eigenvector of l1 is (b, l1 - a) or (l1 - c, b), whichever is longer.
         a = m[0, 0]
         b = half * (m[0, 1] + m[1, 0])
         c = m[1, 1]
         mean = half * (a + c)
         d = half * (a - c)
         r = wp.sqrt(d * d + b * b)
-        theta = half * wp.atan2(b, d)
-        n1 = vec2(wp.cos(theta), wp.sin(theta))
+        l1 = mean + r
+        va = vec2(b, l1 - a)
+        vc = vec2(l1 - c, b)
+        v = va
+        if wp.dot(vc, vc) > wp.dot(va, va):
+            v = vc
+        n1 = vec2(scalar(1.0), zero)
+        length = wp.length(v)
+        if length > zero:
+            n1 = v / length
         n2 = vec2(-n1[1], n1[0])
-        return mean + r, mean - r, n1, n2
+        return l1, mean - r, n1, n2
+
+    @wp.func
+    def split_sym2(m: mat22):
+        # sigma+ = max(0, l1) P1 + max(0, l2) P2 without eigenvectors: with l1 > 0 > l2,
+        # P1 = (m - l2 I) / (l1 - l2), and the gap l1 - l2 exceeds both |l1| and |l2|.
+        a = m[0, 0]
+        b = half * (m[0, 1] + m[1, 0])
+        c = m[1, 1]
+        sym = mat22(a, b, b, c)
+        mean = half * (a + c)
+        d = half * (a - c)
+        r = wp.sqrt(d * d + b * b)
+        l1 = mean + r
+        l2 = mean - r
+        if l2 >= zero:
+            return sym, mat22(zero)
+        if l1 <= zero:
+            return mat22(zero), sym
+        plus = (sym - wp.identity(n=2, dtype=scalar) * l2) * (l1 / (l1 - l2))
+        return plus, sym - plus
 
     @wp.func
     def outer_over_norm(a: vec2) -> mat22:
@@ -82,5 +116,6 @@ def linalg(scalar) -> SimpleNamespace:
 
     return SimpleNamespace(
         scalar=scalar, vec2=vec2, mat22=mat22,
-        shape_gradients=shape_gradients, eig_sym2=eig_sym2, outer_over_norm=outer_over_norm,
+        shape_gradients=shape_gradients, eig_sym2=eig_sym2, split_sym2=split_sym2,
+        outer_over_norm=outer_over_norm,
     )

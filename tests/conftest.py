@@ -9,7 +9,11 @@ import warp as wp
 
 sys.path.insert(0, os.path.dirname(__file__))
 
-wp.config.quiet = True
+# Warp's start-up and module-load messages are noise in a CLI and in test logs.
+if hasattr(wp, "LOG_WARNING"):
+    wp.config.log_level = wp.LOG_WARNING
+else:  # warp < 1.12
+    wp.config.quiet = True
 wp.init()
 
 DEVICES = ["cpu"] + (["cuda"] if wp.is_cuda_available() else [])

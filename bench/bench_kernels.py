@@ -1,0 +1,114 @@
+"""Kernel microbenchmarks: each Warp kernel at 1e3 ... 1e6 triangles (1e7 with --device cuda).
+
+Reports the median time of a launch, elements per second, and the achieved bandwidth against
+the bytes the kernel must move at least (its compulsory reads and writes); compilation and the
+first launch are timed separately and never inside the medians.
+
+    python bench/bench_kernels.py [--quick] [--device cpu|cuda] [--dtype float64|float32]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from bench.common import machine, median_time, print_table, write_results  # noqa: E402
+
+
+def bytes_moved(kernel: str, tris: int, nodes: int, s: int) -> int:
+    """Compulsory bytes of one launch, s = bytes per scalar (a lower bound: every input read
+    once, every output written once; gathers of node data counted per triangle corner)."""
+    v2, m22 = 2 * s, 4 * s
+    per_tri = {
+        "eval_tri_stiffness": 12 + 3 * v2 + 24 * 4 + 21 * s,
+        "eval_tri_stress": 12 + 3 * v2 + 3 * v2 + m22,
+        "split_tri_stress": m22 + 2 * m22,
+        "accumulate_node_forces": 12 + 3 * v2 + 2 * m22 + 3 * 2 * (2 * v2 + 2 * m22),
+    }
+    per_node = {"eval_node_separation": 2 * v2 + 2 * m22 + m22 + s + v2, "score_fracture_nodes": 2 * s + 4 + s}
+    if kernel in per_tri:
+        return per_tri[kernel] * tris
+    return per_node[kernel] * nodes
+
+
+def setup(tris: int, device: str, dtype: str):
+    import warp as wp
+
+    from warp_paper import grid_mesh
+    from warp_paper.analysis import FractureAnalysis
+    from warp_paper.assembly import StiffnessPattern
+    from warp_paper.kernels import forces, selection, separation, split, stiffness, stress
+    from warp_paper.model import Material
+
+    n = max(2, int(round(np.sqrt(tris / 2))) + 1)
+    mesh = grid_mesh(1.0, 1.0, n, n)
+    an = FractureAnalysis(device, dtype)
+    rng = np.random.default_rng(0)
+    N, M = mesh.node_count, mesh.tri_count
+    x = wp.array(mesh.node_position.astype(dtype), dtype=an.vec2, device=device)
+    u = wp.array((rng.normal(size=(N, 2)) * 1e-3).astype(dtype), dtype=an.vec2, device=device)
+    tri = wp.array(mesh.tri_nodes, dtype=wp.int32, device=device)
+    params = an.params(Material(), "truss")
+    fixed = np.zeros(N, bool)
+    fixed[:n] = True
+    pattern = StiffnessPattern.build(mesh.tri_nodes, ~fixed)
+    slot = wp.array(pattern.slot, dtype=wp.int32, device=device)
+    z = lambda dt, count: wp.zeros(count, dtype=dt, device=device)  # noqa: E731
+    values, s, sp, sm = z(an.scalar, pattern.nnz), z(an.mat22, M), z(an.mat22, M), z(an.mat22, M)
+    fp, fm, op, om = z(an.vec2, N), z(an.vec2, N), z(an.mat22, N), z(an.mat22, N)
+    zeta, value, normal = z(an.mat22, N), z(an.scalar, N), z(an.vec2, N)
+    tau, eligible, score = wp.full(N, 1.0, dtype=an.scalar, device=device), wp.ones(N, dtype=wp.int32, device=device), z(an.scalar, N)
+    launches = {
+        "eval_tri_stiffness": lambda: stiffness.eval_tri_stiffness(x, tri, params, slot, values),
+        "eval_tri_stress": lambda: stress.eval_tri_stress(x, tri, u, params, s),
+        "split_tri_stress": lambda: split.split_tri_stress(s, sp, sm),
+        "accumulate_node_forces": lambda: forces.accumulate_node_forces(x, tri, params, sp, sm, fp, fm, op, om),
+        "eval_node_separation": lambda: separation.eval_node_separation(fp, fm, op, om, zeta, value, normal),
+        "score_fracture_nodes": lambda: selection.score_fracture_nodes(value, tau, eligible, score),
+    }
+    return launches, N, M, lambda: wp.synchronize_device(device)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--dtype", default="float64", choices=["float32", "float64"])
+    ap.add_argument("--sizes", help="comma list of triangle counts")
+    args = ap.parse_args(argv)
+    sizes = [10 ** k for k in range(3, 8 if args.device.startswith("cuda") else 7)]
+    if args.quick:
+        sizes = sizes[:3]
+    if args.sizes:
+        sizes = [int(float(v)) for v in args.sizes.split(",")]
+    scalar_bytes = 8 if args.dtype == "float64" else 4
+    rows, first = [], {}
+    for size in sizes:
+        launches, N, M, sync = setup(size, args.device, args.dtype)
+        for name, fn in launches.items():
+            if name not in first:  # compile + first launch, reported apart
+                t0 = time.perf_counter()
+                fn()
+                sync()
+                first[name] = time.perf_counter() - t0
+            t = median_time(fn, repeat=5 if args.quick else 11, warmup=2, sync=sync, min_seconds=0.05)
+            count = M if "tri" in name or "forces" in name else N
+            moved = bytes_moved(name, M, N, scalar_bytes)
+            rows.append({"kernel": name, "triangles": M, "nodes": N, "median_ms": 1e3 * t,
+                         "elements_per_s": count / t, "GB_per_s": moved / t / 1e9, "bytes": moved})
+        print(f"  {M} triangles done", file=sys.stderr, flush=True)
+    table = print_table(rows, [("kernel", "kernel", ""), ("triangles", "triangles", "d"), ("median_ms", "median ms", ".4f"),
+                               ("elements_per_s", "elements/s", ".3g"), ("GB_per_s", "GB/s", ".2f")])
+    print("first launch (compile or cache load + launch), s:", {k: round(v, 3) for k, v in first.items()})
+    write_results(f"kernels_{args.device.split(':')[0]}_{args.dtype}", {
+        "machine": machine(args.device), "dtype": args.dtype, "rows": rows, "first_launch_s": first}, table)
+
+
+if __name__ == "__main__":
+    main()
