@@ -85,7 +85,7 @@ class StiffnessPattern:
         rows = np.concatenate([self.rows, self.cols[off]])
         cols = np.concatenate([self.cols, self.rows[off]])
         source = np.concatenate([np.arange(self.nnz), off])
-        order = np.lexsort((cols, rows))
+        order = np.argsort(rows, kind="stable")  # a radix sort; column order within a row is free
         indptr = np.zeros(self.free_count + 1, dtype=np.int64)
         np.cumsum(np.bincount(rows, minlength=self.free_count), out=indptr[1:])
         return source[order], cols[order].astype(np.int32), indptr

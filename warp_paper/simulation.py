@@ -116,6 +116,7 @@ class Simulator:
         self.detached: list = []
         self.drag: Optional[tuple] = None
         self._topology_version = 0
+        self._touched_nodes = None  # nodes whose stiffness rows the last rebuild changed
         self._pattern_cache = None
         self._toughness = None
         self._solved = None
@@ -189,8 +190,9 @@ class Simulator:
                                                                 prescribed, tri_active))
         timings["assemble"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        key = ("elastic", self._topology_version) if cfg.mode == "elastic" else None
-        u = pattern.expand(self.solver.solve(pattern, values, rhs, key=key), fill=prescribed)
+        key = "elastic" if cfg.mode == "elastic" else None
+        touched, self._touched_nodes = self._touched_nodes, None
+        u = pattern.expand(self.solver.solve(pattern, values, rhs, key=key, touched_nodes=touched), fill=prescribed)
         u[~node_solved] = 0.0
         if not np.all(np.isfinite(u)):
             raise SimulationError(f"step {self.state.step}: the solve produced non-finite displacements")
@@ -257,6 +259,11 @@ class Simulator:
         from .rebuild import rebuild
 
         self.model, node_map = rebuild(self.model, events)
+        changed = np.concatenate([node_map.tri_changed, np.arange(node_map.old_tri_count, self.model.tri_count)])
+        # A node's row changes when one of its triangles changed, or when it was cut (its source).
+        touched = np.unique(np.concatenate([self.model.tri_nodes[changed.astype(np.int64)].ravel(),
+                                            node_map.node_source.ravel()]))
+        self._touched_nodes = touched if self._touched_nodes is None else np.union1d(self._touched_nodes, touched)
         self.control = self.control.remapped(node_map)
         self.state = self.state.remapped(node_map)
         self._topology_version += 1

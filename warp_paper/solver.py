@@ -35,50 +35,67 @@ class SolveStats:
 
 
 class CholmodSolver:
-    """Sparse Cholesky (CHOLMOD via cholespy) with factor reuse.
+    """Sparse Cholesky (CHOLMOD via cholespy) that keeps its factor across steps and rebuilds.
 
-    The factor of an earlier matrix is kept. A solve with the same ``key`` reuses it directly
-    (elastic mode between rebuilds); any other solve runs CG on the new matrix preconditioned by
-    the kept factor, which converges in a few iterations while the matrix is close to the
-    factored one (paper mode moves the nodes by small steps; a rebuild changes a few rows).
-    The matrix is refactored when CG needs more than ``refactor_after`` iterations, when the
-    kept factor's DOFs are not a prefix of the new system's, or below ``refactor_below`` DOFs.
+    The factor F of a reference matrix K_ref is kept. A solve with the same ``key`` reuses it
+    directly (elastic mode between rebuilds). Any other solve runs CG on the new matrix K with a
+    preconditioner built from F: the rows a rebuild changed since the factor (``touched_nodes``)
+    and the DOFs it added form a small set S, and M = blockdiag(K_ref, diag) + U E U^T with
+    E = (K - blockdiag(K_ref, diag))[S, S] is inverted exactly through the Woodbury identity,
+    with W = M_0^-1 U cached per DOF. M equals K on every changed row, so in elastic mode CG
+    converges at once after a rebuild, and in paper mode (nodes moved by small steps) in a few
+    iterations. The matrix is refactored when CG needs more than ``refactor_after`` iterations,
+    when S outgrows ``max_rank``, when the factor's DOFs are not a prefix of the new system's
+    (a piece was removed from the solve), or for systems below ``refactor_below`` DOFs.
     """
 
     name = "cholmod"
 
     def __init__(self, refactor_below: int = 256, refactor_after: int = 12, max_iterations: int = 60,
-                 rtol: float = 1e-10):
+                 rtol: float = 1e-10, max_rank: int = 512):
         self.refactor_below = refactor_below
         self.refactor_after = refactor_after
         self.max_iterations = max_iterations
         self.rtol = rtol
+        self.max_rank = max_rank
         self.stats = SolveStats()
         self._factor = None
-        self._factor_dofs = None
+        self._factor_dofs = None  # dof_free of the factored pattern
         self._factor_key = None
-        self._previous = None  # the last solution: CG's starting guess for the next system
+        self._ref = None  # K_ref as scipy CSR
+        self._touched_nodes: set = set()  # nodes whose rows changed since the factor
+        self._columns: dict = {}  # reduced DOF -> column of W_o = F^-1 e_dof
+        self._previous = None  # the last solution: CG's starting guess
 
     @property
     def _factor_size(self) -> int:
         return 0 if self._factor_dofs is None else int((self._factor_dofs >= 0).sum())
 
-    def solve(self, pattern: StiffnessPattern, values: np.ndarray, rhs: np.ndarray, key=None) -> np.ndarray:
-        """Solve for the reduced DOFs. ``key`` identifies the matrix: equal keys mean equal values."""
+    def solve(self, pattern: StiffnessPattern, values: np.ndarray, rhs: np.ndarray, key=None,
+              touched_nodes=None) -> np.ndarray:
+        """Solve for the reduced DOFs. ``key`` identifies the matrix (equal keys, equal values);
+        ``touched_nodes``: nodes whose rows a rebuild changed since the previous solve."""
+        if touched_nodes is not None and self._factor is not None:
+            self._touched_nodes.update(int(v) for v in touched_nodes)
         if pattern.free_count == 0 or not np.any(rhs):
             return np.zeros(pattern.free_count)
         compatible = self._factor is not None and self._is_prefix(pattern)
-        if compatible and key is not None and key == self._factor_key and pattern.free_count == self._factor_size:
+        same = compatible and key is not None and key == self._factor_key and not self._touched_nodes
+        if same and pattern.free_count == self._factor_size:
             self.stats.last_iterations, self.stats.last_factored = 0, False
             return self._apply_factor(rhs)
         if not compatible or pattern.free_count < self.refactor_below:
             return self._factor_and_solve(pattern, values, rhs, key)
-        x, iters, ok = self._stale_cg(pattern, values, rhs)
+        A = pattern.to_scipy(values)
+        precondition = self._preconditioner(pattern, A)
+        if precondition is None:
+            return self._factor_and_solve(pattern, values, rhs, key)
+        x, iters, ok = self._cg(A, rhs, precondition)
         self.stats.last_iterations, self.stats.last_factored = iters, False
         if not ok:
             return self._factor_and_solve(pattern, values, rhs, key)
         if iters > self.refactor_after:
-            self._factor = None  # the next solve refactors: CG has drifted too far from the factor
+            self._factor = None  # the next solve refactors: K has drifted too far from K_ref
         return x
 
     def _is_prefix(self, pattern: StiffnessPattern) -> bool:
@@ -101,34 +118,96 @@ class CholmodSolver:
         self.stats.factorizations += 1
         self.stats.last_iterations, self.stats.last_factored = 0, True
         self._factor_dofs, self._factor_key = pattern.dof_free.copy(), key
+        self._ref = pattern.to_scipy(values).copy()
+        self._touched_nodes, self._columns = set(), {}
         self._previous = self._apply_factor(rhs)
         return self._previous
 
     def _apply_factor(self, rhs):
         n = self._factor_size
-        x = np.empty(n)
+        x = np.empty(rhs[:n].shape)
         self._factor.solve(np.ascontiguousarray(rhs[:n], dtype=np.float64), x)
         return x
 
-    def _stale_cg(self, pattern, values, rhs):
-        """CG on the new matrix, preconditioned by the kept factor (Jacobi on DOFs added since)."""
-        A = pattern.to_scipy(values)
+    def _low_rank_set(self, pattern: StiffnessPattern) -> np.ndarray:
+        """S: reduced DOFs of the touched nodes that the factor covers (new DOFs come apart)."""
         n_old = self._factor_size
-        inv_diag = 1.0 / A.diagonal()[n_old:]
+        nodes = np.fromiter(self._touched_nodes, dtype=np.int64, count=len(self._touched_nodes))
+        nodes = nodes[nodes < pattern.node_count]
+        dofs = pattern.dof_free[np.concatenate([2 * nodes, 2 * nodes + 1])] if nodes.size else np.zeros(0, np.int64)
+        return np.unique(dofs[(dofs >= 0) & (dofs < n_old)])
+
+    def _w_columns(self, dofs: np.ndarray) -> np.ndarray:
+        """W_o[:, k] = F^-1 e_dofs[k], computed once per DOF (one batched solve for the new ones)."""
+        missing = [int(d) for d in dofs if int(d) not in self._columns]
+        if missing:
+            n = self._factor_size
+            B = np.zeros((n, len(missing)))
+            B[missing, np.arange(len(missing))] = 1.0
+            X = np.empty_like(B)
+            self._factor.solve(B, X)
+            for k, d in enumerate(missing):
+                self._columns[d] = X[:, k].copy()
+        return np.stack([self._columns[int(d)] for d in dofs], axis=1) if len(dofs) else np.zeros((self._factor_size, 0))
+
+    def _preconditioner(self, pattern: StiffnessPattern, A):
+        """M^-1 as a function, or None when the changed set is too large (refactor instead)."""
+        import scipy.linalg as la
+
+        n_old, n = self._factor_size, pattern.free_count
+        S_o = self._low_rank_set(pattern)
+        new = np.arange(n_old, n)
+        if S_o.size + new.size > self.max_rank:
+            return None
+        diag_new = A.diagonal()[n_old:]
+        if S_o.size == 0 and new.size == 0:
+            return self._apply_factor_block(diag_new)
+        S = np.concatenate([S_o, new])
+        ext = np.zeros((S.size, S.size))
+        ext[: S_o.size, : S_o.size] = self._ref[S_o][:, S_o].toarray()
+        ext[S_o.size:, S_o.size:] = np.diag(diag_new)
+        E = A[S][:, S].toarray() - ext
+        W_o = self._w_columns(S_o)
+        WS = np.zeros_like(ext)
+        WS[: S_o.size, : S_o.size] = W_o[S_o]
+        WS[S_o.size:, S_o.size:] = np.diag(1.0 / diag_new)
+        G = la.lu_factor(np.eye(S.size) + WS @ E, check_finite=False)
+        base = self._apply_factor_block(diag_new)
+        k_o = S_o.size
 
         def precondition(r):
-            z = np.empty_like(r)
-            z[:n_old] = self._apply_factor(r)
-            z[n_old:] = r[n_old:] * inv_diag
-            return z
+            y = base(r)
+            c = E @ la.lu_solve(G, y[S], check_finite=False)
+            y[:n_old] -= W_o @ c[:k_o]
+            y[n_old:] -= c[k_o:] / diag_new
+            return y
 
-        x0 = self._previous
-        x = x0.copy() if x0 is not None and x0.shape == rhs.shape else np.zeros_like(rhs)
+        return precondition
+
+    def _apply_factor_block(self, diag_new):
+        n_old = self._factor_size
+
+        def apply(r):
+            y = np.empty_like(r)
+            y[:n_old] = self._apply_factor(r)
+            y[n_old:] = r[n_old:] / diag_new
+            return y
+
+        return apply
+
+    def _cg(self, A, rhs, precondition):
+        """Preconditioned CG from the last solution (padded with zeros for new DOFs)."""
+        x = np.zeros_like(rhs)
+        if self._previous is not None:
+            k = min(len(self._previous), len(rhs))
+            x[:k] = self._previous[:k]
         r = rhs - A @ x
+        bnorm = np.linalg.norm(rhs) or 1.0
+        if np.linalg.norm(r) <= self.rtol * bnorm:
+            return x, 0, True
         z = precondition(r)
         p = z.copy()
         rz = r @ z
-        bnorm = np.linalg.norm(rhs) or 1.0
         for it in range(1, self.max_iterations + 1):
             Ap = A @ p
             alpha = rz / (p @ Ap)
@@ -152,7 +231,8 @@ class ScipySolver:
     def __init__(self):
         self.stats = SolveStats()
 
-    def solve(self, pattern: StiffnessPattern, values: np.ndarray, rhs: np.ndarray, key=None) -> np.ndarray:
+    def solve(self, pattern: StiffnessPattern, values: np.ndarray, rhs: np.ndarray, key=None,
+              touched_nodes=None) -> np.ndarray:
         from scipy.sparse.linalg import spsolve
 
         if pattern.free_count == 0:
@@ -177,7 +257,8 @@ class WarpCGSolver:
         self.stats = SolveStats()
         self._previous = None
 
-    def solve(self, pattern: StiffnessPattern, values: np.ndarray, rhs: np.ndarray, key=None) -> np.ndarray:
+    def solve(self, pattern: StiffnessPattern, values: np.ndarray, rhs: np.ndarray, key=None,
+              touched_nodes=None) -> np.ndarray:
         import warp as wp
         import warp.sparse as wps
         from warp.optim.linear import cg, preconditioner

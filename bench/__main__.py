@@ -1,0 +1,37 @@
+"""``python -m bench [NAME ...] [--quick] [--device cpu|cuda]``: run benchmarks by name
+(default: all that exist), each in turn; every one prints its table and writes bench/results/."""
+
+import argparse
+import importlib
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+NAMES = ["kernels", "solve", "analysis", "step", "rebuild", "noise", "viewer", "scaling"]
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m bench", description=__doc__)
+    ap.add_argument("names", nargs="*", choices=NAMES + [[]], default=[], metavar="NAME",
+                    help=f"any of {', '.join(NAMES)} (default: all)")
+    ap.add_argument("--quick", action="store_true", help="a short pass (about a minute each)")
+    ap.add_argument("--device", default="cpu")
+    args = ap.parse_args(argv)
+    for name in args.names or NAMES:
+        try:
+            module = importlib.import_module(f"bench.bench_{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"bench.bench_{name}":
+                raise
+            print(f"== {name}: not available ({exc.name} missing)", flush=True)
+            continue
+        print(f"== {name}", flush=True)
+        extra = ["--quick"] if args.quick else []
+        if name not in ("rebuild", "noise", "viewer", "scaling"):
+            extra += ["--device", args.device]
+        module.main(extra)
+
+
+if __name__ == "__main__":
+    main()

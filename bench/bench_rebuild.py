@@ -1,0 +1,109 @@
+"""Time per fracture event of the mesh rebuild (PAPER.md section 7) against mesh size.
+
+    python bench/bench_rebuild.py [--quick]
+
+Grid meshes of about 1e3, 1e4, 1e5 and 1e6 triangles (the paper's one-diagonal grid). On each,
+cracks start at random interior nodes in random directions and are followed tip by tip, one
+event per ``rebuild`` call (as a simulation step makes them). The figure is the median wall time
+of one call; the topology build (done once, on the first rebuild) is reported separately. The goal
+is <= 100 us per event and flat: the cost of an event must not grow with the mesh. Prints a table
+and writes ``bench/results/rebuild_cpu.json``. Never part of the test suite.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from warp_paper.mesh import grid_mesh
+from warp_paper.model import FractureEvent, Model
+from warp_paper.rebuild import rebuild, validate
+
+SIZES = (1_000, 10_000, 100_000, 1_000_000)
+
+
+def grid_for(triangles: int) -> Model:
+    """A unit-square one-diagonal grid with about ``triangles`` triangles (2 (n - 1)^2)."""
+    n = int(round(np.sqrt(triangles / 2))) + 1
+    return Model.from_mesh(grid_mesh(1.0, 1.0, n, n))
+
+
+def tip_along(model: Model, crack: int, direction: np.ndarray) -> int:
+    """The node of crack ``crack`` farthest along ``direction`` (outside the timed region)."""
+    ce = model.crack_edges
+    nodes = np.unique(ce.nodes[ce.crack == crack])
+    return int(nodes[np.argmax(model.node_rest_position[nodes] @ direction)])
+
+
+def run_size(triangles: int, chains: int, chain_length: int, seed: int = 0) -> dict:
+    rng = np.random.default_rng(seed)
+    model = grid_for(triangles)
+    initial = model.tri_count
+    t0 = time.perf_counter()
+    model, _ = rebuild(model, [])  # builds the topology, cuts nothing
+    build = time.perf_counter() - t0
+    times = []
+    for chain in range(chains):
+        # Start away from the outline so most chains run their full length.
+        start = rng.uniform(0.2, 0.8, 2)
+        node = int(np.argmin(((model.node_rest_position[: model.node_count] - start) ** 2).sum(axis=1)))
+        angle = rng.uniform(0.0, 2.0 * np.pi)
+        for step in range(chain_length):
+            direction = np.array([np.cos(angle), np.sin(angle)])
+            event = FractureEvent(node, (-direction[1], direction[0]))
+            t0 = time.perf_counter()
+            model, node_map = rebuild(model, [event])
+            times.append(time.perf_counter() - t0)
+            if node_map.skipped_events or model.crack_edges.count == 0:
+                break
+            node = tip_along(model, int(model.crack_edges.crack[-1]), direction)
+            angle += rng.normal(0.0, 0.2)
+    warm = np.array(times[chain_length:])  # the first chain warms caches and allocators up
+    if triangles <= 100_000:
+        validate(model)
+    return {"triangles_initial": initial, "triangles_final": model.tri_count, "nodes_final": model.node_count,
+            "events": int(warm.size), "topology_build_s": build,
+            "event_median_us": float(np.median(warm) * 1e6), "event_p90_us": float(np.percentile(warm, 90) * 1e6)}
+
+
+def machine() -> dict:
+    cpu = platform.processor()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer events, sizes up to 1e5")
+    args = parser.parse_args()
+    sizes = SIZES[:3] if args.quick else SIZES
+    chains, length = (10, 10) if args.quick else (40, 12)
+    rows = []
+    print(f"{'triangles':>10} {'build [s]':>10} {'events':>7} {'median [us]':>12} {'p90 [us]':>9}")
+    for size in sizes:
+        r = run_size(size, chains, length)
+        r["triangles"] = size
+        rows.append(r)
+        print(f"{size:>10.0e} {r['topology_build_s']:>10.3f} {r['events']:>7} "
+              f"{r['event_median_us']:>12.1f} {r['event_p90_us']:>9.1f}")
+    ratio = rows[-1]["event_median_us"] / rows[0]["event_median_us"]
+    print(f"largest / smallest median: {ratio:.2f}")
+    out = Path(__file__).parent / "results" / "rebuild_cpu.json"
+    out.parent.mkdir(exist_ok=True)
+    out.write_text(json.dumps({"machine": machine(), "quick": args.quick, "results": rows,
+                               "flatness_ratio": ratio}, indent=1))
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()

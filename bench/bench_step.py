@@ -1,0 +1,115 @@
+"""The full step (analysis + selection + rebuild) on the paper's scene, beside the paper's own
+timings and the obvious peers (bench/peers.py), with the peak memory of each size.
+
+Each size runs in its own process so its peak resident memory is its own. The toughness is set
+to 0.9 of the first step's largest separation eigenvalue, so that the sheet tears every step.
+
+    python bench/bench_step.py [--quick] [--device cpu|cuda] [--grids 8,24,317]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from bench.common import machine, peak_rss_mb, print_table, write_results  # noqa: E402
+
+GRIDS = [8, 12, 16, 20, 24, 100, 317, 708, 1000]
+PAPER_SECONDS = {8: 0.7, 12: 1.8, 16: 4.9, 20: 12.2, 24: 22.2}  # PAPER.md section 9
+LOOP_PEER_MAX, VECTOR_PEER_MAX = 24, 317
+
+
+def worker(grid: int, steps: int, device: str, peers: bool) -> dict:
+    from bench.peers import loop_analysis, vectorised_analysis
+    from bench.bench_analysis import simulator
+
+    sim = simulator(grid, "paper", device)
+    t0 = time.perf_counter()
+    first = sim.step()
+    first_s = time.perf_counter() - t0
+    value = np.linalg.eigvalsh(first.state.node_separation)[:, 1]
+    ours_node, ours_value = int(np.argmax(value)), float(value.max())
+    sim.model.material = dataclasses.replace(sim.model.material, tau=0.9 * ours_value)
+    sim._toughness = None
+    times, phases, events = [], {}, 0
+    for _ in range(steps):
+        t0 = time.perf_counter()
+        rec = sim.step()
+        times.append(time.perf_counter() - t0)
+        events += len(rec.events)
+        for k, v in rec.timings.items():
+            phases.setdefault(k, []).append(v)
+    row = {"grid": grid, "nodes": first.node_count, "triangles": first.tri_count, "steps": steps, "events": events,
+           "step_ms": 1e3 * statistics.median(times), "first_step_s": first_s,
+           **{f"{k}_ms": 1e3 * statistics.median(v) for k, v in phases.items()},
+           "peak_rss_mb": peak_rss_mb(), "paper_s": PAPER_SECONDS.get(grid)}
+    row["bytes_per_triangle"] = row["peak_rss_mb"] * 2 ** 20 / row["triangles"]
+    if row["paper_s"]:
+        row["vs_paper"] = row["paper_s"] / (row["step_ms"] / 1e3)
+    if peers:
+        m, c, model = sim.model.material, first, sim._initial[0]
+        args = (model.node_rest_position, model.tri_nodes, sim._initial[1].node_fixed, sim._initial[1].node_load,
+                m.E, m.A, m.t)
+        for name, fn, limit in (("loop", loop_analysis, LOOP_PEER_MAX), ("scipy", vectorised_analysis, VECTOR_PEER_MAX)):
+            if grid > limit:
+                continue
+            t0 = time.perf_counter()
+            peer_value = fn(*args)
+            row[f"{name}_ms"] = 1e3 * (time.perf_counter() - t0)
+            row[f"{name}_same_node"] = int(np.argmax(peer_value)) == ours_node
+            row[f"{name}_value_rel_err"] = abs(float(peer_value.max()) - ours_value) / ours_value
+            row[f"vs_{name}"] = row[f"{name}_ms"] / row["step_ms"]
+    return row
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="grids up to 100, few steps")
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--grids")
+    ap.add_argument("--no-peers", action="store_true")
+    ap.add_argument("--worker", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--steps", type=int, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.worker:
+        print("RESULT " + json.dumps(worker(args.worker, args.steps, args.device, not args.no_peers)))
+        return
+    grids = [int(g) for g in args.grids.split(",")] if args.grids else [g for g in GRIDS if not args.quick or g <= 100]
+    rows = []
+    for grid in grids:
+        steps = 3 if args.quick else (20 if grid <= 100 else 10 if grid <= 317 else 3)
+        cmd = [sys.executable, str(Path(__file__)), "--worker", str(grid), "--steps", str(steps), "--device", args.device]
+        if args.no_peers:
+            cmd.append("--no-peers")
+        out = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+        lines = [l for l in out.stdout.splitlines() if l.startswith("RESULT ")]
+        if not lines:
+            print(out.stderr[-2000:], file=sys.stderr)
+            raise SystemExit(f"grid {grid} failed")
+        rows.append(json.loads(lines[-1][7:]))
+        print(f"  {grid} x {grid}: {rows[-1]['step_ms']:.2f} ms/step", file=sys.stderr, flush=True)
+    table = print_table(rows, [
+        ("grid", "grid", "d"), ("triangles", "triangles", "d"), ("step_ms", "step ms", ".3f"),
+        ("assemble_ms", "assemble", ".3f"), ("solve_ms", "solve", ".3f"), ("kernels_ms", "kernels", ".3f"),
+        ("rebuild_ms", "rebuild", ".3f"), ("paper_s", "paper s", ""), ("vs_paper", "x paper", ".0f"),
+        ("loop_ms", "loop peer ms", ".1f"), ("vs_loop", "x loop", ".0f"), ("scipy_ms", "scipy peer ms", ".1f"),
+        ("vs_scipy", "x scipy", ".1f"), ("peak_rss_mb", "peak MiB", ".0f"), ("bytes_per_triangle", "B/tri", ".0f")])
+    agree = all(r.get(f"{p}_same_node", True) and r.get(f"{p}_value_rel_err", 0) < 1e-6 for r in rows for p in ("loop", "scipy"))
+    print(f"peers agree (same fracture node, eigenvalue to 1e-6): {agree}")
+    write_results(f"step_{args.device.split(':')[0]}", {"machine": machine(args.device), "rows": rows,
+                                                          "peers_agree": agree}, table)
+
+
+if __name__ == "__main__":
+    main()
