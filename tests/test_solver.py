@@ -32,10 +32,10 @@ def test_solvers_agree(element, rng):
         np.testing.assert_allclose(solver.solve(pattern, values, rhs), expected, rtol=1e-9, atol=1e-12 * np.abs(expected).max())
 
 
-def test_warp_cg_solver_on_cpu(rng):
+def test_warp_cg_solver(device, rng):
     _, pattern, values, rhs = _system(rng, n=5)
     expected = np.linalg.solve(pattern.to_scipy(values).toarray(), rhs)
-    x = WarpCGSolver(device="cpu", rtol=1e-12).solve(pattern, values, rhs)
+    x = WarpCGSolver(device=device, rtol=1e-12).solve(pattern, values, rhs)
     np.testing.assert_allclose(x, expected, rtol=1e-7, atol=1e-9 * np.abs(expected).max())
 
 

@@ -23,6 +23,13 @@ from .model import Material
 __all__ = ["AnalysisResult", "FractureAnalysis", "default_device"]
 
 
+@wp.kernel
+def _scatter_rows(rows: wp.array(dtype=wp.int32), values: wp.array2d(dtype=wp.int32), out: wp.array2d(dtype=wp.int32)):
+    i = wp.tid()
+    for k in range(3):
+        out[rows[i], k] = values[i, k]
+
+
 def default_device() -> str:
     """'cuda' when Warp sees a GPU, else 'cpu'."""
     wp.init()
@@ -91,10 +98,30 @@ class FractureAnalysis:
         self._buffers[name] = (source, source.shape, dev, arr)
         return dev
 
-    def invalidate_topology(self) -> None:
-        """Forget the cached topology arrays (the Simulator calls this after every rebuild)."""
-        for name in ("tri_nodes", "slot"):
-            self._buffers.pop(name, None)
+    def update_topology(self, tri_nodes: np.ndarray, changed: np.ndarray) -> None:
+        """Bring the device triangles up to date after a rebuild that changed (or appended) the
+        triangles ``changed``: on a GPU only those rows are uploaded while the buffer's capacity
+        lasts; on the CPU the host array is used in place."""
+        self._buffers.pop("slot", None)
+        held = self._buffers.get("tri_nodes")
+        if self.device == "cpu" or held is None:
+            self._buffers.pop("tri_nodes", None)
+            return
+        capacity = self._buffers.get("tri_capacity")
+        m = len(tri_nodes)
+        if capacity is None or capacity.shape[0] < m:
+            self._buffers.pop("tri_nodes", None)
+            big = wp.zeros((max(m * 3 // 2, 16), 3), dtype=wp.int32, device=self.device)
+            big[:m].assign(wp.array(np.ascontiguousarray(tri_nodes, dtype=np.int32), dtype=wp.int32, device="cpu"))
+            self._buffers["tri_capacity"] = big
+        elif len(changed):
+            rows = np.asarray(changed, dtype=np.int32)
+            wp.launch(_scatter_rows, dim=len(rows), device=self.device,
+                      inputs=[wp.array(rows, dtype=wp.int32, device=self.device),
+                              wp.array(np.ascontiguousarray(tri_nodes[rows], dtype=np.int32), dtype=wp.int32,
+                                       device=self.device), self._buffers["tri_capacity"]])
+        view = self._buffers["tri_capacity"][:m]
+        self._buffers["tri_nodes"] = (tri_nodes, tri_nodes.shape, view, None)
 
     def _tri_nodes(self, tri_nodes: np.ndarray) -> wp.array:
         return self._cached("tri_nodes", tri_nodes, wp.int32)

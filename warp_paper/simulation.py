@@ -267,7 +267,7 @@ class Simulator:
         self.control = self.control.remapped(node_map)
         self.state = self.state.remapped(node_map)
         self._topology_version += 1
-        self.analysis.invalidate_topology()
+        self.analysis.update_topology(self.model.tri_nodes, changed)
         return node_map
 
     def drop_solver_cache(self) -> None:

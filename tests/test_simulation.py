@@ -1,0 +1,72 @@
+"""Whole steps: a tearing run on every device matches the CPU run; modes, selection, drag."""
+
+import numpy as np
+import pytest
+
+from warp_paper.config import apply_overrides, build, load_config
+from warp_paper.fracture import select_events
+from warp_paper.simulation import SimConfig, Simulator
+
+
+def _sim(preset, device, *sets):
+    name, cfg = load_config(preset)
+    sc = build(name, apply_overrides(cfg, [f'run.device="{device}"', *sets]))
+    return Simulator(sc.model, sc.control, sc.sim_config)
+
+
+def test_tearing_run_matches_cpu(device):
+    ref, sim = _sim("pull-apart", "cpu", "mesh.grid=10"), _sim("pull-apart", device, "mesh.grid=10")
+    if device != "cpu":  # the CPU solver on both, so the comparison is of the kernels and the data path
+        sim.solver = type(ref.solver)()
+    for _ in range(12):
+        a, b = ref.step(), sim.step()
+        assert [e.node for e in a.events] == [e.node for e in b.events]
+        np.testing.assert_allclose(b.state.node_separation, a.state.node_separation, rtol=1e-9,
+                                   atol=1e-9 * np.abs(a.state.node_separation).max())
+    assert ref.model.tri_count > 162  # it tore
+    np.testing.assert_array_equal(sim.model.tri_nodes, ref.model.tri_nodes)
+
+
+def test_elastic_mode_ramps_the_load():
+    sim = _sim("edge-notch", "cpu", "mesh.edge_length=0.02", "material.tau=1e30")
+    r1, r2 = sim.step(), sim.step()
+    assert r2.load_factor == pytest.approx(2 * r1.load_factor)
+    np.testing.assert_allclose(r2.state.node_displacement, 2 * r1.state.node_displacement, rtol=1e-9, atol=1e-18)
+    np.testing.assert_array_equal(r1.state.node_position, sim.model.node_rest_position)
+
+
+def test_paper_mode_accumulates_deformation():
+    sim = _sim("paper-fig1b", "cpu", "mesh.grid=8", "material.tau=1e30")
+    r1 = sim.step()
+    np.testing.assert_allclose(sim.state.node_position, r1.state.node_position + r1.state.node_displacement)
+    r2 = sim.step()
+    np.testing.assert_array_equal(r2.state.node_position, r1.state.node_position + r1.state.node_displacement)
+
+
+def test_select_events_best_first_and_independent():
+    tri = np.array([[0, 1, 2], [1, 3, 2], [3, 4, 2], [4, 5, 6]])
+    score = np.array([0.5, 3.0, 2.5, 1.5, 0.1, 1.2, 0.0])
+    normal = np.tile([1.0, 0.0], (7, 1))
+    assert [e.node for e in select_events(score, score, normal, tri, 1)] == [1]
+    # 2 shares a triangle with 1; 3 too; 5 does not.
+    assert [e.node for e in select_events(score, score, normal, tri, 3)] == [1, 5]
+
+
+def test_drag_pulls_the_node_toward_the_target():
+    sim = _sim("paper-fig1b", "cpu", "mesh.grid=8", "material.tau=1e30", "load.loads=[]")
+    node = int(np.argmax(sim.model.node_rest_position[:, 1] + sim.model.node_rest_position[:, 0]))
+    start = sim.state.node_position[node].copy()
+    sim.set_drag(node, start + [0.01, 0.0], stiffness=1e3)
+    sim.step()
+    assert sim.state.node_position[node, 0] > start[0]
+    sim.set_drag(None)
+    assert sim.drag is None
+
+
+def test_config_validation_names_the_field():
+    from warp_paper.model import InputError
+
+    with pytest.raises(InputError, match="run.events_per_step"):
+        SimConfig(events_per_step=0)
+    with pytest.raises(InputError, match="run.device"):
+        SimConfig(device="tpu")
