@@ -4,12 +4,15 @@ and the time to bring the mask atlas up to date after a fracture event at 1000 c
     python bench/bench_noise.py [--quick]
 
 Timings are medians after a warm-up call (which builds the OpenCL program); every OpenCL call ends
-in a blocking read, so the clock stops after the device is done. Writes bench/results/noise_cpu.json.
+in a blocking read, so the clock stops after the device is done. The backends take turns round by
+round and the speed-up is the median of per-round ratios, so load from other work on a shared CPU
+biases neither. Writes bench/results/noise_cpu.json.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -44,37 +47,48 @@ def scene(pairs_per_crack: list):
     return CrackEdges(*(np.concatenate([getattr(p, f) for p in parts]) for f in ("nodes", "partner", "crack", "arc")))
 
 
+def interleaved(calls: dict, repeat: int) -> dict:
+    """Median wall time [s] of each call, the calls taking turns round by round so that every
+    backend sees the same background load (the CPU is shared), and the median per-round ratio
+    of each call's time to the last one's (the NumPy reference). One warm-up round first."""
+    for fn in calls.values():
+        fn()
+    times = {name: [] for name in calls}
+    for _ in range(repeat):
+        for name, fn in calls.items():
+            start = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - start)
+    reference = list(calls)[-1]
+    return {name: (float(np.median(t)), float(np.median(np.array(times[reference]) / np.array(t))))
+            for name, t in times.items()}
+
+
+def throughput_rows(what: str, texels: int, calls: dict, repeat: int) -> list:
+    return [{"what": what, "backend": name, "texels": texels, "ms": 1e3 * t, "texels_per_s": texels / t,
+             "speedup": ratio} for name, (t, ratio) in interleaved(calls, repeat).items()]
+
+
 def bench_noise(backends: dict, points: int, repeat: int) -> list:
     """Turbulence (n = 5) at random points: points per second per backend."""
     from warp_paper.kernels.noise import NoiseSpec
 
-    rng = np.random.default_rng(0)
-    p = rng.uniform(-5.0, 5.0, (points, 2))
+    p = np.random.default_rng(0).uniform(-5.0, 5.0, (points, 2))
     spec = NoiseSpec("turbulence", 10.0, 1.0, 5, 0)
-    rows = []
-    for name, b in backends.items():
-        t = median_time(lambda: b.eval_noise(p, spec), repeat=repeat if name != "numpy" else max(3, repeat // 3))
-        rows.append({"what": "turbulence n=5 at points", "backend": name, "texels": points, "ms": 1e3 * t,
-                     "texels_per_s": points / t})
-    return rows
+    calls = {name: (lambda b=b: b.eval_noise(p, spec)) for name, b in backends.items()}
+    return throughput_rows("turbulence n=5 at points", points, calls, repeat)
 
 
 def bench_mask(backends: dict, columns: int, repeat: int) -> list:
     """Torn-mask columns (default style at 1 mm texels: profile plus fibre turbulence): texels/s."""
     from warp_paper.texture import TornEdgeStyle, crack_noise_row
 
-    style = TornEdgeStyle(texel_world_size=TEXEL)
+    spec = TornEdgeStyle(texel_world_size=TEXEL).mask_spec
     s = (np.arange(columns) + 0.5) * TEXEL
     row = crack_noise_row(np.arange(columns) % CRACKS)
-    texels = columns * 2 * style.rows
-    rows = []
-    for name, b in backends.items():
-        t = median_time(lambda: b.eval_torn_mask(s, row, style.mask_spec),
-                        repeat=repeat if name != "numpy" else max(3, repeat // 3))
-        rows.append({"what": f"torn mask ({style.rows} rows/side, profile n={style.mask_spec.profile.octaves}, "
-                             f"fibre n={style.mask_spec.fibre.octaves})", "backend": name, "texels": texels,
-                     "ms": 1e3 * t, "texels_per_s": texels / t})
-    return rows
+    calls = {name: (lambda b=b: b.eval_torn_mask(s, row, spec)) for name, b in backends.items()}
+    what = f"torn mask ({spec.rows} rows/side, profile n={spec.profile.octaves}, fibre n={spec.fibre.octaves})"
+    return throughput_rows(what, columns * 2 * spec.rows, calls, repeat)
 
 
 def bench_event(backends: dict, events: int) -> list:
@@ -136,18 +150,14 @@ def main(argv=None) -> int:
     except OpenCLUnavailable as e:
         print(f"OpenCL unavailable, NumPy only: {e}")
     backends["numpy"] = NumpyNoise()
-    points, columns, repeat, events = (1 << 16, 2048, 5, 20) if args.quick else (1 << 20, 20000, 9, 60)
+    points, columns, repeat, events = (1 << 16, 2048, 5, 20) if args.quick else (1 << 19, 10000, 11, 60)
     rows = bench_noise(backends, points, repeat) + bench_mask(backends, columns, repeat) + bench_event(backends, events)
     table = print_table(rows, [("what", "what", ""), ("backend", "backend", ""), ("texels", "texels", "d"),
-                               ("ms", "median ms", ".3f"), ("texels_per_s", "texels/s", ".3g")])
-    ratios = {}
-    for what in {r["what"] for r in rows if "texels_per_s" in r}:
-        by = {r["backend"]: r["texels_per_s"] for r in rows if r["what"] == what}
-        if "opencl float32" in by:
-            ratios[what] = by["opencl float32"] / by["numpy"]
-    for what, r in sorted(ratios.items()):
-        print(f"OpenCL / NumPy, {what}: {r:.1f}x")
-    info = {**machine("cpu"), **versions()}
+                               ("ms", "median ms", ".3f"), ("texels_per_s", "texels/s", ".3g"),
+                               ("speedup", "x NumPy", ".1f")])
+    ratios = {r["what"]: r["speedup"] for r in rows if r.get("backend") == "opencl float32" and "speedup" in r}
+    # Other work on a shared CPU slows both backends; the load average says how much there was.
+    info = {**machine("cpu"), **versions(), "load_average": os.getloadavg()}
     if "opencl float32" in backends:
         dev = backends["opencl float32"].device
         info["opencl_device"] = f"{dev.name} ({dev.platform.name} {dev.platform.version}), {dev.max_compute_units} units"

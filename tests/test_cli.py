@@ -194,3 +194,9 @@ def test_exports_reopen_with_meshio(tmp_path):
     assert (out / "export" / "run.pvd").read_text().count("<DataSet") == 4
     vtu = meshio.read(out / "export" / "step_00003.vtu")
     assert {"displacement", "separation", "fixed"} <= set(vtu.point_data)
+
+
+@pytest.mark.parametrize("name, expected", [("noise", "noise.png"), ("mesh-independence", "mesh_independence.png")])
+def test_figure_command_writes_the_figure(tmp_path, name, expected):
+    assert run("figure", name, "--out", tmp_path / "fig") == 0
+    assert (tmp_path / "fig" / expected).stat().st_size > 1000
