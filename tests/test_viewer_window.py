@@ -1,0 +1,172 @@
+"""The real GLFW window under Xvfb (GLX on Mesa llvmpipe): a scripted mouse drag tears the sheet.
+
+The test starts its own ``Xvfb`` (which picks a free display and reports it through -displayfd)
+and runs this file as a driver in a subprocess with DISPLAY set, so a hung window cannot hang the
+test run. The driver injects input through the window's own GLFW callbacks, once per frame.
+"""
+
+import json
+import os
+import select
+import shutil
+import subprocess
+import sys
+from contextlib import contextmanager
+from importlib.util import find_spec
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+DRIVER_TIMEOUT_S = 60
+MAX_DRAG_FRAMES = 240
+
+
+@contextmanager
+def xvfb_display():
+    """The name (":N") of a fresh Xvfb on a free display number, stopped on exit."""
+    read_end, write_end = os.pipe()
+    proc = subprocess.Popen(["Xvfb", "-displayfd", str(write_end), "-screen", "0", "800x600x24", "-nolisten", "tcp"],
+                            pass_fds=(write_end,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    os.close(write_end)
+    try:
+        ready, _, _ = select.select([read_end], [], [], 15.0)
+        number = os.read(read_end, 64).decode().strip() if ready else ""
+        if not number:
+            raise RuntimeError(f"Xvfb reported no display number (exit status {proc.poll()})")
+        yield f":{number}"
+    finally:
+        proc.terminate()
+        proc.wait()
+        os.close(read_end)  # only now: Xvfb exits when the reading end closes under it
+
+
+def shows_event(title: str) -> bool:
+    """The window title names the last fracture event (or the piece it cut loose)."""
+    return "fractured" in title or "came loose" in title
+
+
+@pytest.mark.gl
+@pytest.mark.slow
+def test_dragging_a_node_in_the_window_tears_the_sheet(tmp_path):
+    """The drag fractures the sheet, the screenshot shows it, and the keys do what they say."""
+    if shutil.which("Xvfb") is None:
+        pytest.skip("the Xvfb binary is not installed (apt-get install xvfb)")
+    if find_spec("glfw") is None or find_spec("moderngl") is None:
+        pytest.skip("glfw and moderngl are not installed (pip install 'warp-paper[viewer]')")
+    if find_spec("warp_paper.rebuild") is None:
+        pytest.skip("warp_paper.rebuild is not there yet: a drag cannot fracture the sheet")
+    with xvfb_display() as display:
+        env = dict(os.environ, DISPLAY=display)
+        env.pop("WAYLAND_DISPLAY", None)
+        run = subprocess.run([sys.executable, __file__, str(tmp_path)], env=env, capture_output=True, text=True,
+                             timeout=DRIVER_TIMEOUT_S)
+    assert run.returncode == 0, run.stderr[-3000:]
+    report = json.loads(run.stdout.strip().splitlines()[-1])
+    assert report["fractures_before_drag"] == 0, "nothing tears the unloaded sheet but the drag"
+    assert report["fractures"] >= 1, report
+    assert all(word in report["title"] for word in ("steps/s", "nodes", "triangles")), report["title"]
+    assert shows_event(report["title"]), report["title"]
+    from PIL import Image
+
+    from warp_paper.viewer.renderer import BACKGROUND
+
+    shot = np.asarray(Image.open(report["screenshot"]).convert("RGB"))
+    assert shot.shape == (480, 640, 3)
+    background = (np.abs(shot.astype(int) - np.round(np.array(BACKGROUND) * 255)) <= 2).all(axis=2)
+    assert 0.1 < background.mean() < 0.9, "the screenshot shows the sheet on the background"
+    overlays = np.asarray(Image.open(report["overlay_screenshot"]).convert("RGB"))
+    assert (np.abs(overlays.astype(int) - shot).max(axis=2) > 40).mean() > 0.05, "keys 1-4 show the overlays"
+    assert report["octaves_step"] == -1
+    assert report["one_step"], "n steps once while paused"
+    assert report["reset"], "r resets the sheet"
+    assert report["texel_ratio"] == pytest.approx(1.15 ** 6), "zooming in refines the torn-edge mask"
+
+
+# -- the driver: runs inside the Xvfb display ------------------------------------------------------
+
+def frames_until(condition, limit=120):
+    """Yield frames until ``condition()`` holds (at most ``limit``); the generator's value is it."""
+    for _ in range(limit):
+        if condition():
+            return True
+        yield
+    return condition()
+
+
+def drag_script(window, report):
+    """Pull the top-centre node up and to the right until the sheet fractures, release, save a
+    screenshot; then try the keys: overlays on, octaves, pause, one step, reset."""
+    import glfw
+
+    for _ in range(3):
+        yield
+    report["fractures_before_drag"] = window.session.fracture_count
+    snap = window.sim_thread.snapshot
+    node = int(np.argmin(np.hypot(snap.node_position[:, 0] - 0.1, snap.node_position[:, 1] - 0.2)))
+    x, y = window.camera.to_pixel(snap.node_position[node])
+    window.on_cursor_pos(None, x, y)
+    window.on_mouse_button(None, glfw.MOUSE_BUTTON_LEFT, glfw.PRESS, 0)
+    for frame in range(MAX_DRAG_FRAMES):
+        window.on_cursor_pos(None, x + 0.5 * frame, y - 2.0 * frame)
+        yield
+        if window.session.fracture_count:
+            break
+    report["drag_frames"] = frame
+    window.on_mouse_button(None, glfw.MOUSE_BUTTON_LEFT, glfw.RELEASE, 0)
+    for _ in range(5):
+        yield
+    window.on_char(None, ord("s"))
+    report["fractures"] = window.session.fracture_count
+    yield from frames_until(lambda: shows_event(window.glfw.get_window_title(window.window)))
+    report["title"] = window.glfw.get_window_title(window.window)
+    report["screenshot"] = str(window.screenshots[-1])
+    report["renderer"] = window.ctx.info["GL_RENDERER"]
+    yield from try_keys(window, report)
+    window.close()
+    yield
+
+
+def try_keys(window, report):
+    """Overlays 1-4 and a second screenshot, +/- octaves, space, n, r, a zoom; into ``report``."""
+    for key in "1234":
+        window.on_char(None, ord(key))
+    octaves = window.torn.octaves
+    window.on_char(None, ord("-"))
+    report["octaves_step"] = window.torn.octaves - octaves
+    yield
+    yield
+    window.on_char(None, ord("s"))
+    report["overlay_screenshot"] = str(window.screenshots[-1])
+    window.on_char(None, ord(" "))
+    yield from frames_until(lambda: not window.sim_thread.busy, 600)
+    paused_at = window.sim_thread.snapshot.step
+    window.on_char(None, ord("n"))
+    report["one_step"] = (yield from frames_until(lambda: window.sim_thread.snapshot.step == paused_at + 1))
+    window.on_char(None, ord("r"))
+    report["reset"] = (yield from frames_until(lambda: window.sim_thread.snapshot.step == 0))
+    texel = window.torn.texel_world_size
+    window.on_scroll(None, 0.0, 6.0)  # zoom in 1.15^6 = 2.3 times
+    yield
+    report["texel_ratio"] = texel / window.torn.texel_world_size
+
+
+def drive(out_dir: Path) -> int:
+    """An unloaded 12 x 12 sheet, bottom edge fixed, in a 640 x 480 window driven by drag_script."""
+    from warp_paper.config import apply_overrides, build, load_config
+    from warp_paper.simulation import Simulator
+    from warp_paper.viewer.window import ViewerWindow
+
+    name, config = load_config("paper-fig1b")
+    scenario = build(name, apply_overrides(config, ["mesh.grid=12", "load.loads=[]"]))
+    sim = Simulator(scenario.model, scenario.control, scenario.sim_config)
+    report = {}
+    window = ViewerWindow(sim, size=(640, 480), screenshot_dir=out_dir,
+                          script=lambda w: drag_script(w, report))
+    code = window.run()
+    print(json.dumps(report))
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(drive(Path(sys.argv[1])))

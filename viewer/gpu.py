@@ -1,0 +1,55 @@
+"""Small moderngl helpers: the headless context, streamed buffers, textures from NumPy arrays."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["GLUnavailable", "headless_context", "Stream", "texture_from_array"]
+
+
+class GLUnavailable(RuntimeError):
+    """No OpenGL 3.3 context could be made (no EGL, no display, or a driver too old)."""
+
+
+def headless_context():
+    """A standalone OpenGL 3.3 core context on EGL (Mesa llvmpipe where there is no GPU)."""
+    try:
+        import moderngl
+    except ImportError as exc:
+        raise GLUnavailable(f"moderngl is not installed ({exc}); pip install 'warp-paper[viewer]'") from None
+    try:
+        return moderngl.create_standalone_context(backend="egl", require=330)
+    except Exception as exc:  # moderngl/glcontext raise plain Exceptions for a missing EGL
+        raise GLUnavailable(f"no EGL OpenGL 3.3 context: {exc}") from None
+
+
+class Stream:
+    """A buffer rewritten whenever its data changes. It grows by orphaning, which keeps the
+    buffer object (and so every vertex array bound to it) valid."""
+
+    def __init__(self, ctx, reserve: int = 4096):
+        self.buffer = ctx.buffer(reserve=reserve, dynamic=True)
+
+    def write(self, array: np.ndarray) -> None:
+        data = np.ascontiguousarray(array).tobytes()
+        if not data:
+            return
+        if len(data) > self.buffer.size:
+            self.buffer.orphan(max(len(data), 2 * self.buffer.size))
+        self.buffer.write(data)
+
+    def release(self) -> None:
+        self.buffer.release()
+
+
+def texture_from_array(ctx, array: np.ndarray, linear: bool = True, repeat: bool = False):
+    """A 2D texture from (H, W) or (H, W, C) data (uint8 or float32); row 0 at t = 0."""
+    import moderngl
+
+    array = np.ascontiguousarray(array)
+    components = 1 if array.ndim == 2 else array.shape[2]
+    dtype = "f4" if array.dtype == np.float32 else "f1"
+    tex = ctx.texture((array.shape[1], array.shape[0]), components, array.tobytes(), dtype=dtype, alignment=1)
+    tex.repeat_x = tex.repeat_y = repeat
+    tex.filter = (moderngl.LINEAR, moderngl.LINEAR) if linear else (moderngl.NEAREST, moderngl.NEAREST)
+    return tex

@@ -1,0 +1,350 @@
+"""The moderngl renderer: a :class:`SceneSnapshot` (and its torn edges) -> an RGBA framebuffer.
+
+Passes, in order, into an offscreen target cleared to (0, 0, 0, 0):
+
+1. sheet: premultiplied paper (colour, coverage 1), with procedural grain or the stress map;
+2. torn edges (PAPER.md 8, :mod:`warp_paper.texture`): inner-half strips scale the coverage by
+   the mask (blend dst *= src), outer-half strips add it (dst += src, clamped at 1), so the two
+   halves of a closed crack sum to full paper and an open crack shows its torn fibres;
+3. background under the result (dst += background * (1 - coverage)): the crack shows it;
+4. overlays, alpha-blended: wireframe, separation glyphs, nodes and crack tips, the legend.
+
+The same code serves the window (the target is copied to the screen) and headless rendering
+(the target is read back). The renderer keeps GPU copies of the last snapshot's arrays and
+re-uploads topology only when the snapshot's ``tri_nodes`` array object changes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import moderngl
+import numpy as np
+
+from . import glyphs, shaders
+from .camera import Camera
+from .gpu import Stream, texture_from_array
+from .grain import paper_grain
+from .legend import colormap, legend_image, max_principal_stress, stress_range
+from .snapshot import SceneSnapshot
+from .torn import TornEdges
+
+__all__ = ["RenderOptions", "Renderer", "BACKGROUND", "PAPER"]
+
+BACKGROUND = (0.13, 0.15, 0.19)  # dark slate, far from any paper or stress colour
+PAPER = (0.96, 0.94, 0.88)
+WIRE_COLOR = (0.20, 0.22, 0.30, 0.55)
+TRI_VALUE_WIDTH = 1024  # columns of the per-triangle value texture
+
+
+@dataclass
+class RenderOptions:
+    """What to draw. Overlays: wireframe, stress (colour map with legend), glyphs (separation
+    tensor), nodes (fixed and loaded nodes, crack tips); a dragged node's spring is always drawn.
+    grain: paper grain on the sheet; torn: torn-edge textures. grain_tile: world size of one grain
+    tile [m]; grain_strength: its relative brightness variation."""
+
+    wireframe: bool = False
+    stress: bool = False
+    glyphs: bool = False
+    nodes: bool = False
+    grain: bool = True
+    torn: bool = True
+    grain_tile: float = 0.1
+    grain_strength: float = 0.07
+    paper: tuple = PAPER
+    background: tuple = BACKGROUND
+
+
+class Renderer:
+    """Draws snapshots into ``self.target`` (an RGBA8 framebuffer of width x height pixels)."""
+
+    def __init__(self, ctx: moderngl.Context, width: int, height: int, grain_octaves: int = 5):
+        self.ctx = ctx
+        self.target = None
+        self.resize(width, height)
+        p = self._programs = _build_programs(ctx)
+        self._sheet = _SheetBuffers(ctx, p["sheet"], p["wire"])
+        self._torn = _TornBuffers(ctx, p["torn"])
+        self._glyphs = {name: _GlyphBatch(ctx, p["glyph"], tpl) for name, tpl in
+                        (("double", glyphs.DOUBLE_ARROW), ("arrow", glyphs.ARROW),
+                         ("square", glyphs.SQUARE), ("diamond", glyphs.DIAMOND))}
+        self._panel = _Panel(ctx, p["panel"])
+        self._fullscreen = ctx.vertex_array(p["under"], [])
+        self._colormap = texture_from_array(ctx, colormap()[None, :, :])
+        self._grain = None
+        self._value_range = 1.0
+        self.set_grain_octaves(grain_octaves)
+
+    @property
+    def size(self) -> tuple[int, int]:
+        return self.target.size
+
+    def resize(self, width: int, height: int) -> None:
+        if self.target is not None and self.target.size == (width, height):
+            return
+        if self.target is not None:
+            self.target.release()
+        self.target = self.ctx.simple_framebuffer((max(1, width), max(1, height)), components=4)
+
+    def set_grain_octaves(self, octaves: int) -> None:
+        """Rebuild the paper-grain texture with this many turbulence octaves."""
+        if self._grain is not None:
+            self._grain.release()
+        self._grain = texture_from_array(self.ctx, np.round(paper_grain(256, octaves) * 255).astype(np.uint8),
+                                         repeat=True)
+        self._grain.build_mipmaps()  # grain finer than a pixel must average out, not alias
+
+    def render(self, snap: SceneSnapshot, camera: Camera, options: RenderOptions = RenderOptions(),
+               torn: Optional[TornEdges] = None) -> None:
+        """Draw one frame; ``camera`` must have the target's size."""
+        ctx = self.ctx
+        self.target.use()
+        ctx.viewport = (0, 0) + self.size
+        self.target.clear(0.0, 0.0, 0.0, 0.0)
+        view = camera.matrix().tobytes()
+        ctx.disable(moderngl.BLEND)
+        self._draw_sheet(snap, view, options)
+        if options.torn and torn is not None:
+            self._torn.draw(torn, view, options.paper)
+        ctx.enable(moderngl.BLEND)
+        ctx.blend_equation = moderngl.FUNC_ADD
+        ctx.blend_func = moderngl.ONE_MINUS_DST_ALPHA, moderngl.ONE
+        self._programs["under"]["u_background"].value = tuple(options.background)
+        self._fullscreen.render(moderngl.TRIANGLES, vertices=3)
+        ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
+        self._draw_overlays(snap, camera, view, options)
+        ctx.disable(moderngl.BLEND)
+
+    def read(self) -> np.ndarray:
+        """(H, W, 3) uint8 RGB of the target, row 0 at the top."""
+        w, h = self.size
+        data = self.target.read(components=3, alignment=1)
+        return np.frombuffer(data, np.uint8).reshape(h, w, 3)[::-1].copy()
+
+    def _draw_sheet(self, snap: SceneSnapshot, view: bytes, options: RenderOptions) -> None:
+        prog = self._programs["sheet"]
+        prog["u_view"].write(view)
+        prog["u_paper"].value = tuple(options.paper)
+        prog["u_grain_tile"].value = options.grain_tile
+        prog["u_grain_strength"].value = options.grain_strength if options.grain else 0.0
+        prog["u_stress"].value = options.stress
+        self._grain.use(0)
+        self._colormap.use(1)
+        if options.stress:
+            self._value_range = self._sheet.upload_stress(snap)
+            prog["u_value_range"].value = self._value_range
+        self._sheet.draw(snap)
+
+    def _draw_overlays(self, snap: SceneSnapshot, camera: Camera, view: bytes, options: RenderOptions) -> None:
+        if options.wireframe:
+            self._programs["wire"]["u_view"].write(view)
+            self._programs["wire"]["u_color"].value = WIRE_COLOR
+            self._sheet.draw_wire()
+        prog = self._programs["glyph"]
+        prog["u_view"].write(view)
+        prog["u_viewport"].value = tuple(float(x) for x in self.size)
+        if options.glyphs:
+            self._glyphs["double"].draw(glyphs.separation_glyphs(snap, self._sheet.edge_length), pixels=False)
+        if options.nodes:
+            self._draw_nodes(snap)
+        self._draw_drag(snap, camera)  # always: it is the feedback of a mouse drag
+        if options.stress:
+            # The legend keeps its size relative to the frame: 1 at the window's default 720 rows.
+            scale = round(float(np.clip(self.size[1] / 720.0, 0.6, 2.0)), 1)
+            image = legend_image(self._value_range, scale)
+            margin = int(12 * scale)
+            self._panel.draw(image, self.size[0] - image.shape[1] - margin, margin, self.size)
+
+    def _draw_nodes(self, snap: SceneSnapshot) -> None:
+        batches = (("square", glyphs.fixed_node_markers(snap)), ("arrow", glyphs.load_arrows(snap)),
+                   ("diamond", glyphs.crack_tip_markers(snap)))
+        for name, rows in batches:
+            self._glyphs[name].draw(rows, pixels=True)
+
+    def _draw_drag(self, snap: SceneSnapshot, camera: Camera) -> None:
+        spring, handle = glyphs.drag_markers(snap, camera.pixel_size())
+        self._glyphs["arrow"].draw(spring, pixels=True)
+        self._glyphs["square"].draw(handle, pixels=True)
+
+    def release(self) -> None:
+        """Free every GPU object (the context itself belongs to the caller)."""
+        for obj in (self.target, self._grain, self._colormap, self._fullscreen):
+            obj.release()
+        for part in (self._sheet, self._torn, self._panel, *self._glyphs.values()):
+            part.release()
+        for prog in self._programs.values():
+            prog.release()
+
+
+def _build_programs(ctx) -> dict:
+    s = shaders
+    programs = {
+        "sheet": ctx.program(vertex_shader=s.SHEET_VERTEX, fragment_shader=s.SHEET_FRAGMENT),
+        "wire": ctx.program(vertex_shader=s.WORLD_VERTEX, fragment_shader=s.UNIFORM_FRAGMENT),
+        "torn": ctx.program(vertex_shader=s.TORN_VERTEX, fragment_shader=s.TORN_FRAGMENT),
+        "under": ctx.program(vertex_shader=s.FULLSCREEN_VERTEX, fragment_shader=s.UNDER_FRAGMENT),
+        "glyph": ctx.program(vertex_shader=s.GLYPH_VERTEX, fragment_shader=s.COLOR_FRAGMENT),
+        "panel": ctx.program(vertex_shader=s.PANEL_VERTEX, fragment_shader=s.PANEL_FRAGMENT),
+    }
+    programs["sheet"]["u_grain"].value = 0
+    programs["sheet"]["u_colormap"].value = 1
+    programs["sheet"]["u_tri_value"].value = 2
+    return programs
+
+
+class _SheetBuffers:
+    """The sheet's vertex, index and per-triangle value data on the GPU."""
+
+    def __init__(self, ctx, sheet_prog, wire_prog):
+        self.ctx = ctx
+        self.position, self.rest, self.tris, self.edges = (Stream(ctx) for _ in range(4))
+        self.vao = ctx.vertex_array(sheet_prog, [(self.position.buffer, "2f", "in_position"),
+                                                 (self.rest.buffer, "2f", "in_rest")],
+                                    index_buffer=self.tris.buffer, index_element_size=4)
+        self.wire_vao = ctx.vertex_array(wire_prog, [(self.position.buffer, "2f", "in_position")],
+                                         index_buffer=self.edges.buffer, index_element_size=4)
+        self.tri_value = None
+        self._topology = None
+        self._edge_count = 0
+        self.edge_length = 0.0
+
+    def _upload_topology(self, snap: SceneSnapshot) -> None:
+        if snap.tri_nodes is self._topology:
+            return
+        self._topology = snap.tri_nodes
+        self.rest.write(snap.node_rest_position.astype(np.float32))
+        self.tris.write(snap.tri_nodes.astype(np.int32))
+        self.edges.write(snap.edge_nodes.astype(np.int32))
+        e = snap.edge_nodes
+        lengths = np.linalg.norm(snap.node_rest_position[e[:, 0]] - snap.node_rest_position[e[:, 1]], axis=1)
+        self.edge_length = float(np.median(lengths)) if lengths.size else 0.0
+
+    def upload_stress(self, snap: SceneSnapshot) -> float:
+        """Write the per-triangle max principal stress; returns the colour range [Pa]."""
+        value = max_principal_stress(snap.tri_stress)
+        rows = max(1, -(-value.size // TRI_VALUE_WIDTH))
+        padded = np.zeros(rows * TRI_VALUE_WIDTH, np.float32)
+        padded[:value.size] = value
+        if self.tri_value is None or self.tri_value.size != (TRI_VALUE_WIDTH, rows):
+            if self.tri_value is not None:
+                self.tri_value.release()
+            self.tri_value = self.ctx.texture((TRI_VALUE_WIDTH, rows), 1, dtype="f4")
+            self.tri_value.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self.tri_value.write(padded.tobytes())
+        self.tri_value.use(2)
+        return stress_range(value)
+
+    def draw(self, snap: SceneSnapshot) -> None:
+        self._upload_topology(snap)
+        self.position.write(snap.node_position.astype(np.float32))
+        if snap.tri_count:
+            self.vao.render(moderngl.TRIANGLES, vertices=3 * snap.tri_count)
+        self._edge_count = int(snap.edge_nodes.shape[0])
+
+    def draw_wire(self) -> None:
+        if self._edge_count:
+            self.wire_vao.render(moderngl.LINES, vertices=2 * self._edge_count)
+
+    def release(self) -> None:
+        for obj in (self.vao, self.wire_vao, self.position, self.rest, self.tris, self.edges, self.tri_value):
+            if obj is not None:
+                obj.release()
+
+
+class _TornBuffers:
+    """Strip geometry and the mask texture; the mask is re-uploaded when its version changes."""
+
+    def __init__(self, ctx, prog):
+        self.ctx, self.prog = ctx, prog
+        self.position, self.texcoord, self.tris = Stream(ctx), Stream(ctx), Stream(ctx)
+        self.vao = ctx.vertex_array(prog, [(self.position.buffer, "2f", "in_position"),
+                                           (self.texcoord.buffer, "2f", "in_texcoord")],
+                                    index_buffer=self.tris.buffer, index_element_size=4)
+        self.mask = None
+        self._version = None
+
+    def draw(self, torn: TornEdges, view: bytes, paper: tuple) -> None:
+        if torn.mask_version != self._version:
+            if self.mask is not None:
+                self.mask.release()
+            self.mask = texture_from_array(self.ctx, torn.mask.astype(np.float32))
+            self._version = torn.mask_version
+        self.position.write(torn.vertex_position.astype(np.float32))
+        self.texcoord.write(torn.vertex_texcoord.astype(np.float32))
+        self.tris.write(torn.tri_vertices.astype(np.int32))
+        self.prog["u_view"].write(view)
+        self.prog["u_paper"].value = tuple(paper)
+        self.mask.use(0)
+        ctx, erase, total = self.ctx, torn.erase_tri_count, torn.tri_vertices.shape[0]
+        ctx.enable(moderngl.BLEND)
+        ctx.blend_equation = moderngl.FUNC_ADD
+        self.prog["u_erase"].value = True
+        ctx.blend_func = moderngl.ZERO, moderngl.SRC_COLOR
+        if erase:
+            self.vao.render(moderngl.TRIANGLES, vertices=3 * erase)
+        self.prog["u_erase"].value = False
+        ctx.blend_func = moderngl.ONE, moderngl.ONE
+        if total > erase:
+            self.vao.render(moderngl.TRIANGLES, vertices=3 * (total - erase), first=3 * erase)
+        ctx.disable(moderngl.BLEND)
+
+    def release(self) -> None:
+        for obj in (self.vao, self.position, self.texcoord, self.tris, self.mask):
+            if obj is not None:
+                obj.release()
+
+
+class _GlyphBatch:
+    """One glyph template drawn instanced from rows of :data:`glyphs.INSTANCE_FLOATS` floats."""
+
+    def __init__(self, ctx, prog, template: np.ndarray):
+        self.prog = prog
+        self.template = ctx.buffer(template.astype(np.float32).tobytes())
+        self.vertex_count = template.shape[0]
+        self.instances = Stream(ctx)
+        self.vao = ctx.vertex_array(prog, [(self.template, "2f", "in_shape"),
+                                           (self.instances.buffer, "2f 2f 2f 4f/i",
+                                            "in_center", "in_axis", "in_size", "in_color")])
+
+    def draw(self, rows: np.ndarray, pixels: bool) -> None:
+        if not len(rows):
+            return
+        self.instances.write(rows.astype(np.float32))
+        self.prog["u_pixels"].value = pixels
+        self.vao.render(moderngl.TRIANGLES, vertices=self.vertex_count, instances=len(rows))
+
+    def release(self) -> None:
+        for obj in (self.vao, self.template, self.instances):
+            obj.release()
+
+
+class _Panel:
+    """A screen-space RGBA image (the legend), re-uploaded only when the image object changes."""
+
+    def __init__(self, ctx, prog):
+        self.ctx, self.prog = ctx, prog
+        self.quad = Stream(ctx)
+        self.vao = ctx.vertex_array(prog, [(self.quad.buffer, "2f 2f", "in_pixel", "in_uv")])
+        self.texture = None
+        self._image = None
+
+    def draw(self, image: np.ndarray, x: float, y: float, viewport: tuple) -> None:
+        if image is not self._image:
+            if self.texture is not None:
+                self.texture.release()
+            self.texture = texture_from_array(self.ctx, image, linear=False)
+            self._image = image
+        h, w = image.shape[:2]
+        # The image's row 0 is its top and sits at texture t = 0.
+        self.quad.write(np.array([[x, y, 0, 0], [x + w, y, 1, 0], [x + w, y + h, 1, 1],
+                                  [x, y, 0, 0], [x + w, y + h, 1, 1], [x, y + h, 0, 1]], np.float32))
+        self.prog["u_viewport"].value = tuple(float(v) for v in viewport)
+        self.texture.use(0)
+        self.vao.render(moderngl.TRIANGLES, vertices=6)
+
+    def release(self) -> None:
+        for obj in (self.vao, self.quad, self.texture):
+            if obj is not None:
+                obj.release()

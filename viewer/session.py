@@ -1,0 +1,102 @@
+"""The viewer's only caller of the Simulator: steps it in frame-sized batches and publishes
+snapshots, reporting fractures and stopping cleanly when the simulation cannot go on."""
+
+from __future__ import annotations
+
+import time
+from typing import Optional
+
+import numpy as np
+
+from warp_paper.simulation import SimulationError, Simulator, StepRecord
+from warp_paper.solver import SingularSystemError
+
+from .snapshot import SceneSnapshot, SnapshotTaker
+
+__all__ = ["SimSession", "default_drag_stiffness", "describe_step"]
+
+
+def default_drag_stiffness(sim: Simulator) -> float:
+    """Spring stiffness of a mouse drag [N/m]: a fifth of one bar's E A / h (E t for CST), so a
+    dragged node closes a good part of its distance to the cursor per step without overshooting."""
+    material = sim.model.material
+    if sim.config.element == "cst":
+        return 0.2 * material.E * material.t
+    e = sim.model.edges()
+    h = float(np.median(np.linalg.norm(np.diff(sim.model.node_rest_position[e], axis=1)[:, 0], axis=1)))
+    return 0.2 * material.E * material.A / h
+
+
+def describe_step(record: StepRecord) -> str:
+    """One line on what a step did that a user would want to see, or '' if nothing notable."""
+    parts = [f"node {e.node} fractured (v = {e.eigenvalue:.3g} N)" for e in record.events]
+    parts += [f"a piece of {d['node_count']} nodes came loose" for d in record.detached_pieces]
+    return f"step {record.step}: " + ", ".join(parts) if parts else ""
+
+
+class SimSession:
+    """Steps one Simulator for a viewer.
+
+    steps_per_frame: most steps per :meth:`advance`. budget_s: a batch stops early once it has
+    taken this long (None: no limit), so a frame never waits for many slow steps.
+    snapshot: the latest SceneSnapshot. message: the last fracture or stop. halted: the
+    simulation raised and cannot step again until :meth:`reset`. fracture_count: events so far.
+    steps_per_second: measured over the last batch.
+    """
+
+    def __init__(self, sim: Simulator, steps_per_frame: int = 1, budget_s: Optional[float] = None):
+        self.sim = sim
+        self.steps_per_frame = steps_per_frame
+        self.budget_s = budget_s
+        self._taker = SnapshotTaker(sim)
+        self._record: Optional[StepRecord] = None
+        self.message = ""
+        self.halted = False
+        self.steps_per_second = 0.0
+        self.snapshot: SceneSnapshot = self._taker.take()
+
+    @property
+    def fracture_count(self) -> int:
+        return len(self.sim.events)
+
+    def advance(self, steps: Optional[int] = None) -> SceneSnapshot:
+        """Run up to ``steps`` (default steps_per_frame) steps within the time budget."""
+        steps = self.steps_per_frame if steps is None else steps
+        start = time.perf_counter()
+        done = 0
+        while done < steps and not self.halted:
+            self._step()
+            done += 1
+            if self.budget_s is not None and time.perf_counter() - start > self.budget_s:
+                break
+        if done:
+            self.steps_per_second = done / max(time.perf_counter() - start, 1e-9)
+        return self.refresh()
+
+    def _step(self) -> None:
+        try:
+            self._record = self.sim.step()
+        except (SimulationError, SingularSystemError) as exc:
+            self.halted = True
+            self.message = f"stopped: {exc}"
+            return
+        note = describe_step(self._record)
+        if note:
+            self.message = note
+
+    def refresh(self) -> SceneSnapshot:
+        """Take a new snapshot now (after a drag or a reset) and return it."""
+        self.snapshot = self._taker.take(self._record, self.message)
+        return self.snapshot
+
+    def reset(self) -> SceneSnapshot:
+        """Back to the initial sheet (Simulator.reset)."""
+        self.sim.reset()
+        self._record = None
+        self.halted = False
+        self.message = "reset"
+        return self.refresh()
+
+    def set_drag(self, node: Optional[int], target=None, stiffness: float = 0.0) -> None:
+        """Pull ``node`` toward ``target`` [m] with a spring (None releases it)."""
+        self.sim.set_drag(node, target, stiffness)

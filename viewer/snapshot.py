@@ -1,0 +1,166 @@
+"""What the viewer draws: a :class:`SceneSnapshot`, copies of a Simulator's arrays at one moment.
+
+The viewer owns no simulation data. A snapshot is taken after a step (by the headless loop or the
+window's simulation thread) and then read by the renderer on its own, so the Simulator may go on
+stepping meanwhile. Nothing here imports OpenGL.
+
+Topology and positions come from the Simulator's current model and state (after the step's
+rebuild, so a new crack shows at once); stress and separation come from the last StepRecord, the
+analysed state before that rebuild. Triangles and nodes the rebuild appended have no analysed
+value yet: their stress is NaN and their separation zero until the next step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from warp_paper.model import CrackEdges, Model
+
+__all__ = ["SceneSnapshot", "SnapshotTaker", "sym2_max_eig", "crack_tip_nodes", "unique_edges"]
+
+
+@dataclass(frozen=True)
+class SceneSnapshot:
+    """One drawable moment of a simulation (all arrays are private copies).
+
+    step: step counter. node_position: (N, 2) float64 drawn positions [m]. node_rest_position: (N, 2) float64 material
+    coordinates [m] (the paper grain sticks to them). tri_nodes: (M, 3) int32 counter-clockwise.
+    edge_nodes: (E, 2) int32 unique mesh edges (wireframe).
+    tri_nodes, edge_nodes, crack_tips and crack_edges are shared, read-only, by every snapshot
+    of one topology, so a renderer can tell a topology change by their identity.
+    tri_stress: (M, 2, 2) float64 Cauchy stress [Pa], NaN where not analysed yet.
+    node_separation: (N, 2, 2) float64 separation tensor zeta [N] (PAPER.md 6), zero where unknown.
+    node_toughness: (N,) float64 fracture threshold tau_i [N].
+    node_fixed: (N,) bool. node_load: (N, 2) float64 applied load [N].
+    crack_tips: (K,) int32 nodes where a crack ends inside the sheet.
+    crack_edges: the model's paired crack edges (for the torn-edge strips).
+    drag: (node, target (2,) [m]) of the spring the user pulls, or None.
+    events: the last step's FractureEvents. message: the last notable thing that happened.
+    """
+
+    step: int
+    node_position: np.ndarray
+    node_rest_position: np.ndarray
+    tri_nodes: np.ndarray
+    edge_nodes: np.ndarray
+    tri_stress: np.ndarray
+    node_separation: np.ndarray
+    node_toughness: np.ndarray
+    node_fixed: np.ndarray
+    node_load: np.ndarray
+    crack_tips: np.ndarray
+    crack_edges: CrackEdges
+    drag: Optional[tuple] = None
+    events: tuple = ()
+    message: str = ""
+
+    @classmethod
+    def of_model(cls, model: Model, position: Optional[np.ndarray] = None, **fields) -> "SceneSnapshot":
+        """A snapshot of a model alone, without a Simulator (tests, benchmarks): at rest or at
+        ``position``, no stress, no separation, nothing fixed or loaded, unless ``fields`` say."""
+        n, m = model.node_count, model.tri_count
+        tri = model.tri_nodes.astype(np.int32)
+        base = dict(step=0, node_position=model.node_rest_position if position is None else position,
+                    node_rest_position=model.node_rest_position, tri_nodes=tri, edge_nodes=unique_edges(tri),
+                    tri_stress=np.zeros((m, 2, 2)), node_separation=np.zeros((n, 2, 2)),
+                    node_toughness=np.full(n, model.material.tau), node_fixed=np.zeros(n, bool),
+                    node_load=np.zeros((n, 2)), crack_tips=crack_tip_nodes(model.crack_edges),
+                    crack_edges=model.crack_edges)
+        return cls(**dict(base, **fields))
+
+    @property
+    def node_count(self) -> int:
+        return int(self.node_position.shape[0])
+
+    @property
+    def tri_count(self) -> int:
+        return int(self.tri_nodes.shape[0])
+
+    def bounds(self) -> np.ndarray:
+        """(2, 2) [[xmin, ymin], [xmax, ymax]] of the drawn positions [m]."""
+        return np.stack([self.node_position.min(axis=0), self.node_position.max(axis=0)])
+
+
+class SnapshotTaker:
+    """Takes snapshots of one Simulator, recomputing topology-derived arrays (edges, crack tips,
+    toughness) only when the Simulator's model object changes (a rebuild or a reset replaces it)."""
+
+    def __init__(self, sim):
+        self.sim = sim
+        self._model: Optional[Model] = None
+        self._derived: dict = {}
+
+    def take(self, record=None, message: str = "") -> SceneSnapshot:
+        """A snapshot of the Simulator now; ``record`` is the StepRecord of the step just run."""
+        sim = self.sim
+        model, state = sim.model, sim.state
+        if model is not self._model:
+            self._refresh(model)
+        n, m = model.node_count, model.tri_count
+        stress = _padded(getattr(record and record.state, "tri_stress", None), m, np.nan)
+        separation = _padded(getattr(record and record.state, "node_separation", None), n, 0.0)
+        drag = None if sim.drag is None else (sim.drag[0], sim.drag[1].copy())
+        return SceneSnapshot(
+            step=state.step,
+            node_position=state.node_position.copy(), node_rest_position=model.node_rest_position.copy(),
+            tri_nodes=self._derived["tri_nodes"], edge_nodes=self._derived["edges"],
+            tri_stress=stress, node_separation=separation, node_toughness=self._derived["toughness"],
+            node_fixed=sim.control.node_fixed.copy(), node_load=sim.control.node_load.copy(),
+            crack_tips=self._derived["tips"], crack_edges=self._derived["cracks"], drag=drag,
+            events=tuple(record.events) if record is not None else (), message=message)
+
+    def _refresh(self, model: Model) -> None:
+        self._model = model
+        tri_nodes = model.tri_nodes.astype(np.int32)  # a copy: the rebuild reuses its buffers
+        cracks = model.crack_edges.copy()
+        derived = {"tri_nodes": tri_nodes, "edges": unique_edges(tri_nodes), "tips": crack_tip_nodes(cracks),
+                   "toughness": self.sim.criterion.node_toughness(model)}
+        for array in derived.values():
+            array.setflags(write=False)
+        self._derived = dict(derived, cracks=cracks)
+
+
+def _padded(values: Optional[np.ndarray], count: int, fill: float) -> np.ndarray:
+    """A (count, 2, 2) copy of per-entity tensors, padded with ``fill`` for appended entities."""
+    out = np.full((count, 2, 2), fill)
+    if values is not None:
+        k = min(count, values.shape[0])
+        out[:k] = values[:k]
+    return out
+
+
+def unique_edges(tri_nodes: np.ndarray) -> np.ndarray:
+    """(E, 2) int32 undirected edges of a triangle list, each once."""
+    e = np.sort(tri_nodes[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1).astype(np.int64)
+    key = np.unique(e[:, 0] << 32 | e[:, 1])
+    return np.stack([key >> 32, key & 0xFFFFFFFF], axis=1).astype(np.int32)
+
+
+def crack_tip_nodes(cracks: CrackEdges) -> np.ndarray:
+    """(K,) int32 crack-tip nodes: a node shared by a crack edge and its partner.
+
+    Along a crack the two sides have separate copies of every node; only at a tip inside the sheet
+    does one node still belong to both sides (PAPER.md 7: q stays one node).
+    """
+    if cracks.count == 0:
+        return np.zeros(0, np.int32)
+    own, other = cracks.nodes, cracks.nodes[cracks.partner]
+    shared = (own[:, :, None] == other[:, None, :]).any(axis=2)
+    return np.unique(own[shared]).astype(np.int32)
+
+
+def sym2_max_eig(tensor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Largest eigenvalue (K,) and its unit eigenvector (K, 2) of symmetric (K, 2, 2) tensors.
+
+    Closed form (cheaper than a batched eigh at 1e5 entries); NaN tensors give NaN values.
+    """
+    a, b, c = tensor[:, 0, 0], 0.5 * (tensor[:, 0, 1] + tensor[:, 1, 0]), tensor[:, 1, 1]
+    half_diff = 0.5 * (a - c)
+    radius = np.hypot(half_diff, b)
+    value = 0.5 * (a + c) + radius
+    # The eigenvector's angle is half the angle of (a - c, 2b); isotropic tensors pick x.
+    angle = 0.5 * np.arctan2(b, half_diff)
+    return value, np.stack([np.cos(angle), np.sin(angle)], axis=1)

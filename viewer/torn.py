@@ -1,0 +1,100 @@
+"""Torn-edge strips and their mask texture for the renderer (PAPER.md 8).
+
+The geometry is :func:`warp_paper.crack_geometry.crack_strips` (mitred strips straddling each
+crack side) and the mask is :class:`warp_paper.texture.TornEdgeAtlas` (turbulence coverage that
+both sides of a crack share). This module only hands their arrays to the renderer as a
+:class:`TornEdges`, which a test can also build by hand.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from warp_paper.crack_geometry import crack_strips
+from warp_paper.texture import TornEdgeAtlas, TornEdgeStyle
+
+from .snapshot import SceneSnapshot
+
+__all__ = ["TornEdges", "TornEdgeBuilder"]
+
+_mask_versions = itertools.count(1)
+
+
+@dataclass(frozen=True)
+class TornEdges:
+    """What the torn-edge pass draws.
+
+    vertex_position: (V, 2) float32 [m]. vertex_texcoord: (V, 2) float32 mask coordinates in
+    [0, 1] (GL convention: row 0 of ``mask`` is at t = 0). tri_vertices: (T, 3) int32.
+    erase_tri_count: the first this many triangles lie over their own paper and scale its
+    coverage by the mask; the rest lie in the gap and add the mask's coverage.
+    mask: (H, W) float32 paper coverage in [0, 1]. mask_version: changes whenever ``mask`` does.
+    """
+
+    vertex_position: np.ndarray
+    vertex_texcoord: np.ndarray
+    tri_vertices: np.ndarray
+    erase_tri_count: int
+    mask: np.ndarray
+    mask_version: int
+
+
+class TornEdgeBuilder:
+    """Keeps the mask atlas of one simulation's cracks up to date and builds the strips of each
+    snapshot. texel_world_size [m]: set it to the world size of a screen pixel. octaves: the
+    profile's turbulence octaves n (None: as many as the texel resolves). backend: noise backend
+    (None: OpenCL when available, else NumPy)."""
+
+    def __init__(self, texel_world_size: float, octaves: Optional[int] = None, seed: int = 0, backend=None):
+        self.seed = int(seed)
+        self.backend = backend
+        self._octaves = octaves
+        self.set_texel_world_size(texel_world_size)
+
+    @property
+    def octaves(self) -> int:
+        """The profile octaves in use."""
+        return self.style.mask_spec.profile.octaves
+
+    @property
+    def texel_world_size(self) -> float:
+        return self.style.texel_world_size
+
+    def set_octaves(self, octaves: Optional[int]) -> None:
+        """Change n (None: as many as the texel resolves); the atlas is recomputed."""
+        if octaves is not None and not (isinstance(octaves, int) and 1 <= octaves <= 16):
+            raise ValueError(f"torn-edge octaves must be an integer in [1, 16], got {octaves!r}")
+        self._octaves = octaves
+        self._restyle(self.texel_world_size)
+
+    def set_texel_world_size(self, texel_world_size: float) -> None:
+        """Change the texel size (after a zoom, to keep a texel about a pixel); the atlas is recomputed."""
+        self._restyle(float(texel_world_size))
+
+    def _restyle(self, texel_world_size: float) -> None:
+        self.style = TornEdgeStyle(texel_world_size=texel_world_size, octaves=self._octaves, seed=self.seed)
+        self.atlas = TornEdgeAtlas(self.style, self.backend)
+        self.backend = self.atlas.backend
+        self._cracks = None
+        self._version = next(_mask_versions)
+
+    def build(self, snap: SceneSnapshot) -> Optional[TornEdges]:
+        """The strips of the snapshot's cracks at its drawn positions, or None without a crack.
+
+        The atlas depends only on (crack id, material arc length), so after a reset a new crack
+        with a reused id reads columns that are still correct.
+        """
+        cracks = snap.crack_edges
+        if cracks.count == 0:
+            return None
+        if cracks is not self._cracks:
+            if self.atlas.update(cracks):
+                self._version = next(_mask_versions)
+            self._cracks = cracks
+        strips = crack_strips(cracks, snap.node_position, self.style.half_width)
+        return TornEdges(strips.vertex_position.astype(np.float32), self.atlas.texcoord(strips),
+                         strips.tri_vertices, strips.erase_tri_count, self.atlas.mask, self._version)
