@@ -1,13 +1,16 @@
 """Time per fracture event of the mesh rebuild (PAPER.md section 7) against mesh size.
 
-    python bench/bench_rebuild.py [--quick]
+    python bench/bench_rebuild.py [--quick] [--out PATH]
 
 Grid meshes of about 1e3, 1e4, 1e5 and 1e6 triangles (the paper's one-diagonal grid). On each,
 cracks start at random interior nodes in random directions and are followed tip by tip, one
-event per ``rebuild`` call (as a simulation step makes them). The figure is the median wall time
-of one call; the topology build (done once, on the first rebuild) is reported separately. The goal
-is <= 100 us per event and flat: the cost of an event must not grow with the mesh. Prints a table
-and writes ``bench/results/rebuild_cpu.json``. Never part of the test suite.
+event per ``rebuild`` call (as a simulation step makes them), each crack on a fresh copy of the
+mesh. The figure is the median wall time of one call (the first event of a crack cuts both ways,
+the others from the tip) in the fastest of several replays of the same cracks, as the machine's
+other load only ever adds time; the topology build (done once, on the first rebuild) is reported
+separately. The goal is <= 100 us per event and flat: the cost of an event must not grow with the
+mesh. Prints a table and writes ``bench/results/rebuild_cpu.json`` (or ``--out``). Never part of
+the test suite.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ import numpy as np
 
 from warp_paper.mesh import grid_mesh
 from warp_paper.model import FractureEvent, Model
-from warp_paper.rebuild import rebuild, validate
+from warp_paper.rebuild import copy_model, rebuild, validate
 
 SIZES = (1_000, 10_000, 100_000, 1_000_000)
 
@@ -41,35 +44,56 @@ def tip_along(model: Model, crack: int, direction: np.ndarray) -> int:
     return int(nodes[np.argmax(model.node_rest_position[nodes] @ direction)])
 
 
-def run_size(triangles: int, chains: int, chain_length: int, seed: int = 0) -> dict:
+def record_chains(base: Model, chains: int, chain_length: int, seed: int) -> list:
+    """Crack paths to replay: each a list of events, grown tip by tip on a fresh copy of ``base``."""
     rng = np.random.default_rng(seed)
-    model = grid_for(triangles)
-    initial = model.tri_count
-    t0 = time.perf_counter()
-    model, _ = rebuild(model, [])  # builds the topology, cuts nothing
-    build = time.perf_counter() - t0
-    times = []
-    for chain in range(chains):
-        # Start away from the outline so most chains run their full length.
-        start = rng.uniform(0.2, 0.8, 2)
-        node = int(np.argmin(((model.node_rest_position[: model.node_count] - start) ** 2).sum(axis=1)))
+    paths = []
+    for _ in range(chains):
+        model = copy_model(base)
+        start = rng.uniform(0.3, 0.7, 2)
+        node = int(np.argmin(((model.node_rest_position - start) ** 2).sum(axis=1)))
         angle = rng.uniform(0.0, 2.0 * np.pi)
-        for step in range(chain_length):
+        path = []
+        for _ in range(chain_length):
             direction = np.array([np.cos(angle), np.sin(angle)])
-            event = FractureEvent(node, (-direction[1], direction[0]))
-            t0 = time.perf_counter()
-            model, node_map = rebuild(model, [event])
-            times.append(time.perf_counter() - t0)
-            if node_map.skipped_events or model.crack_edges.count == 0:
+            path.append(FractureEvent(node, (-direction[1], direction[0])))
+            model, node_map = rebuild(model, path[-1:])
+            if node_map.skipped_events:
                 break
             node = tip_along(model, int(model.crack_edges.crack[-1]), direction)
             angle += rng.normal(0.0, 0.2)
-    warm = np.array(times[chain_length:])  # the first chain warms caches and allocators up
-    if triangles <= 100_000:
-        validate(model)
-    return {"triangles_initial": initial, "triangles_final": model.tri_count, "nodes_final": model.node_count,
-            "events": int(warm.size), "topology_build_s": build,
-            "event_median_us": float(np.median(warm) * 1e6), "event_p90_us": float(np.percentile(warm, 90) * 1e6)}
+        paths.append(path)
+    validate(model)
+    return paths
+
+
+def time_paths(base: Model, paths: list) -> np.ndarray:
+    """Wall time [s] of each event's rebuild call, every path replayed on a fresh copy of ``base``."""
+    times = []
+    for path in paths:
+        model = copy_model(base)
+        for e in path:
+            t0 = time.perf_counter()
+            model, _ = rebuild(model, [e])
+            times.append(time.perf_counter() - t0)
+    return np.array(times)
+
+
+def run_size(triangles: int, chains: int, chain_length: int, repeats: int, seed: int = 0) -> dict:
+    """Median time per event over ``repeats`` replays of the same cracks (the fastest replay is
+    the figure: the machine's other load only ever adds time)."""
+    base = grid_for(triangles)
+    initial = base.tri_count
+    t0 = time.perf_counter()
+    base, _ = rebuild(base, [])  # builds the topology, cuts nothing
+    build = time.perf_counter() - t0
+    paths = record_chains(base, chains, chain_length, seed)
+    time_paths(base, paths[:5])  # warm-up
+    replays = [time_paths(base, paths) for _ in range(repeats)]
+    best = min(replays, key=np.median)
+    return {"triangles_initial": initial, "events": int(best.size), "topology_build_s": build,
+            "event_median_us": float(np.median(best) * 1e6), "event_p90_us": float(np.percentile(best, 90) * 1e6),
+            "event_median_us_per_replay": [float(np.median(r) * 1e6) for r in replays]}
 
 
 def machine() -> dict:
@@ -85,21 +109,22 @@ def machine() -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer events, sizes up to 1e5")
+    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "rebuild_cpu.json")
     args = parser.parse_args()
     sizes = SIZES[:3] if args.quick else SIZES
-    chains, length = (10, 10) if args.quick else (40, 12)
+    chains, length, repeats = (10, 8, 2) if args.quick else (60, 8, 5)
     rows = []
     print(f"{'triangles':>10} {'build [s]':>10} {'events':>7} {'median [us]':>12} {'p90 [us]':>9}")
     for size in sizes:
-        r = run_size(size, chains, length)
+        r = run_size(size, chains, length, repeats)
         r["triangles"] = size
         rows.append(r)
         print(f"{size:>10.0e} {r['topology_build_s']:>10.3f} {r['events']:>7} "
               f"{r['event_median_us']:>12.1f} {r['event_p90_us']:>9.1f}")
     ratio = rows[-1]["event_median_us"] / rows[0]["event_median_us"]
     print(f"largest / smallest median: {ratio:.2f}")
-    out = Path(__file__).parent / "results" / "rebuild_cpu.json"
-    out.parent.mkdir(exist_ok=True)
+    out = args.out
+    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"machine": machine(), "quick": args.quick, "results": rows,
                                "flatness_ratio": ratio}, indent=1))
     print(f"wrote {out}")

@@ -215,6 +215,7 @@ class NodeMap:
     old_node_count: nodes before the rebuild. node_source: (K, 2) int64. node_weight: (K,) float64.
     old_tri_count: triangles before. tri_source: (J,) int64 parent of each appended triangle.
     tri_changed: (C,) int64 existing triangles whose node list changed.
+    skipped_events: (event index, reason) of each event the rebuild did not apply.
     """
 
     old_node_count: int
@@ -223,6 +224,7 @@ class NodeMap:
     old_tri_count: int = 0
     tri_source: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     tri_changed: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    skipped_events: tuple = ()
 
     @property
     def new_node_count(self) -> int:
