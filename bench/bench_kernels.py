@@ -26,7 +26,7 @@ def bytes_moved(kernel: str, tris: int, nodes: int, s: int) -> int:
     once, every output written once; gathers of node data counted per triangle corner)."""
     v2, m22 = 2 * s, 4 * s
     per_tri = {
-        "eval_tri_stiffness": 12 + 3 * v2 + 24 * 4 + 21 * s,
+        "eval_tri_stiffness": 12 + 3 * v2 + 24 * s,
         "eval_tri_stress": 12 + 3 * v2 + 3 * v2 + m22,
         "split_tri_stress": m22 + 2 * m22,
         "accumulate_node_forces": 12 + 3 * v2 + 2 * m22 + 3 * 2 * (2 * v2 + 2 * m22),
@@ -58,14 +58,14 @@ def setup(tris: int, device: str, dtype: str):
     fixed = np.zeros(N, bool)
     fixed[:n] = True
     pattern = StiffnessPattern.build(mesh.tri_nodes, ~fixed)
-    slot = wp.array(pattern.slot, dtype=wp.int32, device=device)
+    dof_free = wp.array(pattern.dof_free, dtype=wp.int32, device=device)
     z = lambda dt, count: wp.zeros(count, dtype=dt, device=device)  # noqa: E731
     values, s, sp, sm = z(an.scalar, pattern.nnz), z(an.mat22, M), z(an.mat22, M), z(an.mat22, M)
     fp, fm, op, om = z(an.vec2, N), z(an.vec2, N), z(an.mat22, N), z(an.mat22, N)
     zeta, value, normal = z(an.mat22, N), z(an.scalar, N), z(an.vec2, N)
     tau, eligible, score = wp.full(N, 1.0, dtype=an.scalar, device=device), wp.ones(N, dtype=wp.int32, device=device), z(an.scalar, N)
     launches = {
-        "eval_tri_stiffness": lambda: stiffness.eval_tri_stiffness(x, tri, params, slot, values),
+        "eval_tri_stiffness": lambda: stiffness.eval_tri_stiffness(x, tri, params, dof_free, values),
         "eval_tri_stress": lambda: stress.eval_tri_stress(x, tri, u, params, s),
         "split_tri_stress": lambda: split.split_tri_stress(s, sp, sm),
         "accumulate_node_forces": lambda: forces.accumulate_node_forces(x, tri, params, sp, sm, fp, fm, op, om),

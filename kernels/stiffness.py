@@ -2,7 +2,7 @@
 
 Each triangle contributes six 2x2 blocks, K_00, K_11, K_22 (diagonal) and K_01, K_12, K_20; the
 global K is their sum, so an edge shared by two triangles carries two bars, as in the paper.
-``eval_tri_stiffness`` writes them as COO values at slots the host computed once per topology;
+``eval_tri_stiffness`` writes them as COO values, 24 per triangle (warp_paper.assembly's layout);
 ``apply_stiffness`` multiplies K by a vector without forming it (reactions, CG on the GPU).
 """
 
@@ -67,28 +67,32 @@ def _kernels(scalar):
     blocks = tri_stiffness_func(scalar)
 
     @wp.func
-    def emit(vals: wp.array(dtype=scalar), slot: wp.array2d(dtype=wp.int32), t: int, b: int, k: mat22):
+    def emit(vals: wp.array(dtype=scalar), dof_free: wp.array(dtype=wp.int32), t: int, b: int,
+             ia: int, ib: int, k: mat22):
+        # Entry 24 t + 4 b + 2 r + c; 0 where a DOF is eliminated or above a diagonal block's diagonal.
         for r in range(2):
             for c in range(2):
-                s = slot[t, 4 * b + 2 * r + c]
-                if s >= 0:
-                    vals[s] = k[r, c]
+                keep = dof_free[2 * ia + r] >= 0 and dof_free[2 * ib + c] >= 0 and not (ia == ib and r < c)
+                v = scalar(0.0)
+                if keep:
+                    v = k[r, c]
+                vals[24 * t + 4 * b + 2 * r + c] = v
 
     @wp.kernel(module="unique")
     def eval_tri_stiffness_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
-                                  params: Params, slot: wp.array2d(dtype=wp.int32),
+                                  params: Params, dof_free: wp.array(dtype=wp.int32),
                                   values: wp.array(dtype=scalar)):
         t = wp.tid()
-        x0 = node_position[tri_nodes[t, 0]]
-        x1 = node_position[tri_nodes[t, 1]]
-        x2 = node_position[tri_nodes[t, 2]]
-        k00, k11, k22, k01, k12, k20 = blocks(x0, x1, x2, params)
-        emit(values, slot, t, 0, k00)
-        emit(values, slot, t, 1, k11)
-        emit(values, slot, t, 2, k22)
-        emit(values, slot, t, 3, k01)
-        emit(values, slot, t, 4, k12)
-        emit(values, slot, t, 5, k20)
+        i0 = tri_nodes[t, 0]
+        i1 = tri_nodes[t, 1]
+        i2 = tri_nodes[t, 2]
+        k00, k11, k22, k01, k12, k20 = blocks(node_position[i0], node_position[i1], node_position[i2], params)
+        emit(values, dof_free, t, 0, i0, i0, k00)
+        emit(values, dof_free, t, 1, i1, i1, k11)
+        emit(values, dof_free, t, 2, i2, i2, k22)
+        emit(values, dof_free, t, 3, i0, i1, k01)
+        emit(values, dof_free, t, 4, i1, i2, k12)
+        emit(values, dof_free, t, 5, i2, i0, k20)
 
     @wp.kernel(module="unique")
     def apply_stiffness_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
@@ -111,16 +115,15 @@ def _kernels(scalar):
     return eval_tri_stiffness_kernel, apply_stiffness_kernel
 
 
-def eval_tri_stiffness(node_position: wp.array, tri_nodes: wp.array, params, slot: wp.array,
+def eval_tri_stiffness(node_position: wp.array, tri_nodes: wp.array, params, dof_free: wp.array,
                        values: wp.array) -> None:
-    """Write each triangle's stiffness entries into ``values`` at ``slot``.
+    """Write each triangle's 24 stiffness entries into ``values`` (24 M,) [N/m].
 
     node_position: (N,) vec2 configuration K is assembled on [m]. tri_nodes: (M, 3) int32.
-    slot: (M, 24) int32, the COO index of entry (r, c) of block b at column 4 b + 2 r + c, or -1
-    to drop it (an eliminated DOF, or the upper half of a diagonal block). values: COO values [N/m].
+    dof_free: (2N,) int32 reduced index of each DOF, -1 when eliminated (its entries are 0).
     """
     kernel = _kernels(values.dtype)[0]
-    wp.launch(kernel, dim=tri_nodes.shape[0], inputs=[node_position, tri_nodes, params, slot, values],
+    wp.launch(kernel, dim=tri_nodes.shape[0], inputs=[node_position, tri_nodes, params, dof_free, values],
               device=values.device)
 
 

@@ -89,3 +89,31 @@ def test_unheld_piece_is_removed_from_the_solve():
     assert np.all(np.isfinite(u)) and np.all(u[9:] == 0) and np.abs(u[:9]).max() > 0
     assert sim.detached == [{"first_node": 9, "node_count": 9, "fixed_nodes": 0, "step": 0}]
     np.testing.assert_array_equal(sim.state.node_position[9:], model.node_rest_position[9:])
+
+
+@pytest.mark.parametrize("mode", ["elastic", "paper"])
+def test_low_rank_correction_after_rebuilds_matches_a_fresh_solve(mode):
+    from warp_paper.config import apply_overrides, build, load_config
+
+    name, cfg = load_config("pull-apart" if mode == "paper" else "edge-notch")
+    sets = ["mesh.grid=12"] if mode == "paper" else ["mesh.edge_length=0.02", "run.dt=0.3"]
+    sc = build(name, apply_overrides(cfg, sets))
+    sim = Simulator(sc.model, sc.control, sc.sim_config)
+    sim.solver = CholmodSolver(refactor_below=0, refactor_after_rebuild_below=0, refactor_after=1000)
+    events = 0
+    for _ in range(8):
+        rec = sim.step()
+        events += len(rec.events)
+        if mode == "elastic" and rec.step >= 1:
+            assert sim.solver.stats.last_iterations <= 2  # exact up to rounding: one CG step
+    assert events >= 3
+    assert sim.solver.stats.factorizations == 1
+    # The corrected solve equals a direct solve of the final system.
+    rec = sim.step(keep_model=True)
+    pattern = sim._pattern_cache[1]
+    x = rec.state.node_position
+    values = sim.analysis.stiffness_values(x, rec.model.tri_nodes, sim.model.material, sc.sim_config.element, pattern)
+    rhs = pattern.reduce(rec.node_load)
+    expected = ScipySolver().solve(pattern, values, rhs)
+    np.testing.assert_allclose(pattern.reduce(rec.state.node_displacement), expected, rtol=1e-7,
+                               atol=1e-8 * np.abs(expected).max())

@@ -102,7 +102,7 @@ class FractureAnalysis:
         """Bring the device triangles up to date after a rebuild that changed (or appended) the
         triangles ``changed``: on a GPU only those rows are uploaded while the buffer's capacity
         lasts; on the CPU the host array is used in place."""
-        self._buffers.pop("slot", None)
+        self._buffers.pop("dof_free", None)
         held = self._buffers.get("tri_nodes")
         if self.device == "cpu" or held is None:
             self._buffers.pop("tri_nodes", None)
@@ -139,9 +139,9 @@ class FractureAnalysis:
         """The reduced COO values of K at ``node_position``, float64 (nnz,) [N/m]."""
         x = self._upload("x", node_position, self.vec2)
         tri = self._tri_nodes(tri_nodes)
-        slot = self._cached("slot", pattern.slot, wp.int32)
+        dof_free = self._cached("dof_free", pattern.dof_free, wp.int32)
         values = self._buffer("k_values", pattern.nnz, self.scalar)
-        stiffness.eval_tri_stiffness(x, tri, self.params(material, element), slot, values)
+        stiffness.eval_tri_stiffness(x, tri, self.params(material, element), dof_free, values)
         return values.numpy().astype(np.float64, copy=False)
 
     def apply_stiffness(self, node_position: np.ndarray, tri_nodes: np.ndarray, material: Material, element: str,
@@ -149,11 +149,18 @@ class FractureAnalysis:
         """K u for the full (N, 2) vector ``node_vector`` (reactions, prescribed displacements)."""
         x = self._upload("x", node_position, self.vec2)
         tri = self._tri_nodes(tri_nodes)
-        active = np.ones(len(tri_nodes), np.int32) if tri_active is None else tri_active.astype(np.int32)
+        if tri_active is None:
+            active = self._buffers.get(("all_active", len(tri_nodes)))
+            if active is None:
+                active = wp.ones(len(tri_nodes), dtype=wp.int32, device=self.device)
+                self._buffers = {k: v for k, v in self._buffers.items() if not (isinstance(k, tuple) and k[0] == "all_active")}
+                self._buffers[("all_active", len(tri_nodes))] = active
+        else:
+            active = wp.array(tri_active.astype(np.int32), dtype=wp.int32, device=self.device)
         u = self._upload("u_apply", node_vector, self.vec2)
-        out = wp.zeros(len(node_position), dtype=self.vec2, device=self.device)
-        stiffness.apply_stiffness(x, tri, self.params(material, element),
-                                  wp.array(active, dtype=wp.int32, device=self.device), u, out)
+        out = self._buffer("k_times_u", len(node_position), self.vec2)
+        out.zero_()
+        stiffness.apply_stiffness(x, tri, self.params(material, element), active, u, out)
         return out.numpy().astype(np.float64)
 
     def evaluate(self, node_position: np.ndarray, tri_nodes: np.ndarray, node_displacement: np.ndarray,

@@ -1,32 +1,38 @@
 """The reduced stiffness system K_ff u_f = F_f - K_fp u_p (PAPER.md section 2).
 
-A :class:`StiffnessPattern` is computed once per topology and constraint set: which DOFs are
-solved for, the COO (row, col) of every kept entry of the lower triangle of K_ff, and the slot of
-each triangle's entries in that COO list. The kernel then writes values straight into their slots,
-so a step with unchanged topology does no host-side index work. Duplicate (row, col) pairs (an
-edge shared by two triangles) are summed by the solver, as the paper's double-counted bars are.
+Layout: every triangle owns 24 consecutive COO entries, entry 24 t + 4 b + 2 r + c holding
+(r, c) of its block b (:data:`~warp_paper.kernels.stiffness.BLOCK_PAIRS`), stored in the lower
+triangle (row >= col) of K_ff. An entry that is dropped (an eliminated DOF, or the upper half of
+a diagonal block) points at (0, 0) and the kernel writes 0 there. Duplicate (row, col) pairs
+(an edge shared by two triangles) are summed by the solver, as the paper's double-counted bars
+are. Because a triangle's entries depend only on its own nodes, a rebuild that keeps the reduced
+numbering of the old DOFs updates just the triangles it changed or appended (:meth:`updated`).
 """
 
 from __future__ import annotations
 
-import functools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from warp_paper.kernels.stiffness import BLOCK_PAIRS
 
-__all__ = ["StiffnessPattern"]
+__all__ = ["StiffnessPattern", "ENTRIES_PER_TRI"]
+
+ENTRIES_PER_TRI = 24
+_R = np.array([0, 0, 1, 1])
+_C = np.array([0, 1, 0, 1])
+_UPPER_OF_DIAGONAL = ((BLOCK_PAIRS[:, 0] == BLOCK_PAIRS[:, 1])[:, None] & (_R < _C)[None, :]).reshape(-1)
 
 
 @dataclass(eq=False)
 class StiffnessPattern:
     """COO pattern of the reduced stiffness matrix.
 
-    node_count: N. dof_free: (2N,) int64, the reduced index of each DOF or -1 when eliminated
+    node_count: N. dof_free: (2N,) int32, the reduced index of each DOF or -1 when eliminated
     (fixed, or a node of a piece removed from the solve). free_count: reduced system size.
-    rows, cols: (nnz,) int32 reduced indices with rows >= cols. slot: (M, 24) int32 COO index of
-    entry (r, c) of block b at column 4 b + 2 r + c, -1 when dropped.
+    rows, cols: (24 M,) int32 reduced indices, rows >= cols ((0, 0) for dropped entries); views
+    of buffers with spare capacity, so :meth:`updated` appends without copying.
     """
 
     node_count: int
@@ -34,29 +40,56 @@ class StiffnessPattern:
     free_count: int
     rows: np.ndarray
     cols: np.ndarray
-    slot: np.ndarray
+    buffers: tuple = field(default=None, repr=False)  # (rows, cols) with capacity
+
+    @staticmethod
+    def _dofs(node_solved: np.ndarray):
+        dof_solved = np.repeat(node_solved, 2)
+        dof_free = np.full(dof_solved.shape[0], -1, dtype=np.int32)
+        dof_free[dof_solved] = np.arange(int(dof_solved.sum()), dtype=np.int32)
+        return dof_free, int(dof_solved.sum())
 
     @classmethod
     def build(cls, tri_nodes: np.ndarray, node_solved: np.ndarray) -> "StiffnessPattern":
         """Pattern for triangles (M, 3) and the (N,) bool mask of nodes whose DOFs are solved for."""
-        n = node_solved.shape[0]
-        dof_solved = np.repeat(node_solved, 2)
-        dof_free = np.full(2 * n, -1, dtype=np.int64)
-        dof_free[dof_solved] = np.arange(int(dof_solved.sum()))
-        r = np.array([0, 0, 1, 1])
-        c = np.array([0, 1, 0, 1])
-        ni = tri_nodes[:, BLOCK_PAIRS[:, 0]]  # (M, 6) node of the block's row
-        nj = tri_nodes[:, BLOCK_PAIRS[:, 1]]
-        grow = dof_free[2 * ni[:, :, None] + r]  # (M, 6, 4)
-        gcol = dof_free[2 * nj[:, :, None] + c]
-        diagonal = (BLOCK_PAIRS[:, 0] == BLOCK_PAIRS[:, 1])[None, :, None]
-        keep = (grow >= 0) & (gcol >= 0) & ~(diagonal & (r < c)[None, None, :])
-        keep = keep.reshape(len(tri_nodes), 24)
-        grow, gcol = grow.reshape(-1, 24), gcol.reshape(-1, 24)
-        slot = np.full(keep.shape, -1, dtype=np.int32)
-        slot[keep] = np.arange(int(keep.sum()), dtype=np.int32)
-        lo, hi = np.minimum(grow[keep], gcol[keep]), np.maximum(grow[keep], gcol[keep])
-        return cls(n, dof_free, int(dof_solved.sum()), hi.astype(np.int32), lo.astype(np.int32), slot)
+        dof_free, free = cls._dofs(node_solved)
+        capacity = max(16, len(tri_nodes) * 5 // 4) * ENTRIES_PER_TRI
+        rows, cols = np.zeros(capacity, np.int32), np.zeros(capacity, np.int32)
+        n = len(tri_nodes) * ENTRIES_PER_TRI
+        pattern = cls(len(node_solved), dof_free, free, rows[:n], cols[:n], (rows, cols))
+        pattern._fill(tri_nodes, np.arange(len(tri_nodes)))
+        return pattern
+
+    def updated(self, tri_nodes: np.ndarray, node_solved: np.ndarray, changed: np.ndarray) -> "StiffnessPattern":
+        """The pattern after a rebuild that changed or appended the triangles ``changed``.
+
+        Incremental (the cost of the change) when every old DOF keeps its reduced index, as when a
+        rebuild only appends nodes; a full build otherwise. This pattern's buffers are reused.
+        """
+        dof_free, free = self._dofs(node_solved)
+        old = self.dof_free
+        if not np.array_equal(dof_free[: old.shape[0]], old):
+            return self.build(tri_nodes, node_solved)
+        n = len(tri_nodes) * ENTRIES_PER_TRI
+        rows, cols = self.buffers
+        if rows.shape[0] < n:
+            grow = max(n, rows.shape[0] * 3 // 2)
+            rows, cols = np.resize(rows, grow), np.resize(cols, grow)
+        pattern = StiffnessPattern(len(node_solved), dof_free, free, rows[:n], cols[:n], (rows, cols))
+        pattern._fill(tri_nodes, np.asarray(changed, dtype=np.int64))
+        return pattern
+
+    def _fill(self, tri_nodes: np.ndarray, tris: np.ndarray) -> None:
+        if tris.size == 0:
+            return
+        t = tri_nodes[tris]
+        ni, nj = t[:, BLOCK_PAIRS[:, 0]], t[:, BLOCK_PAIRS[:, 1]]  # (k, 6)
+        grow = self.dof_free[2 * ni[:, :, None] + _R].reshape(-1, ENTRIES_PER_TRI)
+        gcol = self.dof_free[2 * nj[:, :, None] + _C].reshape(-1, ENTRIES_PER_TRI)
+        keep = (grow >= 0) & (gcol >= 0) & ~_UPPER_OF_DIAGONAL
+        at = (tris[:, None] * ENTRIES_PER_TRI + np.arange(ENTRIES_PER_TRI)).reshape(-1)
+        self.rows[at] = np.where(keep, np.maximum(grow, gcol), 0).reshape(-1)
+        self.cols[at] = np.where(keep, np.minimum(grow, gcol), 0).reshape(-1)
 
     @property
     def nnz(self) -> int:
@@ -77,30 +110,27 @@ class StiffnessPattern:
         flat[m] = reduced[self.dof_free[m]]
         return flat.reshape(-1, 2)
 
-    @functools.cached_property
-    def _csr_map(self):
-        """Once per pattern: where each COO value lands in a CSR of the full symmetric matrix
-        (duplicates kept as separate entries, which a product sums)."""
-        off = np.flatnonzero(self.rows != self.cols)
-        rows = np.concatenate([self.rows, self.cols[off]])
-        cols = np.concatenate([self.cols, self.rows[off]])
-        source = np.concatenate([np.arange(self.nnz), off])
-        order = np.argsort(rows, kind="stable")  # a radix sort; column order within a row is free
-        indptr = np.zeros(self.free_count + 1, dtype=np.int64)
-        np.cumsum(np.bincount(rows, minlength=self.free_count), out=indptr[1:])
-        return source[order], cols[order].astype(np.int32), indptr
+    def diagonal(self, values: np.ndarray) -> np.ndarray:
+        """(free_count,) diagonal of K_ff."""
+        on = self.rows == self.cols
+        return np.bincount(self.rows[on], weights=values[on], minlength=self.free_count)
+
+    def submatrix(self, values: np.ndarray, dofs: np.ndarray) -> np.ndarray:
+        """Dense symmetric K_ff[dofs, dofs] for a small index set (one pass over the entries)."""
+        where = np.full(self.free_count, -1, dtype=np.int64)
+        where[dofs] = np.arange(len(dofs))
+        r, c = where[self.rows], where[self.cols]
+        m = (r >= 0) & (c >= 0)
+        out = np.zeros((len(dofs), len(dofs)))
+        np.add.at(out, (r[m], c[m]), values[m])
+        off = m & (self.rows != self.cols)
+        np.add.at(out, (c[off], r[off]), values[off])
+        return out
 
     def to_scipy(self, values: np.ndarray):
-        """The full symmetric reduced matrix as scipy CSR (for products, checks, the scipy solver).
-
-        The CSR object is kept per pattern and refilled, so a call costs one gather of the values.
-        """
+        """The full symmetric reduced matrix as scipy CSR (duplicates summed)."""
         import scipy.sparse as sp
 
-        source, indices, indptr = self._csr_map
-        if getattr(self, "_csr", None) is None:
-            n = self.free_count
-            self._csr = sp.csr_matrix((values[source], indices, indptr), shape=(n, n))
-        else:
-            np.take(values, source, out=self._csr.data)
-        return self._csr
+        n = self.free_count
+        lower = sp.coo_matrix((values, (self.rows, self.cols)), shape=(n, n)).tocsr()
+        return (lower + sp.tril(lower, k=-1).T).tocsr()

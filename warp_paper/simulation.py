@@ -117,6 +117,7 @@ class Simulator:
         self.drag: Optional[tuple] = None
         self._topology_version = 0
         self._touched_nodes = None  # nodes whose stiffness rows the last rebuild changed
+        self._changed_tris = None  # triangles changed or appended since the pattern was built
         self._pattern_cache = None
         self._toughness = None
         self._solved = None
@@ -147,9 +148,14 @@ class Simulator:
         return node_solved, tri_active, new
 
     def _pattern(self, node_solved: np.ndarray) -> StiffnessPattern:
+        """The stiffness pattern, updated incrementally for the triangles the rebuilds changed."""
         if self._pattern_cache is None or self._pattern_cache[0] != self._topology_version:
             solve_mask = node_solved & ~self.control.node_fixed
-            self._pattern_cache = (self._topology_version, StiffnessPattern.build(self.model.tri_nodes, solve_mask))
+            if self._pattern_cache is None or self._changed_tris is None:
+                pattern = StiffnessPattern.build(self.model.tri_nodes, solve_mask)
+            else:
+                pattern = self._pattern_cache[1].updated(self.model.tri_nodes, solve_mask, self._changed_tris)
+            self._pattern_cache, self._changed_tris = (self._topology_version, pattern), None
         return self._pattern_cache[1]
 
     def _node_toughness(self) -> np.ndarray:
@@ -192,7 +198,13 @@ class Simulator:
         t0 = time.perf_counter()
         key = "elastic" if cfg.mode == "elastic" else None
         touched, self._touched_nodes = self._touched_nodes, None
-        u = pattern.expand(self.solver.solve(pattern, values, rhs, key=key, touched_nodes=touched), fill=prescribed)
+
+        def matvec(v):  # K_ff v without forming K: the Warp kernel on the expanded vector
+            return pattern.reduce(self.analysis.apply_stiffness(x, model.tri_nodes, model.material, cfg.element,
+                                                                pattern.expand(v)))
+
+        u = pattern.expand(self.solver.solve(pattern, values, rhs, key=key, touched_nodes=touched, matvec=matvec),
+                           fill=prescribed)
         u[~node_solved] = 0.0
         if not np.all(np.isfinite(u)):
             raise SimulationError(f"step {self.state.step}: the solve produced non-finite displacements")
@@ -264,6 +276,8 @@ class Simulator:
         touched = np.unique(np.concatenate([self.model.tri_nodes[changed.astype(np.int64)].ravel(),
                                             node_map.node_source.ravel()]))
         self._touched_nodes = touched if self._touched_nodes is None else np.union1d(self._touched_nodes, touched)
+        if self._pattern_cache is not None:
+            self._changed_tris = changed if self._changed_tris is None else np.union1d(self._changed_tris, changed)
         self.control = self.control.remapped(node_map)
         self.state = self.state.remapped(node_map)
         self._topology_version += 1

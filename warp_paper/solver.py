@@ -46,14 +46,17 @@ class CholmodSolver:
     converges at once after a rebuild, and in paper mode (nodes moved by small steps) in a few
     iterations. The matrix is refactored when CG needs more than ``refactor_after`` iterations,
     when S outgrows ``max_rank``, when the factor's DOFs are not a prefix of the new system's
-    (a piece was removed from the solve), or for systems below ``refactor_below`` DOFs.
+    (a piece was removed from the solve), for systems below ``refactor_below`` DOFs, and after
+    a rebuild of a system below ``refactor_after_rebuild_below`` DOFs, where CHOLMOD refactors
+    faster than the correction is built (measured: 1.7 ms at 1104 DOFs).
     """
 
     name = "cholmod"
 
     def __init__(self, refactor_below: int = 256, refactor_after: int = 12, max_iterations: int = 60,
-                 rtol: float = 1e-10, max_rank: int = 512):
+                 rtol: float = 1e-10, max_rank: int = 512, refactor_after_rebuild_below: int = 20000):
         self.refactor_below = refactor_below
+        self.refactor_after_rebuild_below = refactor_after_rebuild_below
         self.refactor_after = refactor_after
         self.max_iterations = max_iterations
         self.rtol = rtol
@@ -72,9 +75,10 @@ class CholmodSolver:
         return 0 if self._factor_dofs is None else int((self._factor_dofs >= 0).sum())
 
     def solve(self, pattern: StiffnessPattern, values: np.ndarray, rhs: np.ndarray, key=None,
-              touched_nodes=None) -> np.ndarray:
+              touched_nodes=None, matvec=None) -> np.ndarray:
         """Solve for the reduced DOFs. ``key`` identifies the matrix (equal keys, equal values);
-        ``touched_nodes``: nodes whose rows a rebuild changed since the previous solve."""
+        ``touched_nodes``: nodes whose rows a rebuild changed since the previous solve;
+        ``matvec``: x -> K_ff x without forming K (else a CSR matrix is built)."""
         if touched_nodes is not None and self._factor is not None:
             self._touched_nodes.update(int(v) for v in touched_nodes)
         if pattern.free_count == 0 or not np.any(rhs):
@@ -84,13 +88,17 @@ class CholmodSolver:
         if same and pattern.free_count == self._factor_size:
             self.stats.last_iterations, self.stats.last_factored = 0, False
             return self._apply_factor(rhs)
-        if not compatible or pattern.free_count < self.refactor_below:
+        changed = bool(self._touched_nodes) or pattern.free_count != self._factor_size
+        if not compatible or pattern.free_count < self.refactor_below or (
+                changed and pattern.free_count < self.refactor_after_rebuild_below):
             return self._factor_and_solve(pattern, values, rhs, key)
-        A = pattern.to_scipy(values)
-        precondition = self._preconditioner(pattern, A)
+        precondition = self._preconditioner(pattern, values)
         if precondition is None:
             return self._factor_and_solve(pattern, values, rhs, key)
-        x, iters, ok = self._cg(A, rhs, precondition)
+        if matvec is None:
+            A = pattern.to_scipy(values)
+            matvec = A.__matmul__
+        x, iters, ok = self._cg(matvec, rhs, precondition)
         self.stats.last_iterations, self.stats.last_factored = iters, False
         if not ok:
             return self._factor_and_solve(pattern, values, rhs, key)
@@ -118,7 +126,7 @@ class CholmodSolver:
         self.stats.factorizations += 1
         self.stats.last_iterations, self.stats.last_factored = 0, True
         self._factor_dofs, self._factor_key = pattern.dof_free.copy(), key
-        self._ref = pattern.to_scipy(values).copy()
+        self._ref = pattern.to_scipy(values)
         self._touched_nodes, self._columns = set(), {}
         self._previous = self._apply_factor(rhs)
         return self._previous
@@ -150,7 +158,7 @@ class CholmodSolver:
                 self._columns[d] = X[:, k].copy()
         return np.stack([self._columns[int(d)] for d in dofs], axis=1) if len(dofs) else np.zeros((self._factor_size, 0))
 
-    def _preconditioner(self, pattern: StiffnessPattern, A):
+    def _preconditioner(self, pattern: StiffnessPattern, values: np.ndarray):
         """M^-1 as a function, or None when the changed set is too large (refactor instead)."""
         import scipy.linalg as la
 
@@ -159,14 +167,14 @@ class CholmodSolver:
         new = np.arange(n_old, n)
         if S_o.size + new.size > self.max_rank:
             return None
-        diag_new = A.diagonal()[n_old:]
+        diag_new = pattern.diagonal(values)[n_old:]
         if S_o.size == 0 and new.size == 0:
             return self._apply_factor_block(diag_new)
         S = np.concatenate([S_o, new])
         ext = np.zeros((S.size, S.size))
         ext[: S_o.size, : S_o.size] = self._ref[S_o][:, S_o].toarray()
         ext[S_o.size:, S_o.size:] = np.diag(diag_new)
-        E = A[S][:, S].toarray() - ext
+        E = pattern.submatrix(values, S) - ext
         W_o = self._w_columns(S_o)
         WS = np.zeros_like(ext)
         WS[: S_o.size, : S_o.size] = W_o[S_o]
@@ -195,13 +203,13 @@ class CholmodSolver:
 
         return apply
 
-    def _cg(self, A, rhs, precondition):
+    def _cg(self, matvec, rhs, precondition):
         """Preconditioned CG from the last solution (padded with zeros for new DOFs)."""
         x = np.zeros_like(rhs)
         if self._previous is not None:
             k = min(len(self._previous), len(rhs))
             x[:k] = self._previous[:k]
-        r = rhs - A @ x
+        r = rhs - matvec(x)
         bnorm = np.linalg.norm(rhs) or 1.0
         if np.linalg.norm(r) <= self.rtol * bnorm:
             return x, 0, True
@@ -209,7 +217,7 @@ class CholmodSolver:
         p = z.copy()
         rz = r @ z
         for it in range(1, self.max_iterations + 1):
-            Ap = A @ p
+            Ap = matvec(p)
             alpha = rz / (p @ Ap)
             x += alpha * p
             r -= alpha * Ap
@@ -232,7 +240,7 @@ class ScipySolver:
         self.stats = SolveStats()
 
     def solve(self, pattern: StiffnessPattern, values: np.ndarray, rhs: np.ndarray, key=None,
-              touched_nodes=None) -> np.ndarray:
+              touched_nodes=None, matvec=None) -> np.ndarray:
         from scipy.sparse.linalg import spsolve
 
         if pattern.free_count == 0:
@@ -258,7 +266,7 @@ class WarpCGSolver:
         self._previous = None
 
     def solve(self, pattern: StiffnessPattern, values: np.ndarray, rhs: np.ndarray, key=None,
-              touched_nodes=None) -> np.ndarray:
+              touched_nodes=None, matvec=None) -> np.ndarray:
         import warp as wp
         import warp.sparse as wps
         from warp.optim.linear import cg, preconditioner
