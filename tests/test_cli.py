@@ -200,3 +200,20 @@ def test_exports_reopen_with_meshio(tmp_path):
 def test_figure_command_writes_the_figure(tmp_path, name, expected):
     assert run("figure", name, "--out", tmp_path / "fig") == 0
     assert (tmp_path / "fig" / expected).stat().st_size > 1000
+
+
+def test_png_export_writes_frames_and_a_video(tmp_path):
+    pytest.importorskip("moderngl")
+    from warp_paper.viewer.gpu import headless_context
+
+    try:
+        headless_context().release()
+    except Exception as exc:  # no EGL here
+        pytest.skip(f"no EGL context: {exc}")
+    out = tmp_path / "out"
+    assert run("run", "--scenario", "pull-apart", "--grid", "8", "--steps", "3", "--out", out, "--export", "png",
+               "--quiet") == 0
+    frames = sorted((out / "frames").glob("step_*.png"))
+    assert [f.name for f in frames] == ["step_00000.png", "step_00001.png", "step_00002.png"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert Path(summary["video"]).exists()

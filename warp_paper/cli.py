@@ -77,7 +77,8 @@ def _add_output_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--save-states", action="store_true", help="write states/step_XXXXX.npz for each step")
     p.add_argument("--save-every", type=int, default=1, help="with --save-states/--export: every k-th step")
     p.add_argument("--checkpoint-every", type=int, default=0, help="write a checkpoint every K steps")
-    p.add_argument("--export", default="", help="comma list of obj, ply, vtu: meshes per saved step")
+    p.add_argument("--export", default="", help="comma list of obj, ply, vtu (meshes per saved step) and png "
+                                               "(frames per saved step, joined into run.mp4 or run.gif)")
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty --out directory")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 

@@ -9,6 +9,7 @@ uninterrupted one bit for bit.
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import platform
 import shutil
@@ -25,13 +26,16 @@ from .io import atomic_write_bytes, atomic_write_text, write_state
 from .model import Control, CrackEdges, FractureEvent, InputError, Model, State
 from .simulation import Simulator, StepRecord
 
-__all__ = ["RunOptions", "Run", "prepare_out_dir", "resume", "load_checkpoint"]
+__all__ = ["RunOptions", "Run", "prepare_out_dir", "resume", "load_checkpoint", "EXPORT_FORMATS"]
+
+EXPORT_FORMATS = ("obj", "ply", "vtu", "png")
 
 
 @dataclass
 class RunOptions:
     """Output options: out_dir, save_states (every k-th step with save_every), checkpoint_every
-    (0 = never), export formats (subset of obj, ply, vtu), overwrite an existing out_dir."""
+    (0 = never), export formats (subset of obj, ply, vtu, png; png also joins the frames into
+    run.mp4, or run.gif without ffmpeg), overwrite an existing out_dir."""
 
     out_dir: Optional[Path] = None
     save_states: bool = False
@@ -45,14 +49,14 @@ class RunOptions:
             raise InputError(f"--save-every must be >= 1, got {self.save_every}")
         if self.checkpoint_every < 0:
             raise InputError(f"--checkpoint-every must be >= 0, got {self.checkpoint_every}")
-        bad = [f for f in self.export if f not in ("obj", "ply", "vtu")]
+        bad = [f for f in self.export if f not in EXPORT_FORMATS]
         if bad:
-            raise InputError(f"--export: unknown format {bad[0]!r}; choose from obj, ply, vtu")
-        if self.export:
-            try:
-                import meshio  # noqa: F401
-            except ImportError:
-                raise InputError("--export needs meshio: pip install 'warp-paper[export]'") from None
+            raise InputError(f"--export: unknown format {bad[0]!r}; choose from {', '.join(EXPORT_FORMATS)}")
+        needs = [("meshio", "export", set(self.export) & {"obj", "ply", "vtu"}),
+                 ("moderngl", "viewer", set(self.export) & {"png"})]
+        for module, extra, formats in needs:
+            if formats and importlib.util.find_spec(module) is None:
+                raise InputError(f"--export {','.join(sorted(formats))} needs {module}: pip install 'warp-paper[{extra}]'")
         if (self.save_states or self.checkpoint_every or self.export) and self.out_dir is None:
             raise InputError("--save-states, --checkpoint-every and --export need --out DIR")
 
@@ -81,6 +85,7 @@ class Run:
     steps: list = field(default_factory=list)
     events: list = field(default_factory=list)
     wall_seconds: float = 0.0
+    frames: object = None  # the viewer's FrameWriter while PNG frames are exported
 
     def __post_init__(self):
         if self.simulator is None:
@@ -95,6 +100,7 @@ class Run:
     def execute(self, progress: Optional[Callable] = None) -> dict:
         """Step to the configured count (or the until condition); returns the summary."""
         sim, sc, opt = self.simulator, self.scenario, self.options
+        self._open_frames()
         t_start = time.perf_counter()
         while sim.state.step < sc.steps:
             step_index = sim.state.step
@@ -111,14 +117,29 @@ class Run:
             if self._stop(rec):
                 break
         self.wall_seconds += time.perf_counter() - t_start
+        video = self.frames.close() if self.frames is not None else None
         summary = self.summary()
+        if video is not None:
+            summary["video"] = str(video)
         if opt.out_dir is not None:
             atomic_write_text(Path(opt.out_dir) / "summary.json", json.dumps(summary, indent=1))
-            if opt.export:
+            if set(opt.export) & {"obj", "ply", "vtu"}:
                 from .export import write_series
 
                 write_series(Path(opt.out_dir) / "export")
         return summary
+
+    def _open_frames(self) -> None:
+        """The PNG frame writer (an EGL context), opened before the first step so that a machine
+        without OpenGL fails at once."""
+        if "png" not in self.options.export or self.frames is not None:
+            return
+        try:
+            from warp_paper.viewer.frames import FrameWriter
+
+            self.frames = FrameWriter(Path(self.options.out_dir) / "frames", seed=self.scenario.seed)
+        except Exception as exc:  # moderngl/EGL raise several types when no context can be made
+            raise InputError(f"--export png: cannot create an OpenGL context ({exc})") from None
 
     def _stop(self, rec: StepRecord) -> bool:
         until = self.scenario.until
@@ -140,10 +161,13 @@ class Run:
         out = Path(opt.out_dir)
         if opt.save_states:
             write_state(out / "states" / f"step_{rec.step:05d}.npz", rec, rec.model, self.params)
-        if opt.export:
+        meshes = [f for f in opt.export if f != "png"]
+        if meshes:
             from .export import write_step
 
-            write_step(out / "export", rec, rec.model, opt.export)
+            write_step(out / "export", rec, rec.model, meshes)
+        if self.frames is not None:
+            self.frames.write(rec, rec.model)
 
     def summary(self) -> dict:
         sim = self.simulator
