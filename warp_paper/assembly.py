@@ -128,9 +128,21 @@ class StiffnessPattern:
         return out
 
     def to_scipy(self, values: np.ndarray):
-        """The full symmetric reduced matrix as scipy CSR (duplicates summed)."""
+        """The full symmetric reduced matrix as scipy CSR (duplicates kept as separate entries,
+        which products and ``toarray`` sum). The CSR structure is computed once per pattern, so
+        a later call costs one gather of the values."""
         import scipy.sparse as sp
 
-        n = self.free_count
-        lower = sp.coo_matrix((values, (self.rows, self.cols)), shape=(n, n)).tocsr()
-        return (lower + sp.tril(lower, k=-1).T).tocsr()
+        if getattr(self, "_csr", None) is None:
+            off = np.flatnonzero(self.rows != self.cols)
+            rows = np.concatenate([self.rows, self.cols[off]])
+            order = np.argsort(rows, kind="stable")  # a radix sort; column order within a row is free
+            self._csr_source = np.concatenate([np.arange(self.nnz), off])[order]
+            indices = np.concatenate([self.cols, self.rows[off]])[order]
+            indptr = np.zeros(self.free_count + 1, dtype=np.int64)
+            np.cumsum(np.bincount(rows, minlength=self.free_count), out=indptr[1:])
+            n = self.free_count
+            self._csr = sp.csr_matrix((values[self._csr_source], indices, indptr), shape=(n, n))
+        else:
+            np.take(values, self._csr_source, out=self._csr.data)
+        return self._csr

@@ -25,6 +25,9 @@ from .solver import SingularSystemError, make_solver
 
 __all__ = ["SimConfig", "Simulator", "StepRecord", "SimulationError"]
 
+MATRIX_FREE_ABOVE = 50000
+"""Reduced systems of this many DOFs or more multiply by K matrix-free in CG (no CSR per rebuild)."""
+
 
 class SimulationError(RuntimeError):
     """The simulation cannot go on (an inverted element, a singular system with detached='error')."""
@@ -203,7 +206,9 @@ class Simulator:
             return pattern.reduce(self.analysis.apply_stiffness(x, model.tri_nodes, model.material, cfg.element,
                                                                 pattern.expand(v)))
 
-        u = pattern.expand(self.solver.solve(pattern, values, rhs, key=key, touched_nodes=touched, matvec=matvec),
+        # Small systems multiply through a CSR copy (its structure is cheap to build per pattern).
+        product = matvec if pattern.free_count >= MATRIX_FREE_ABOVE else None
+        u = pattern.expand(self.solver.solve(pattern, values, rhs, key=key, touched_nodes=touched, matvec=product),
                            fill=prescribed)
         u[~node_solved] = 0.0
         if not np.all(np.isfinite(u)):

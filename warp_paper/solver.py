@@ -126,7 +126,7 @@ class CholmodSolver:
         self.stats.factorizations += 1
         self.stats.last_iterations, self.stats.last_factored = 0, True
         self._factor_dofs, self._factor_key = pattern.dof_free.copy(), key
-        self._ref = pattern.to_scipy(values)
+        self._ref = pattern.to_scipy(values).copy()
         self._touched_nodes, self._columns = set(), {}
         self._previous = self._apply_factor(rhs)
         return self._previous
