@@ -126,7 +126,9 @@ class CholmodSolver:
         self.stats.factorizations += 1
         self.stats.last_iterations, self.stats.last_factored = 0, True
         self._factor_dofs, self._factor_key = pattern.dof_free.copy(), key
-        self._ref = pattern.to_scipy(values).copy()
+        # K_ref is only needed by the low-rank correction, used for systems that do not refactor.
+        self._ref = (pattern.to_scipy(values).copy() if pattern.free_count >= self.refactor_after_rebuild_below
+                     else None)
         self._touched_nodes, self._columns = set(), {}
         self._previous = self._apply_factor(rhs)
         return self._previous
@@ -165,7 +167,7 @@ class CholmodSolver:
         n_old, n = self._factor_size, pattern.free_count
         S_o = self._low_rank_set(pattern)
         new = np.arange(n_old, n)
-        if S_o.size + new.size > self.max_rank:
+        if S_o.size + new.size > self.max_rank or (self._ref is None and S_o.size):
             return None
         diag_new = pattern.diagonal(values)[n_old:]
         if S_o.size == 0 and new.size == 0:
