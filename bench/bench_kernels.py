@@ -22,19 +22,20 @@ from bench.common import machine, median_time, print_table, write_results  # noq
 
 
 def bytes_moved(kernel: str, tris: int, nodes: int, s: int) -> int:
-    """Compulsory bytes of one launch, s = bytes per scalar (a lower bound: every input read
-    once, every output written once; gathers of node data counted per triangle corner)."""
+    """Compulsory bytes of one launch, s = bytes per scalar: every input array read once and
+    every output written once (node arrays once per node, not per triangle corner; atomics
+    counted as a read and a write of the node accumulators)."""
     v2, m22 = 2 * s, 4 * s
-    per_tri = {
-        "eval_tri_stiffness": 12 + 3 * v2 + 24 * s,
-        "eval_tri_stress": 12 + 3 * v2 + 3 * v2 + m22,
-        "split_tri_stress": m22 + 2 * m22,
-        "accumulate_node_forces": 12 + 3 * v2 + 2 * m22 + 3 * 2 * (2 * v2 + 2 * m22),
+    tri = 12 * tris
+    table = {
+        "eval_tri_stiffness": tri + v2 * nodes + 4 * 2 * nodes + 24 * s * tris,
+        "eval_tri_stress": tri + 2 * v2 * nodes + m22 * tris,
+        "split_tri_stress": 3 * m22 * tris,
+        "accumulate_node_forces": tri + v2 * nodes + 2 * m22 * tris + 2 * (2 * v2 + 2 * m22) * nodes,
+        "eval_node_separation": (2 * v2 + 2 * m22 + m22 + s + v2) * nodes,
+        "score_fracture_nodes": (2 * s + 4 + s) * nodes,
     }
-    per_node = {"eval_node_separation": 2 * v2 + 2 * m22 + m22 + s + v2, "score_fracture_nodes": 2 * s + 4 + s}
-    if kernel in per_tri:
-        return per_tri[kernel] * tris
-    return per_node[kernel] * nodes
+    return table[kernel]
 
 
 def setup(tris: int, device: str, dtype: str):

@@ -106,11 +106,11 @@ def machine() -> dict:
     return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__}
 
 
-def main() -> None:
+def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer events, sizes up to 1e5")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "rebuild_cpu.json")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     sizes = SIZES[:3] if args.quick else SIZES
     chains, length, repeats = (10, 8, 2) if args.quick else (60, 8, 5)
     rows = []

@@ -3,7 +3,8 @@
 For each size: the stiffness assembly (Warp kernel into COO slots), a fresh factorization and
 solve (cholmod), a solve reusing the kept factor for the same matrix, a CG solve preconditioned
 by the factor of a slightly different matrix (paper mode's next step), scipy's spsolve, and
-Warp's Jacobi-CG (on the CPU only up to 1e4 triangles: its dot product is slow there).
+Warp's Jacobi-CG (on the CPU only up to 1e4 triangles: its dot product is slow there);
+spsolve up to 1e5 triangles.
 
     python bench/bench_solve.py [--quick] [--device cpu|cuda]
 """
@@ -71,7 +72,7 @@ def main(argv=None) -> None:
 
         row["cholmod_stale_cg_ms"] = 1e3 * float(np.median([stale() for _ in range(reps)]))
         row["stale_cg_iterations"] = stale.iterations
-        if size <= 1e5 or not args.quick:
+        if size <= 2e5:  # SuperLU on 1e6 triangles (1e6 DOFs) takes many minutes
             row["scipy_spsolve_ms"] = 1e3 * median_time(lambda: ScipySolver().solve(pattern, values, rhs), repeat=1, warmup=0)
         if args.device.startswith("cuda") or size <= 1e4:
             cg = WarpCGSolver(device=args.device, rtol=1e-8)

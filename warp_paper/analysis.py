@@ -142,7 +142,7 @@ class FractureAnalysis:
         dof_free = self._cached("dof_free", pattern.dof_free, wp.int32)
         values = self._buffer("k_values", pattern.nnz, self.scalar)
         stiffness.eval_tri_stiffness(x, tri, self.params(material, element), dof_free, values)
-        return values.numpy().astype(np.float64, copy=False)
+        return values.numpy().astype(np.float64)  # a copy: the device buffer is reused next call
 
     def apply_stiffness(self, node_position: np.ndarray, tri_nodes: np.ndarray, material: Material, element: str,
                         node_vector: np.ndarray, tri_active: np.ndarray | None = None) -> np.ndarray:
