@@ -47,7 +47,7 @@ def main(argv=None) -> None:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--device", default="cpu")
     args = ap.parse_args(argv)
-    sizes = [10 ** k for k in range(3, 5 if args.quick else 7)]
+    sizes = [10 ** k for k in range(3, 6 if args.quick else 7)]
     rows = []
     for size in sizes:
         mesh, pattern, assemble, rhs = system(size, args.device)

@@ -112,19 +112,65 @@ def _kernels(scalar):
         wp.atomic_add(out, i1, wp.transpose(k01) * u0 + k11 * u1 + k12 * u2)
         wp.atomic_add(out, i2, k20 * u0 + wp.transpose(k12) * u1 + k22 * u2)
 
-    return eval_tri_stiffness_kernel, apply_stiffness_kernel
+    @wp.kernel(module="unique")
+    def eval_tri_stiffness_entries_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
+                                          params: Params, dof_free: wp.array(dtype=wp.int32),
+                                          values: wp.array(dtype=scalar)):
+        # One thread per COO entry, so that neighbouring threads write neighbouring values (coalesced
+        # on a GPU); each recomputes its triangle's blocks, which costs arithmetic, not memory.
+        e = wp.tid()
+        t = e // 24
+        k = e - 24 * t
+        b = k // 4
+        r = (k // 2) % 2
+        c = k % 2
+        i0 = tri_nodes[t, 0]
+        i1 = tri_nodes[t, 1]
+        i2 = tri_nodes[t, 2]
+        k00, k11, k22, k01, k12, k20 = blocks(node_position[i0], node_position[i1], node_position[i2], params)
+        m = k00
+        ia = i0
+        ib = i0
+        if b == 1:
+            m = k11
+            ia = i1
+            ib = i1
+        elif b == 2:
+            m = k22
+            ia = i2
+            ib = i2
+        elif b == 3:
+            m = k01
+            ib = i1
+        elif b == 4:
+            m = k12
+            ia = i1
+            ib = i2
+        elif b == 5:
+            m = k20
+            ia = i2
+        keep = dof_free[2 * ia + r] >= 0 and dof_free[2 * ib + c] >= 0 and not (ia == ib and r < c)
+        v = scalar(0.0)
+        if keep:
+            v = m[r, c]
+        values[e] = v
+
+    return eval_tri_stiffness_kernel, apply_stiffness_kernel, eval_tri_stiffness_entries_kernel
 
 
 def eval_tri_stiffness(node_position: wp.array, tri_nodes: wp.array, params, dof_free: wp.array,
-                       values: wp.array) -> None:
+                       values: wp.array, per_entry: bool | None = None) -> None:
     """Write each triangle's 24 stiffness entries into ``values`` (24 M,) [N/m].
 
     node_position: (N,) vec2 configuration K is assembled on [m]. tri_nodes: (M, 3) int32.
     dof_free: (2N,) int32 reduced index of each DOF, -1 when eliminated (its entries are 0).
+    per_entry: one thread per entry (coalesced writes; the default on a GPU) instead of one per
+    triangle (the default on the CPU, where recomputing the blocks 24 times would cost 24x).
     """
-    kernel = _kernels(values.dtype)[0]
-    wp.launch(kernel, dim=tri_nodes.shape[0], inputs=[node_position, tri_nodes, params, dof_free, values],
-              device=values.device)
+    per_entry = values.device.is_cuda if per_entry is None else per_entry
+    kernels = _kernels(values.dtype)
+    kernel, dim = (kernels[2], 24 * tri_nodes.shape[0]) if per_entry else (kernels[0], tri_nodes.shape[0])
+    wp.launch(kernel, dim=dim, inputs=[node_position, tri_nodes, params, dof_free, values], device=values.device)
 
 
 def apply_stiffness(node_position: wp.array, tri_nodes: wp.array, params, tri_active: wp.array,

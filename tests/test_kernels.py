@@ -54,6 +54,24 @@ def test_stiffness_kernel_matches_reference(device, dtype, element, rng):
     _close(an.apply_stiffness(pos, tri, MATERIAL, element, u).ravel(), full @ u.ravel(), dtype, "K u")
 
 
+@pytest.mark.parametrize("element", ["truss", "cst"])
+def test_per_entry_stiffness_kernel_matches_per_triangle(device, element, rng):
+    import warp as wp
+
+    from warp_paper.kernels.stiffness import eval_tri_stiffness
+
+    mesh = ref.random_mesh(rng, "polygon", 6)
+    pattern = StiffnessPattern.build(mesh.tri_nodes, rng.random(mesh.node_count) > 0.2)
+    an = FractureAnalysis(device)
+    x = wp.array(mesh.node_position, dtype=an.vec2, device=device)
+    tri = wp.array(mesh.tri_nodes, dtype=wp.int32, device=device)
+    free = wp.array(pattern.dof_free, dtype=wp.int32, device=device)
+    out = [wp.full(pattern.nnz, 7.0, dtype=wp.float64, device=device) for _ in range(2)]
+    for values, per_entry in zip(out, (False, True)):
+        eval_tri_stiffness(x, tri, an.params(MATERIAL, element), free, values, per_entry=per_entry)
+    np.testing.assert_array_equal(out[0].numpy(), out[1].numpy())
+
+
 @pytest.mark.parametrize("dtype", ["float64", "float32"])
 def test_score_kernel(device, dtype, rng):
     n = 200
