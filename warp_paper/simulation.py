@@ -38,8 +38,8 @@ class SimConfig:
     """How to simulate.
 
     mode: 'paper' or 'elastic'. element: 'truss' or 'cst'. device: Warp device ('cpu', 'cuda',
-    None for the GPU when present). dtype: kernel precision. solver: 'cholmod', 'scipy' or
-    'warp-cg' (None: cholmod on the CPU, warp-cg on CUDA). events_per_step: at most this many
+    None for the GPU when present). dtype: kernel precision. solver: 'cholmod' (the default, on the host), 'scipy' or
+    'warp-cg' (Jacobi CG on the device). events_per_step: at most this many
     fractures per step. criterion: 'paper' or 'scaled' (h_ref [m] for 'scaled'). dt: simulated
     seconds per step. detached: 'remove' takes unheld pieces out of the solve, 'error' raises.
     """
@@ -103,7 +103,9 @@ class Simulator:
             raise InputError("boundary: no node is fixed; fix at least two nodes so the sheet is held")
         self.config = config
         self.analysis = FractureAnalysis(config.device, config.dtype)
-        solver_name = config.solver or ("warp-cg" if self.analysis.device.startswith("cuda") else "cholmod")
+        # CHOLMOD on the host beats the Jacobi CG on the device at every size measured (bench/results/
+        # step_cuda*.md), so it is the default everywhere; warp-cg keeps the whole solve on the GPU.
+        solver_name = config.solver or "cholmod"
         self.solver = make_solver(solver_name, self.analysis.device)
         self.criterion = make_criterion(config.criterion, config.h_ref)
         self._initial = (model, control)
