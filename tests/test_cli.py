@@ -96,8 +96,12 @@ def _bad(tmp_path, capsys, *args):
     (["--set", "load.loads=[{box=[5.0, 5.0, 6.0, 6.0], force=[1.0, 0.0]}]"], ["load.loads[0]", "selects no node"]),
     (["--set", "boundary.fixed=[{box=[5.0, 5.0, 6.0, 6.0]}]"], ["boundary.fixed[0]", "selects no node"]),
     (["--set", "boundary.fixed=[]"], ["boundary.fixed", "empty"]),
-    (["--set", "mesh.kind=\"polygon\"", "--set", "mesh.edge_length=0.05",
-      "--set", "mesh.outline=[[0.0, 0.0], [0.2, 0.2], [0.2, 0.0], [0.0, 0.2]]"], ["outline", "intersects itself"]),
+    (["--scenario", "hole", "--set", "mesh.outline=[[0.0, 0.0], [0.2, 0.2], [0.2, 0.0], [0.0, 0.2]]"],
+     ["outline", "intersects itself"]),
+    (["--scenario", "hole", "--grid", "30"], ["mesh.grid", "mesh.edge_length"]),
+    (["--set", "boundary.fixed=[{nodes=[0]}]"], ["boundary.fixed", "at least two"]),
+    (["--set", "run.dt=\"abc\""], ["run.dt", "abc"]),
+    (["--set", "run.device=3"], ["run.device", "3"]),
     (["--set", "run.mode=\"plastic\""], ["run.mode", "plastic"]),
 ])
 def test_bad_input_exits_2_naming_the_field(tmp_path, capsys, args, words):
@@ -123,8 +127,9 @@ def _mesh_file(tmp_path, points, cells):
 def test_bad_mesh_file_exits_2(tmp_path, capsys, cells, words):
     points = np.array([[0, 0], [1, 0], [0, 1], [1, 1], [0.5, 0.0], [0.5, -1.0]], dtype=float)
     path = _mesh_file(tmp_path, points, cells)
-    err = _bad(tmp_path, capsys, "--set", "mesh.kind=\"file\"", "--set", f"mesh.file=\"{path}\"",
-               "--set", "boundary.fixed=[{edge=\"bottom\"}]", "--set", "load.loads=[]")
+    config = tmp_path / "from_file.toml"
+    config.write_text(f'[mesh]\nkind = "file"\nfile = "{path}"\n\n[boundary]\nfixed = [{{ edge = "bottom" }}]\n')
+    err = _bad(tmp_path, capsys, "--config", config)
     for w in words:
         assert w in err, err
 
@@ -217,3 +222,42 @@ def test_png_export_writes_frames_and_a_video(tmp_path):
     assert [f.name for f in frames] == ["step_00000.png", "step_00001.png", "step_00002.png"]
     summary = json.loads((out / "summary.json").read_text())
     assert Path(summary["video"]).exists()
+
+
+def test_resume_keeps_the_runs_options_and_its_stop(tmp_path):
+    args = ["--scenario", "pull-apart", "--grid", "8", "--steps", "400", "--until", "separated", "--quiet"]
+    assert run("run", *args, "--out", tmp_path / "full", "--save-states", "--checkpoint-every", "1") == 0
+    full = json.loads((tmp_path / "full" / "summary.json").read_text())
+    last = sorted((tmp_path / "full" / "checkpoints").glob("*.npz"))[-1]
+    middle = sorted((tmp_path / "full" / "checkpoints").glob("*.npz"))[len(full["steps"]) // 2]
+    # From the last checkpoint the run had already stopped: resuming adds no step.
+    assert run("resume", last, "--out", tmp_path / "again", "--quiet") == 0
+    again = json.loads((tmp_path / "again" / "summary.json").read_text())
+    assert again["final"] == full["final"] and len(again["steps"]) == len(full["steps"])
+    # From the middle one it goes on with the run's own --save-states and --checkpoint-every.
+    assert run("resume", middle, "--out", tmp_path / "mid", "--quiet") == 0
+    assert sorted(p.name for p in (tmp_path / "mid" / "states").glob("*.npz"))
+    assert sorted((tmp_path / "mid" / "checkpoints").glob("*.npz"))
+    assert json.loads((tmp_path / "mid" / "summary.json").read_text())["final"] == full["final"]
+
+
+def test_bad_checkpoint_exits_2_and_writes_nothing(tmp_path, capsys):
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, meta=np.array(json.dumps({"x": 1})))
+    assert run("resume", bad, "--out", tmp_path / "o") == 2
+    assert "missing" in capsys.readouterr().err and not (tmp_path / "o").exists()
+
+
+def test_elastic_detached_piece_stays_where_it_was_in_the_state_files(tmp_path):
+    out = tmp_path / "out"
+    assert run("run", "--scenario", "pull-apart", "--grid", "8", "--mode", "elastic", "--steps", "60",
+               "--save-states", "--out", out, "--quiet") == 0
+    summary = json.loads((out / "summary.json").read_text())
+    if not summary["detached_pieces"]:
+        pytest.skip("no piece detached in this run")
+    d = summary["detached_pieces"][0]
+    node, step = d["first_node"], d["step"]
+    shown = [read_state(out / "states" / f"step_{k:05d}.npz") for k in (step - 1, step, step + 1)]
+    drawn = [s["node_position"][node] + s["node_displacement"][node] for s in shown]
+    np.testing.assert_allclose(drawn[1], drawn[2])
+    assert not np.allclose(drawn[1], shown[1]["node_rest_position"][node])

@@ -39,6 +39,12 @@ def test_warp_cg_solver(device, rng):
     np.testing.assert_allclose(x, expected, rtol=1e-7, atol=1e-9 * np.abs(expected).max())
 
 
+def test_warp_cg_that_does_not_converge_raises(rng):
+    _, pattern, values, rhs = _system(rng, n=8)
+    with pytest.raises(SingularSystemError, match="did not converge"):
+        WarpCGSolver(device="cpu", rtol=1e-12, max_iterations=3).solve(pattern, values, rhs)
+
+
 def test_factor_reused_for_same_key_and_stale_cg_for_changed_matrix(rng):
     _, pattern, values, rhs = _system(rng)
     solver = CholmodSolver(refactor_below=0)

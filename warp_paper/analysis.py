@@ -18,7 +18,7 @@ from warp_paper.kernels.material import make_material_params
 from warp_paper.kernels.types import linalg, scalar_type
 
 from .assembly import StiffnessPattern
-from .model import Material
+from .model import InputError, Material
 
 __all__ = ["AnalysisResult", "FractureAnalysis", "default_device"]
 
@@ -63,7 +63,7 @@ class FractureAnalysis:
         wp.init()
         self.device = device or default_device()
         if self.device.startswith("cuda") and not wp.is_cuda_available():
-            raise ValueError(f"device {self.device!r} requested but Warp sees no CUDA device")
+            raise InputError(f"run.device = {self.device!r}, but Warp sees no CUDA device here; use 'cpu'")
         self.dtype = np.dtype(dtype)
         self.scalar = scalar_type(self.dtype)
         la = linalg(self.scalar)

@@ -42,9 +42,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario_options(run)
     _add_output_options(run)
 
-    res = sub.add_parser("resume", help="continue a run from a checkpoint")
+    res = sub.add_parser("resume", help="continue a run from a checkpoint (with the run's own output options)")
     res.add_argument("checkpoint", type=Path)
-    _add_output_options(res)
+    _add_output_options(res, inherit=True)
 
     sub.add_parser("scenarios", help="list the preset scenarios")
 
@@ -72,11 +72,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _add_output_options(p: argparse.ArgumentParser) -> None:
+def _add_output_options(p: argparse.ArgumentParser, inherit: bool = False) -> None:
+    """Output flags; with ``inherit`` (resume) unset ones keep the checkpointed run's values."""
     p.add_argument("--out", type=Path, help="output directory (summary.json, states/, checkpoints/, export/)")
     p.add_argument("--save-states", action="store_true", help="write states/step_XXXXX.npz for each step")
-    p.add_argument("--save-every", type=int, default=1, help="with --save-states/--export: every k-th step")
-    p.add_argument("--checkpoint-every", type=int, default=0, help="write a checkpoint every K steps")
+    p.add_argument("--save-every", type=int, default=None if inherit else 1,
+                   help="with --save-states/--export: every k-th step")
+    p.add_argument("--checkpoint-every", type=int, default=None if inherit else 0,
+                   help="write a checkpoint every K steps")
     p.add_argument("--export", default="", help="comma list of obj, ply, vtu (meshes per saved step) and png "
                                                "(frames per saved step, joined into run.mp4 or run.gif)")
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty --out directory")
@@ -124,12 +127,13 @@ class Progress:
 
 
 def cmd_run(args) -> int:
-    from .runner import Run, RunOptions, prepare_out_dir
+    from .runner import Run, prepare_out_dir
 
     scenario = scenario_from_args(args)
     options = _options(args)
+    run = Run(scenario, options)  # builds the simulator: every check happens before --out is touched
     prepare_out_dir(options.out_dir, options.overwrite)
-    return _execute(Run(scenario, options), args)
+    return _execute(run, args)
 
 
 def _options(args):
@@ -161,17 +165,20 @@ def _execute(run, args) -> int:
 
 
 def cmd_resume(args) -> int:
-    from .runner import load_checkpoint, prepare_out_dir, resume
+    from .runner import prepare_out_dir, resume, resume_options
 
-    load_checkpoint(args.checkpoint)  # validate before touching --out
-    options = _options(args)
-    if options.out_dir is None:
+    if args.out is None:
         raise InputError("resume needs --out DIR")
+    export = tuple(f for f in args.export.split(",") if f) if args.export else None
+    options = resume_options(args.checkpoint, args.out, {
+        "save_states": args.save_states or None, "save_every": args.save_every,
+        "checkpoint_every": args.checkpoint_every, "export": export, "overwrite": args.overwrite})
     src = Path(args.checkpoint).resolve()
     if Path(options.out_dir).resolve() in src.parents and options.overwrite:
         raise InputError("--out would overwrite the directory that holds the checkpoint; choose another")
+    run = resume(args.checkpoint, options)
     prepare_out_dir(options.out_dir, options.overwrite)
-    return _execute(resume(args.checkpoint, options), args)
+    return _execute(run, args)
 
 
 def cmd_scenarios(args) -> int:

@@ -160,6 +160,10 @@ def build_mesh(body: dict) -> meshes.Mesh:
     kinds = ("grid", "alternating", "equilateral", "polygon", "file")
     if kind not in kinds:
         raise InputError(f"mesh.kind must be one of {', '.join(kinds)}; got {kind!r}{_suggest(str(kind), kinds)}")
+    unused = sorted(set(body) & {"grid", "nx", "ny"}) if kind not in ("grid", "alternating") else []
+    if unused:
+        raise InputError(f"mesh.{unused[0]} (--grid) applies to grid meshes; a mesh of kind {kind!r} is sized by "
+                         "mesh.edge_length (e.g. --set mesh.edge_length=0.01)")
     try:
         if kind == "file":
             return _mesh_from_file(body)
@@ -303,8 +307,9 @@ def build_control(config: dict, m: meshes.Mesh) -> Control:
         else:
             load[nodes] += vec
     rate = _number("load", config.get("load", {}), "rate", 1.0, positive=True)
-    if not fixed.any():
-        raise InputError("boundary: no node is fixed")
+    if fixed.sum() < 2:
+        raise InputError(f"boundary.fixed selects {int(fixed.sum())} node(s); at least two are needed to hold "
+                         "the sheet (one fixed node lets it rotate)")
     return Control(node_fixed=fixed, node_load=load, node_fixed_displacement=fixed_disp, load_rate=rate)
 
 

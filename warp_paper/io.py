@@ -66,13 +66,14 @@ def state_arrays(record: StepRecord, model: Model, params: dict) -> dict:
     """The arrays of one state file (see the module docstring)."""
     s = record.state
     crack = model.crack_edges
+    f8 = lambda a: np.asarray(a, dtype=np.float64)  # noqa: E731  (float32 runs too: the schema is f8)
     return {
         "node_position": s.node_position, "node_rest_position": model.node_rest_position,
         "tri_nodes": model.tri_nodes.astype(np.int32), "node_fixed": record.node_fixed,
         "node_load": record.node_load, "node_displacement": s.node_displacement,
-        "tri_stress": s.tri_stress, "tri_stress_tensile": s.tri_stress_tensile,
-        "tri_stress_compressive": s.tri_stress_compressive, "node_force_tensile": s.node_force_tensile,
-        "node_force_compressive": s.node_force_compressive, "node_separation": s.node_separation,
+        "tri_stress": f8(s.tri_stress), "tri_stress_tensile": f8(s.tri_stress_tensile),
+        "tri_stress_compressive": f8(s.tri_stress_compressive), "node_force_tensile": f8(s.node_force_tensile),
+        "node_force_compressive": f8(s.node_force_compressive), "node_separation": f8(s.node_separation),
         "fracture_node": np.array([e.node for e in record.events], dtype=np.int64),
         "fracture_normal": np.array([e.normal for e in record.events], dtype=np.float64).reshape(-1, 2),
         "crack_edge_nodes": crack.nodes, "crack_edge_partner": crack.partner, "crack_edge_crack": crack.crack,

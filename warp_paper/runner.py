@@ -26,7 +26,7 @@ from .io import atomic_write_bytes, atomic_write_text, write_state
 from .model import Control, CrackEdges, FractureEvent, InputError, Model, State
 from .simulation import Simulator, StepRecord
 
-__all__ = ["RunOptions", "Run", "prepare_out_dir", "resume", "load_checkpoint", "EXPORT_FORMATS"]
+__all__ = ["RunOptions", "Run", "prepare_out_dir", "resume", "resume_options", "load_checkpoint", "EXPORT_FORMATS"]
 
 EXPORT_FORMATS = ("obj", "ply", "vtu", "png")
 
@@ -86,10 +86,15 @@ class Run:
     events: list = field(default_factory=list)
     wall_seconds: float = 0.0
     frames: object = None  # the viewer's FrameWriter while PNG frames are exported
+    stopped: bool = False  # the until-condition ended the run
 
     def __post_init__(self):
         if self.simulator is None:
             self.simulator = Simulator(self.scenario.model, self.scenario.control, self.scenario.sim_config)
+        if "png" in self.options.export:
+            _check_gl()
+
+
 
     @property
     def params(self) -> dict:
@@ -102,20 +107,19 @@ class Run:
         sim, sc, opt = self.simulator, self.scenario, self.options
         self._open_frames()
         t_start = time.perf_counter()
-        while sim.state.step < sc.steps:
+        while sim.state.step < sc.steps and not self.stopped:
             step_index = sim.state.step
             save = opt.save_states and step_index % opt.save_every == 0
             rec = sim.step(keep_model=save or bool(opt.export and step_index % opt.save_every == 0))
             self._log(rec)
             if rec.model is not None:
                 self._write_step(rec)
+            self.stopped = self._stop(rec)
             if opt.checkpoint_every and sim.state.step % opt.checkpoint_every == 0:
                 sim.drop_solver_cache()
                 self.write_checkpoint()
             if progress is not None:
                 progress(self)
-            if self._stop(rec):
-                break
         self.wall_seconds += time.perf_counter() - t_start
         video = self.frames.close() if self.frames is not None else None
         summary = self.summary()
@@ -206,13 +210,30 @@ class Run:
                 "wall_seconds": self.wall_seconds, "options": {
                     "save_states": self.options.save_states, "save_every": self.options.save_every,
                     "checkpoint_every": self.options.checkpoint_every, "export": list(self.options.export)},
-                "topology_version": sim._topology_version}
+                "topology_version": sim._topology_version, "stopped": self.stopped}
         arrays["meta"] = np.array(json.dumps(meta))
         buf = io.BytesIO()
         np.savez_compressed(buf, **arrays)
         path = Path(self.options.out_dir) / "checkpoints" / f"step_{sim.state.step:05d}.npz"
         atomic_write_bytes(path, buf.getvalue())
         return path
+
+
+CHECKPOINT_ARRAYS = ("node_rest_position", "tri_nodes", "crack_edge_nodes", "crack_edge_partner", "crack_edge_crack",
+                     "crack_edge_arc", "node_fixed", "node_load", "node_fixed_displacement", "load_rate",
+                     "node_position", "node_displacement")
+CHECKPOINT_META = ("scenario", "config", "steps", "events", "sim_events", "detached", "state_time", "state_step",
+                   "wall_seconds", "options", "topology_version")
+
+
+def _check_gl() -> None:
+    """Fail before any work when PNG frames are asked for but no OpenGL (EGL) context can be made."""
+    try:
+        from warp_paper.viewer.gpu import headless_context
+
+        headless_context().release()
+    except Exception as exc:  # moderngl/EGL raise several types when no context can be made
+        raise InputError(f"--export png: cannot create an OpenGL context ({exc})") from None
 
 
 def checkpoint_arrays(model: Model, control: Control, state: State) -> dict:
@@ -237,7 +258,19 @@ def load_checkpoint(path: Path) -> dict:
         out["meta"] = json.loads(str(out["meta"]))
     except (OSError, ValueError, KeyError) as exc:
         raise InputError(f"checkpoint {str(path)!r}: not a warp-paper checkpoint ({exc})") from None
+    missing = sorted((set(CHECKPOINT_ARRAYS) - set(out)) | (set(CHECKPOINT_META) - set(out["meta"])))
+    if missing:
+        raise InputError(f"checkpoint {str(path)!r}: not a warp-paper checkpoint (missing {', '.join(missing)})")
     return out
+
+
+def resume_options(path: Path, out_dir: Path, overrides: dict) -> RunOptions:
+    """The run's own output options from its checkpoint, with the given ones (not None) replacing them."""
+    saved = load_checkpoint(path)["meta"]["options"]
+    merged = {k: v for k, v in saved.items()}
+    merged.update({k: v for k, v in overrides.items() if v is not None})
+    merged["export"] = tuple(merged.get("export", ()))
+    return RunOptions(out_dir=out_dir, **merged)
 
 
 def resume(path: Path, options: RunOptions) -> Run:
@@ -259,4 +292,5 @@ def resume(path: Path, options: RunOptions) -> Run:
     sim.detached = meta["detached"]
     sim._topology_version = meta["topology_version"]
     run.steps, run.events, run.wall_seconds = meta["steps"], meta["events"], meta["wall_seconds"]
+    run.stopped = bool(meta.get("stopped", False))
     return run

@@ -63,12 +63,14 @@ class SimConfig:
                 raise InputError(f"run.{key} must be one of {', '.join(allowed)}; got {getattr(self, key)!r}")
         if self.solver not in (None, "cholmod", "scipy", "warp-cg"):
             raise InputError(f"run.solver must be one of cholmod, scipy, warp-cg; got {self.solver!r}")
-        if self.device is not None and not (self.device == "cpu" or self.device.startswith("cuda")):
+        for key in ("dt", "h_ref"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
+                raise InputError(f"run.{key} must be a positive number, got {value!r}")
+        if self.device is not None and not (isinstance(self.device, str) and (self.device == "cpu" or self.device.startswith("cuda"))):
             raise InputError(f"run.device must be 'cpu' or 'cuda', got {self.device!r}")
-        if not (isinstance(self.events_per_step, int) and self.events_per_step >= 1):
+        if isinstance(self.events_per_step, bool) or not (isinstance(self.events_per_step, int) and self.events_per_step >= 1):
             raise InputError(f"run.events_per_step must be an integer >= 1, got {self.events_per_step!r}")
-        if not (np.isfinite(self.dt) and self.dt > 0):
-            raise InputError(f"run.dt must be positive, got {self.dt!r}")
 
 
 @dataclass
@@ -225,7 +227,8 @@ class Simulator:
                                model.tri_nodes, cfg.events_per_step)
         timings["kernels"] = time.perf_counter() - t0
 
-        record = self._record(x, u, result, events, lam, load, timings, newly_detached)
+        shown = u if cfg.mode == "paper" else np.where(node_solved[:, None], u, self.state.node_displacement)
+        record = self._record(x, shown, result, events, lam, load, timings, newly_detached)
         if keep_model:
             record.model = model.copy()
         self._advance(x, u, node_solved, sim_time)

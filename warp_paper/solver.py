@@ -291,7 +291,11 @@ class WarpCGSolver:
         x_host = x.numpy()
         if not np.all(np.isfinite(x_host)):
             raise SingularSystemError("CG diverged: the stiffness matrix is singular or indefinite")
-        self.stats.last_iterations = int(iters.numpy()[0]) if hasattr(iters, "numpy") else int(iters)
+        iters, residual, atol = (float(v.numpy()[0]) if hasattr(v, "numpy") else float(v) for v in (iters, residual, atol))
+        self.stats.last_iterations = int(iters)
+        if residual > atol:
+            raise SingularSystemError(f"warp-cg did not converge: residual {residual:.3g} > {atol:.3g} after "
+                                      f"{int(iters)} iterations (raise max_iterations or use --solver cholmod)")
         self._previous = x_host
         return x_host
 
