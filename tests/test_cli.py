@@ -261,3 +261,13 @@ def test_elastic_detached_piece_stays_where_it_was_in_the_state_files(tmp_path):
     drawn = [s["node_position"][node] + s["node_displacement"][node] for s in shown]
     np.testing.assert_allclose(drawn[1], drawn[2])
     assert not np.allclose(drawn[1], shown[1]["node_rest_position"][node])
+
+
+def test_a_run_that_cannot_go_on_exits_1_and_keeps_its_summary(tmp_path, capsys):
+    out = tmp_path / "out"
+    # A load this large inverts a triangle in the first step of paper mode.
+    code = run("run", "--grid", "6", "--steps", "5", "--set", "material.E=1.0", "--set", "material.tau=1e30",
+               "--out", out, "--quiet")
+    assert code == 1 and "simulation stopped" in capsys.readouterr().err
+    summary = json.loads((out / "summary.json").read_text())
+    assert "inverted" in summary["error"]

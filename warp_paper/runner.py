@@ -104,6 +104,18 @@ class Run:
 
     def execute(self, progress: Optional[Callable] = None) -> dict:
         """Step to the configured count (or the until condition); returns the summary."""
+        from .simulation import SimulationError
+        from .solver import SingularSystemError
+
+        try:
+            return self._execute(progress)
+        except (SimulationError, SingularSystemError) as exc:
+            if self.options.out_dir is not None:  # keep what was done: the summary says where it stopped
+                summary = dict(self.summary(), error=str(exc))
+                atomic_write_text(Path(self.options.out_dir) / "summary.json", json.dumps(summary, indent=1))
+            raise
+
+    def _execute(self, progress: Optional[Callable]) -> dict:
         sim, sc, opt = self.simulator, self.scenario, self.options
         self._open_frames()
         t_start = time.perf_counter()
