@@ -72,6 +72,22 @@ def test_per_entry_stiffness_kernel_matches_per_triangle(device, element, rng):
     np.testing.assert_array_equal(out[0].numpy(), out[1].numpy())
 
 
+@pytest.mark.parametrize("element", ["truss", "cst"])
+def test_fixed_order_force_sums_match_the_atomic_ones(device, element, rng):
+    mesh = ref.random_mesh(rng, "polygon", 7)
+    u = rng.normal(size=mesh.node_position.shape) * 1e-2
+    an = FractureAnalysis(device)
+    a = an.evaluate(mesh.node_position, mesh.tri_nodes, u, MATERIAL, element)
+    b = an.evaluate(mesh.node_position, mesh.tri_nodes, u, MATERIAL, element, deterministic=True)
+    c = an.evaluate(mesh.node_position, mesh.tri_nodes, u, MATERIAL, element, deterministic=True)
+    for key in ("node_force_tensile", "node_force_compressive", "node_separation"):
+        np.testing.assert_array_equal(getattr(b, key), getattr(c, key))  # reproducible on every device
+        if device == "cpu":  # the CPU's atomics run in triangle order: the same sums, bit for bit
+            np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
+        else:
+            np.testing.assert_allclose(getattr(a, key), getattr(b, key), rtol=1e-12, atol=1e-12 * np.abs(getattr(a, key)).max())
+
+
 @pytest.mark.parametrize("dtype", ["float64", "float32"])
 def test_score_kernel(device, dtype, rng):
     n = 200

@@ -103,6 +103,7 @@ class FractureAnalysis:
         triangles ``changed``: on a GPU only those rows are uploaded while the buffer's capacity
         lasts; on the CPU the host array is used in place."""
         self._buffers.pop("dof_free", None)
+        self._buffers.pop("node_corners", None)
         held = self._buffers.get("tri_nodes")
         if self.device == "cpu" or held is None:
             self._buffers.pop("tri_nodes", None)
@@ -163,9 +164,25 @@ class FractureAnalysis:
         stiffness.apply_stiffness(x, tri, self.params(material, element), active, u, out)
         return out.numpy().astype(np.float64)
 
+    def _node_corners(self, tri_nodes: np.ndarray, node_count: int):
+        """Each node's triangle corners (ids 3 t + k, ascending) as CSR, once per topology."""
+        held = self._buffers.get("node_corners")
+        if held is not None and held[0] is tri_nodes and held[1] == (tri_nodes.shape, node_count):
+            return held[2], held[3]
+        flat = np.asarray(tri_nodes, dtype=np.int64).reshape(-1)
+        corner = np.argsort(flat, kind="stable").astype(np.int32)  # stable: ascending corner id per node
+        offset = np.zeros(node_count + 1, dtype=np.int32)
+        np.cumsum(np.bincount(flat, minlength=node_count), out=offset[1:])
+        dev = (wp.array(offset, dtype=wp.int32, device=self.device), wp.array(corner, dtype=wp.int32, device=self.device))
+        self._buffers["node_corners"] = (tri_nodes, (tri_nodes.shape, node_count)) + dev
+        return dev
+
     def evaluate(self, node_position: np.ndarray, tri_nodes: np.ndarray, node_displacement: np.ndarray,
-                 material: Material, element: str) -> AnalysisResult:
-        """Stress, split, nodal forces and separation tensor for one solved configuration."""
+                 material: Material, element: str, deterministic: bool = False) -> AnalysisResult:
+        """Stress, split, nodal forces and separation tensor for one solved configuration.
+
+        deterministic: sum each node's forces in a fixed order (bitwise reproducible on a GPU)
+        instead of with atomics."""
         n, m = len(node_position), len(tri_nodes)
         x = self._upload("x", node_position, self.vec2)
         u = self._upload("u", node_displacement, self.vec2)
@@ -180,9 +197,13 @@ class FractureAnalysis:
         fm = self._buffer("node_force_compressive", n, self.vec2)
         op = self._buffer("node_tensile_outer", n, self.mat22)
         om = self._buffer("node_compressive_outer", n, self.mat22)
-        for buf in (fp, fm, op, om):
-            buf.zero_()
-        forces.accumulate_node_forces(x, tri, params, sp, sm, fp, fm, op, om)
+        if deterministic:
+            offset, corner = self._node_corners(tri_nodes, n)
+            forces.gather_node_forces(x, tri, params, sp, sm, offset, corner, fp, fm, op, om)
+        else:
+            for buf in (fp, fm, op, om):
+                buf.zero_()
+            forces.accumulate_node_forces(x, tri, params, sp, sm, fp, fm, op, om)
         zeta = self._buffer("node_separation", n, self.mat22)
         value = self._buffer("node_separation_value", n, self.scalar)
         normal = self._buffer("node_separation_normal", n, self.vec2)

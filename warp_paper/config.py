@@ -34,7 +34,7 @@ SCHEMA = {
     "boundary": {"fixed"},
     "load": {"loads", "rate"},
     "run": {"mode", "element", "steps", "seed", "events_per_step", "criterion", "h_ref", "dt", "detached",
-            "until", "dtype", "solver", "device"},
+            "until", "dtype", "solver", "device", "deterministic"},
 }
 TOP_LEVEL = {"description"}
 REGION_KEYS = {"edge", "box", "circle", "nodes", "force", "total_force", "displacement"}

@@ -42,6 +42,7 @@ class SimConfig:
     'warp-cg' (Jacobi CG on the device). events_per_step: at most this many
     fractures per step. criterion: 'paper' or 'scaled' (h_ref [m] for 'scaled'). dt: simulated
     seconds per step. detached: 'remove' takes unheld pieces out of the solve, 'error' raises.
+    deterministic: sum nodal forces in a fixed order instead of with atomics (reproducible on a GPU).
     """
 
     mode: str = "paper"
@@ -54,6 +55,7 @@ class SimConfig:
     h_ref: float = 0.01
     dt: float = 1.0
     detached: str = "remove"
+    deterministic: bool = False
 
     def __post_init__(self):
         choices = {"mode": ("paper", "elastic"), "element": ("truss", "cst"), "dtype": ("float32", "float64"),
@@ -220,7 +222,7 @@ class Simulator:
         timings["solve"] = time.perf_counter() - t0
 
         t0 = time.perf_counter()
-        result = self.analysis.evaluate(x, model.tri_nodes, u, model.material, cfg.element)
+        result = self.analysis.evaluate(x, model.tri_nodes, u, model.material, cfg.element, cfg.deterministic)
         eligible = node_solved & ~control.node_fixed
         score = self.analysis.score(result.node_separation_value, self._node_toughness(), eligible)
         events = select_events(score, result.node_separation_value, result.node_separation_normal,
