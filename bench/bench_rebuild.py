@@ -17,13 +17,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from bench.common import machine  # noqa: E402
 from warp_paper.mesh import grid_mesh
 from warp_paper.model import FractureEvent, Model
 from warp_paper.rebuild import copy_model, rebuild, validate
@@ -94,16 +96,6 @@ def run_size(triangles: int, chains: int, chain_length: int, repeats: int, seed:
     return {"triangles_initial": initial, "events": int(best.size), "topology_build_s": build,
             "event_median_us": float(np.median(best) * 1e6), "event_p90_us": float(np.percentile(best, 90) * 1e6),
             "event_median_us_per_replay": [float(np.median(r) * 1e6) for r in replays]}
-
-
-def machine() -> dict:
-    cpu = platform.processor()
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__}
 
 
 def main(argv=None) -> None:

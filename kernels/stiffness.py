@@ -67,16 +67,19 @@ def _kernels(scalar):
     blocks = tri_stiffness_func(scalar)
 
     @wp.func
+    def entry(dof_free: wp.array(dtype=wp.int32), ia: int, ib: int, r: int, c: int, k: mat22) -> scalar:
+        # Entry (r, c) of block (ia, ib): 0 where a DOF is eliminated or above a diagonal block's diagonal.
+        v = scalar(0.0)
+        if dof_free[2 * ia + r] >= 0 and dof_free[2 * ib + c] >= 0 and not (ia == ib and r < c):
+            v = k[r, c]
+        return v
+
+    @wp.func
     def emit(vals: wp.array(dtype=scalar), dof_free: wp.array(dtype=wp.int32), t: int, b: int,
              ia: int, ib: int, k: mat22):
-        # Entry 24 t + 4 b + 2 r + c; 0 where a DOF is eliminated or above a diagonal block's diagonal.
         for r in range(2):
             for c in range(2):
-                keep = dof_free[2 * ia + r] >= 0 and dof_free[2 * ib + c] >= 0 and not (ia == ib and r < c)
-                v = scalar(0.0)
-                if keep:
-                    v = k[r, c]
-                vals[24 * t + 4 * b + 2 * r + c] = v
+                vals[24 * t + 4 * b + 2 * r + c] = entry(dof_free, ia, ib, r, c, k)
 
     @wp.kernel(module="unique")
     def eval_tri_stiffness_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
@@ -149,11 +152,7 @@ def _kernels(scalar):
         elif b == 5:
             m = k20
             ia = i2
-        keep = dof_free[2 * ia + r] >= 0 and dof_free[2 * ib + c] >= 0 and not (ia == ib and r < c)
-        v = scalar(0.0)
-        if keep:
-            v = m[r, c]
-        values[e] = v
+        values[e] = entry(dof_free, ia, ib, r, c, m)
 
     return eval_tri_stiffness_kernel, apply_stiffness_kernel, eval_tri_stiffness_entries_kernel
 

@@ -95,7 +95,7 @@ class FractureAnalysis:
             return held[2]
         arr = np.ascontiguousarray(source, dtype=np.int32)
         dev = wp.array(arr, dtype=dtype, device=self.device, copy=self.device != "cpu")
-        self._buffers[name] = (source, source.shape, dev, arr)
+        self._buffers[name] = (source, source.shape, dev, arr)  # arr kept alive: the CPU array wraps it
         return dev
 
     def update_topology(self, tri_nodes: np.ndarray, changed: np.ndarray) -> None:
@@ -151,11 +151,9 @@ class FractureAnalysis:
         x = self._upload("x", node_position, self.vec2)
         tri = self._tri_nodes(tri_nodes)
         if tri_active is None:
-            active = self._buffers.get(("all_active", len(tri_nodes)))
-            if active is None:
-                active = wp.ones(len(tri_nodes), dtype=wp.int32, device=self.device)
-                self._buffers = {k: v for k, v in self._buffers.items() if not (isinstance(k, tuple) and k[0] == "all_active")}
-                self._buffers[("all_active", len(tri_nodes))] = active
+            active = self._buffers.get("all_active")
+            if active is None or active.shape[0] != len(tri_nodes):
+                active = self._buffers["all_active"] = wp.ones(len(tri_nodes), dtype=wp.int32, device=self.device)
         else:
             active = wp.array(tri_active.astype(np.int32), dtype=wp.int32, device=self.device)
         u = self._upload("u_apply", node_vector, self.vec2)

@@ -10,7 +10,7 @@ and a peer). warp-cg: Warp's preconditioned CG on the device (the GPU path).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -31,7 +31,6 @@ class SolveStats:
     last_iterations: int = 0
     last_factored: bool = False
     factor_seconds: float = 0.0
-    history: list = field(default_factory=list)
 
 
 class CholmodSolver:
