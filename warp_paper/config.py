@@ -267,12 +267,12 @@ def select_region(region: dict, position: np.ndarray, boundary: np.ndarray, wher
 
 
 def _floats(value, count: int, where: str) -> np.ndarray:
-    arr = np.asarray(value, dtype=object)
     try:
         out = np.asarray(value, dtype=np.float64).reshape(-1)
     except (TypeError, ValueError):
         raise InputError(f"{where} must be {count} numbers, got {value!r}") from None
-    if out.size != count or not np.isfinite(out).all() or arr.dtype == bool:
+    booleans = any(isinstance(v, bool) for v in np.asarray(value, dtype=object).reshape(-1))
+    if out.size != count or not np.isfinite(out).all() or booleans:
         raise InputError(f"{where} must be {count} finite numbers, got {value!r}")
     return out
 
