@@ -29,9 +29,12 @@ def bytes_moved(kernel: str, tris: int, nodes: int, s: int) -> int:
     tri = 12 * tris
     table = {
         "eval_tri_stiffness": tri + v2 * nodes + 4 * 2 * nodes + 24 * s * tris,
+        "eval_tri_stiffness_entries": tri + v2 * nodes + 4 * 2 * nodes + 24 * s * tris,
         "eval_tri_stress": tri + 2 * v2 * nodes + m22 * tris,
         "split_tri_stress": 3 * m22 * tris,
         "accumulate_node_forces": tri + v2 * nodes + 2 * m22 * tris + 2 * (2 * v2 + 2 * m22) * nodes,
+        "gather_node_forces": tri + v2 * nodes + 2 * m22 * tris + 4 * (3 * tris + nodes) + (2 * v2 + 2 * m22) * nodes,
+        "stiffness_product": tri + 8 * 2 * nodes + 4 * (3 * tris + nodes) + 4 * 2 * nodes + 2 * 8 * 2 * nodes,
         "eval_node_separation": (2 * v2 + 2 * m22 + m22 + s + v2) * nodes,
         "score_fracture_nodes": (2 * s + 4 + s) * nodes,
     }
@@ -44,7 +47,8 @@ def setup(tris: int, device: str, dtype: str):
     from warp_paper import grid_mesh
     from warp_paper.analysis import FractureAnalysis
     from warp_paper.assembly import StiffnessPattern
-    from warp_paper.kernels import forces, selection, separation, split, stiffness, stress
+    from warp_paper.kernels import forces, krylov, selection, separation, split, stiffness, stress
+    from warp_paper.kernels.material import make_material_params
     from warp_paper.model import Material
 
     n = max(2, int(round(np.sqrt(tris / 2))) + 1)
@@ -65,11 +69,21 @@ def setup(tris: int, device: str, dtype: str):
     fp, fm, op, om = z(an.vec2, N), z(an.vec2, N), z(an.mat22, N), z(an.mat22, N)
     zeta, value, normal = z(an.mat22, N), z(an.scalar, N), z(an.vec2, N)
     tau, eligible, score = wp.full(N, 1.0, dtype=an.scalar, device=device), wp.ones(N, dtype=wp.int32, device=device), z(an.scalar, N)
+    offset, corner = an._node_corners(mesh.tri_nodes, N)
+    # the solver's matrix-free K v (float64 whatever the analysis precision)
+    x64 = wp.array(mesh.node_position, dtype=krylov.vec2d, device=device)
+    p64 = make_material_params(wp.float64, 3e9, 1e-6, 1e-4, 0.3, "truss")
+    mask = wp.array((pattern.dof_free >= 0).astype(np.int32), dtype=wp.int32, device=device)
+    v64, kv = wp.array(rng.normal(size=2 * N), dtype=wp.float64, device=device), z(wp.float64, 2 * N)
     launches = {
-        "eval_tri_stiffness": lambda: stiffness.eval_tri_stiffness(x, tri, params, dof_free, values),
+        "eval_tri_stiffness": lambda: stiffness.eval_tri_stiffness(x, tri, params, dof_free, values, per_entry=False),
+        "eval_tri_stiffness_entries": lambda: stiffness.eval_tri_stiffness(x, tri, params, dof_free, values,
+                                                                           per_entry=True),
         "eval_tri_stress": lambda: stress.eval_tri_stress(x, tri, u, params, s),
         "split_tri_stress": lambda: split.split_tri_stress(s, sp, sm),
         "accumulate_node_forces": lambda: forces.accumulate_node_forces(x, tri, params, sp, sm, fp, fm, op, om),
+        "gather_node_forces": lambda: forces.gather_node_forces(x, tri, params, sp, sm, offset, corner, fp, fm, op, om),
+        "stiffness_product": lambda: krylov.fine_apply(x64, tri, p64, offset, corner, mask, v64, v64, v64, 0, kv),
         "eval_node_separation": lambda: separation.eval_node_separation(fp, fm, op, om, zeta, value, normal),
         "score_fracture_nodes": lambda: selection.score_fracture_nodes(value, tau, eligible, score),
     }
@@ -99,7 +113,7 @@ def main(argv=None) -> None:
                 sync()
                 first[name] = time.perf_counter() - t0
             t = median_time(fn, repeat=5 if args.quick else 11, warmup=2, sync=sync, min_seconds=0.05)
-            count = M if "tri" in name or "forces" in name else N
+            count = M if "tri" in name or "forces" in name or "product" in name else N
             moved = bytes_moved(name, M, N, scalar_bytes)
             rows.append({"kernel": name, "triangles": M, "nodes": N, "median_ms": 1e3 * t,
                          "elements_per_s": count / t, "GB_per_s": moved / t / 1e9, "bytes": moved})

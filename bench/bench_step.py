@@ -42,18 +42,23 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
     ours_node, ours_value = int(np.argmax(value)), float(value.max())
     sim.model.material = dataclasses.replace(sim.model.material, tau=0.9 * ours_value)
     sim._toughness = None
-    times, phases, events = [], {}, 0
+    times, phases, events, iterations = [], {}, 0, []
     for _ in range(steps):
         t0 = time.perf_counter()
         rec = sim.step()
         times.append(time.perf_counter() - t0)
         events += len(rec.events)
+        iterations.append(sim.solver.stats.last_iterations)
         for k, v in rec.timings.items():
             phases.setdefault(k, []).append(v)
     row = {"grid": grid, "nodes": first.node_count, "triangles": first.tri_count, "steps": steps, "events": events,
            "step_ms": 1e3 * statistics.median(times), "first_step_s": first_s,
            **{f"{k}_ms": 1e3 * statistics.median(v) for k, v in phases.items()},
-           "peak_rss_mb": peak_rss_mb(), "paper_s": PAPER_SECONDS.get(grid)}
+           "peak_rss_mb": peak_rss_mb(), "paper_s": PAPER_SECONDS.get(grid), "solver": sim.solver.name,
+           "iterations": statistics.median(iterations), "iterations_max": max(iterations)}
+    if hasattr(sim.solver.stats, "setups"):
+        row.update(setups=sim.solver.stats.setups, setup_s=sim.solver.stats.setup_seconds,
+                   levels=list(sim.solver.stats.level_sizes))
     row["bytes_per_triangle"] = row["peak_rss_mb"] * 2 ** 20 / row["triangles"]
     if row["paper_s"]:
         row["vs_paper"] = row["paper_s"] / (row["step_ms"] / 1e3)
@@ -79,7 +84,7 @@ def main(argv=None) -> None:
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--grids")
     ap.add_argument("--no-peers", action="store_true")
-    ap.add_argument("--solver", choices=["cholmod", "scipy", "warp-cg"], help="default: the device's")
+    ap.add_argument("--solver", choices=["cholmod", "scipy", "warp-cg", "warp-amg"], help="default: cholmod")
     ap.add_argument("--worker", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--steps", type=int, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -104,7 +109,9 @@ def main(argv=None) -> None:
         print(f"  {grid} x {grid}: {rows[-1]['step_ms']:.2f} ms/step", file=sys.stderr, flush=True)
     table = print_table(rows, [
         ("grid", "grid", "d"), ("triangles", "triangles", "d"), ("step_ms", "step ms", ".3f"),
-        ("assemble_ms", "assemble", ".3f"), ("solve_ms", "solve", ".3f"), ("kernels_ms", "kernels", ".3f"),
+        ("prepare_ms", "prepare", ".3f"), ("assemble_ms", "assemble", ".3f"), ("solve_ms", "solve", ".3f"),
+        ("iterations", "CG its", ".0f"),
+        ("kernels_ms", "kernels", ".3f"),
         ("rebuild_ms", "rebuild", ".3f"), ("paper_s", "paper s", ""), ("vs_paper", "x paper", ".0f"),
         ("loop_ms", "loop peer ms", ".1f"), ("vs_loop", "x loop", ".0f"), ("scipy_ms", "scipy peer ms", ".1f"),
         ("vs_scipy", "x scipy", ".1f"), ("peak_rss_mb", "peak MiB", ".0f"), ("bytes_per_triangle", "B/tri", ".0f")])

@@ -21,7 +21,7 @@ from .analysis import AnalysisResult, FractureAnalysis
 from .assembly import StiffnessPattern
 from .fracture import make_criterion, select_events
 from .model import Control, FractureEvent, InputError, Model, NodeMap, State
-from .solver import SingularSystemError, make_solver
+from .solver import SOLVERS, SingularSystemError, make_solver
 
 __all__ = ["SimConfig", "Simulator", "StepRecord", "SimulationError"]
 
@@ -38,8 +38,8 @@ class SimConfig:
     """How to simulate.
 
     mode: 'paper' or 'elastic'. element: 'truss' or 'cst'. device: Warp device ('cpu', 'cuda',
-    None for the GPU when present). dtype: kernel precision. solver: 'cholmod' (the default, on the host), 'scipy' or
-    'warp-cg' (Jacobi CG on the device). events_per_step: at most this many
+    None for the GPU when present). dtype: kernel precision. solver: 'cholmod' (the default, on the host), 'scipy',
+    'warp-cg' (Jacobi CG on the device) or 'warp-amg' (multigrid-preconditioned CG on the device). events_per_step: at most this many
     fractures per step. criterion: 'paper' or 'scaled' (h_ref [m] for 'scaled'). dt: simulated
     seconds per step. detached: 'remove' takes unheld pieces out of the solve, 'error' raises.
     deterministic: sum nodal forces in a fixed order instead of with atomics (reproducible on a GPU).
@@ -63,8 +63,8 @@ class SimConfig:
         for key, allowed in choices.items():
             if getattr(self, key) not in allowed:
                 raise InputError(f"run.{key} must be one of {', '.join(allowed)}; got {getattr(self, key)!r}")
-        if self.solver not in (None, "cholmod", "scipy", "warp-cg"):
-            raise InputError(f"run.solver must be one of cholmod, scipy, warp-cg; got {self.solver!r}")
+        if self.solver not in (None,) + SOLVERS:
+            raise InputError(f"run.solver must be one of {', '.join(SOLVERS)}; got {self.solver!r}")
         for key in ("dt", "h_ref"):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
@@ -110,7 +110,7 @@ class Simulator:
         # CHOLMOD on the host beats the Jacobi CG on the device at every size measured (bench/results/
         # step_cuda*.md), so it is the default everywhere; warp-cg keeps the whole solve on the GPU.
         solver_name = config.solver or "cholmod"
-        self.solver = make_solver(solver_name, self.analysis.device)
+        self.solver = make_solver(solver_name, self.analysis.device, self.analysis)
         self.criterion = make_criterion(config.criterion, config.h_ref)
         self._initial = (model, control)
         self.reset()
@@ -198,7 +198,12 @@ class Simulator:
         timings["prepare"] = time.perf_counter() - t0
 
         t0 = time.perf_counter()
-        values = self.analysis.stiffness_values(x, model.tri_nodes, model.material, cfg.element, pattern)
+        matrix_free = getattr(self.solver, "matrix_free", False)
+
+        def assemble():
+            return self.analysis.stiffness_values(x, model.tri_nodes, model.material, cfg.element, pattern)
+
+        values = assemble if matrix_free else assemble()  # a matrix-free solver assembles only to set up
         rhs = pattern.reduce(load)
         if np.any(prescribed):
             rhs -= pattern.reduce(self.analysis.apply_stiffness(x, model.tri_nodes, model.material, cfg.element,
@@ -214,8 +219,9 @@ class Simulator:
 
         # Small systems multiply through a CSR copy (its structure is cheap to build per pattern).
         product = matvec if pattern.free_count >= MATRIX_FREE_ABOVE else None
-        u = pattern.expand(self.solver.solve(pattern, values, rhs, key=key, touched_nodes=touched, matvec=product),
-                           fill=prescribed)
+        operator = (x, model.tri_nodes, model.material, cfg.element)
+        u = pattern.expand(self.solver.solve(pattern, values, rhs, key=key, touched_nodes=touched, matvec=product,
+                                             operator=operator), fill=prescribed)
         u[~node_solved] = 0.0
         if not np.all(np.isfinite(u)):
             raise SimulationError(f"step {self.state.step}: the solve produced non-finite displacements")
@@ -292,13 +298,15 @@ class Simulator:
             self._changed_tris = changed if self._changed_tris is None else np.union1d(self._changed_tris, changed)
         self.control = self.control.remapped(node_map)
         self.state = self.state.remapped(node_map)
+        if hasattr(self.solver, "remap"):
+            self.solver.remap(node_map)
         self._topology_version += 1
         self.analysis.update_topology(self.model.tri_nodes, changed)
         return node_map
 
     def drop_solver_cache(self) -> None:
         """Forget the kept factorization (checkpoints do this so a resumed run matches bit for bit)."""
-        self.solver = make_solver(self.solver.name, self.analysis.device)
+        self.solver = make_solver(self.solver.name, self.analysis.device, self.analysis)
 
     def run(self, steps: int, until: str = "steps", callback=None) -> list[StepRecord]:
         """Step ``steps`` times (until='steps'), or stop early once the sheet has separated into

@@ -4,7 +4,8 @@ cholmod: CHOLMOD's sparse Cholesky through cholespy (CPU default). The factor is
 matrix is unchanged it is reused as is, and after a change the stale factor preconditions a
 conjugate-gradient solve of the new system (new DOFs appended by a rebuild get a Jacobi block),
 refactoring only when CG would take too long. scipy: scipy.sparse.linalg.spsolve (a reference
-and a peer). warp-cg: Warp's preconditioned CG on the device (the GPU path).
+and a peer). warp-cg: Warp's Jacobi-preconditioned CG on the device. warp-amg (warp_paper.amg): CG
+on the device with a multigrid preconditioner and a matrix-free fine level (the GPU path).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 
 from .assembly import StiffnessPattern
 
-__all__ = ["SingularSystemError", "SolveStats", "CholmodSolver", "ScipySolver", "WarpCGSolver", "make_solver"]
+__all__ = ["SingularSystemError", "SolveStats", "CholmodSolver", "ScipySolver", "WarpCGSolver", "SOLVERS", "make_solver"]
 
 
 class SingularSystemError(ValueError):
@@ -74,7 +75,7 @@ class CholmodSolver:
         return 0 if self._factor_dofs is None else int((self._factor_dofs >= 0).sum())
 
     def solve(self, pattern: StiffnessPattern, values: np.ndarray, rhs: np.ndarray, key=None,
-              touched_nodes=None, matvec=None) -> np.ndarray:
+              touched_nodes=None, matvec=None, operator=None) -> np.ndarray:
         """Solve for the reduced DOFs. ``key`` identifies the matrix (equal keys, equal values);
         ``touched_nodes``: nodes whose rows a rebuild changed since the previous solve;
         ``matvec``: x -> K_ff x without forming K (else a CSR matrix is built)."""
@@ -241,7 +242,7 @@ class ScipySolver:
         self.stats = SolveStats()
 
     def solve(self, pattern: StiffnessPattern, values: np.ndarray, rhs: np.ndarray, key=None,
-              touched_nodes=None, matvec=None) -> np.ndarray:
+              touched_nodes=None, matvec=None, operator=None) -> np.ndarray:
         from scipy.sparse.linalg import spsolve
 
         if pattern.free_count == 0:
@@ -267,7 +268,7 @@ class WarpCGSolver:
         self._previous = None
 
     def solve(self, pattern: StiffnessPattern, values: np.ndarray, rhs: np.ndarray, key=None,
-              touched_nodes=None, matvec=None) -> np.ndarray:
+              touched_nodes=None, matvec=None, operator=None) -> np.ndarray:
         import warp as wp
         import warp.sparse as wps
         from warp.optim.linear import cg, preconditioner
@@ -299,12 +300,20 @@ class WarpCGSolver:
         return x_host
 
 
-def make_solver(name: str, device: str = "cpu"):
-    """The solver called ``name``: 'cholmod', 'scipy' or 'warp-cg'."""
+SOLVERS = ("cholmod", "scipy", "warp-cg", "warp-amg")
+
+
+def make_solver(name: str, device: str = "cpu", analysis=None):
+    """The solver called ``name`` (one of :data:`SOLVERS`); warp-amg runs on ``analysis``' device."""
     if name == "cholmod":
         return CholmodSolver()
     if name == "scipy":
         return ScipySolver()
     if name == "warp-cg":
         return WarpCGSolver(device=device)
-    raise ValueError(f"solver must be one of cholmod, scipy, warp-cg; got {name!r}")
+    if name == "warp-amg":
+        from .amg import WarpAMGSolver
+        from .analysis import FractureAnalysis
+
+        return WarpAMGSolver(analysis if analysis is not None else FractureAnalysis(device))
+    raise ValueError(f"solver must be one of {', '.join(SOLVERS)}; got {name!r}")

@@ -10,7 +10,7 @@ python3 -m pip install -q --no-index --no-deps --target /tmp/site .gpu/wheels/*.
 python3 -m pip install -q --no-build-isolation --no-deps -e . 2>&1 | tail -2 || true
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT/gpu.txt"
 python3 -c "import warp as wp; wp.init(); print('warp', wp.__version__, wp.get_cuda_devices())"
-[ -n "${SKIP_TESTS:-}" ] || python3 -m pytest tests/test_kernels.py tests/test_physics.py tests/test_solver.py tests/test_simulation.py -q -rs 2>&1 | tee "$OUT/pytest_cuda.log" | tail -15
+[ -n "${SKIP_TESTS:-}" ] || python3 -m pytest tests/test_kernels.py tests/test_physics.py tests/test_solver.py tests/test_amg.py tests/test_simulation.py -q -rs 2>&1 | tee "$OUT/pytest_cuda.log" | tail -15
 for b in ${BENCHES:-kernels step}; do
   case $b in
     kernels) timeout 300 python3 bench/bench_kernels.py --device cuda --sizes 1e5,1e6,1e7 2>&1 | tail -25 ;;
@@ -18,8 +18,10 @@ for b in ${BENCHES:-kernels step}; do
     step) timeout 280 python3 bench/bench_step.py --device cuda --solver warp-cg --grids ${GRIDS:-24,317,708} --no-peers 2>&1 | tail -12 ;;
     copy) timeout 120 python3 bench/gpu/copy_bandwidth.py 2>&1 | tail -3 ;;
     determinism) timeout 120 python3 bench/gpu/determinism.py 2>&1 | tail -20 ;;
+    step-amg) timeout 400 python3 bench/bench_step.py --device cuda --solver warp-amg --grids ${GRIDS:-24,317,708} --no-peers 2>&1 | tail -8 ;;
+    step-cpu) timeout 400 python3 bench/bench_step.py --device cpu --solver cholmod --grids ${GRIDS:-24,317,708} --no-peers 2>&1 | tail -8 ;;
     step-cholmod) timeout 280 python3 bench/bench_step.py --device cuda --solver cholmod --grids ${GRIDS:-24,317,708} --no-peers 2>&1 | tail -8 ;;
   esac
 done
-cp bench/results/*cuda* "$OUT/" 2>/dev/null || true
+cp bench/results/*cuda* bench/results/step_cpu_cholmod.* "$OUT/" 2>/dev/null || true
 ls "$OUT"

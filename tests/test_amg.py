@@ -1,0 +1,161 @@
+"""warp-amg: the matrix-free product against the NumPy reference, the V-cycle's symmetry, the
+solve against CHOLMOD, the hierarchy kept through rebuilds, failures named."""
+
+import numpy as np
+import pytest
+import warp as wp
+
+import reference as ref
+from warp_paper import Material
+from warp_paper.amg import WarpAMGSolver
+from warp_paper.analysis import FractureAnalysis
+from warp_paper.assembly import StiffnessPattern
+from warp_paper.kernels import krylov
+from warp_paper.kernels.material import make_material_params
+from warp_paper.simulation import SimConfig, Simulator
+from warp_paper.solver import CholmodSolver, SingularSystemError
+
+MATERIAL = Material(E=3.0e9, A=1.0e-6, t=1.0e-4, nu=0.3, tau=1e30)
+
+
+def _system(rng, device, n=20, element="truss", kind="grid"):
+    mesh = ref.random_mesh(rng, kind, n)
+    pos = mesh.node_position
+    fixed = pos[:, 1] <= pos[:, 1].min() + 1e-9
+    pattern = StiffnessPattern.build(mesh.tri_nodes, ~fixed)
+    analysis = FractureAnalysis(device)
+    values = analysis.stiffness_values(pos, mesh.tri_nodes, MATERIAL, element, pattern)
+    return mesh, pattern, analysis, values
+
+
+@pytest.mark.parametrize("element", ["truss", "cst"])
+@pytest.mark.parametrize("kind", ["grid", "equilateral", "polygon"])
+def test_matrix_free_product_matches_the_reference(device, element, kind, rng):
+    mesh, pattern, analysis, _ = _system(rng, device, n=6, element=element, kind=kind)
+    pos, tri = mesh.node_position, mesh.tri_nodes
+    K = ref.global_stiffness(pos, tri, MATERIAL.E, MATERIAL.A, MATERIAL.t, MATERIAL.nu, element)
+    mask = (pattern.dof_free >= 0).astype(np.int32)
+    m = mask.astype(bool)
+    full = np.where(m[:, None] & m[None, :], K, 0.0) + np.diag((~m).astype(float))  # blockdiag(K_ff, I)
+    v, b, w = (rng.normal(size=2 * len(pos)) for _ in range(3))
+    dev = lambda a: wp.array(a, dtype=wp.float64, device=device)  # noqa: E731
+    offset, corners = analysis._node_corners(tri, len(pos))
+    args = (wp.array(pos, dtype=krylov.vec2d, device=device), analysis._tri_nodes(tri),
+            make_material_params(wp.float64, MATERIAL.E, MATERIAL.A, MATERIAL.t, MATERIAL.nu, element),
+            offset, corners, wp.array(mask, dtype=wp.int32, device=device))
+    Av = full @ v
+    expected = {0: Av, 1: b - Av, 2: v + w * (b - Av), 3: b + Av}
+    for mode, want in expected.items():
+        out = wp.zeros(2 * len(pos), dtype=wp.float64, device=device)
+        krylov.fine_apply(*args, dev(v), dev(b), dev(w), mode, out)
+        np.testing.assert_allclose(out.numpy(), want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+    diag = wp.zeros(2 * len(pos), dtype=wp.float64, device=device)
+    krylov.fine_diagonal(*args, 0.5, diag)
+    np.testing.assert_allclose(diag.numpy(), 0.5 / np.diag(full), rtol=1e-9)
+
+
+def test_csr_dot_and_cg_kernels_match_numpy(device, rng):
+    import scipy.sparse as sp
+
+    A = sp.random(300, 200, density=0.05, random_state=np.random.RandomState(1), format="csr")
+    v, b, w = rng.normal(size=200), rng.normal(size=300), rng.normal(size=300)
+    dev = lambda a: wp.array(a, dtype=wp.float64, device=device)  # noqa: E731
+    csr = (wp.array(A.indptr.astype(np.int32), dtype=wp.int32, device=device),
+           wp.array(A.indices.astype(np.int32), dtype=wp.int32, device=device), dev(A.data))
+    out = wp.zeros(300, dtype=wp.float64, device=device)
+    krylov.csr_apply(*csr, dev(v), dev(b), dev(w), 3, out)
+    np.testing.assert_allclose(out.numpy(), b + A @ v, rtol=1e-12, atol=1e-12)
+    n = 1000 + krylov.CHUNK // 3  # not a multiple of the chunk
+    a, c = rng.normal(size=n), rng.normal(size=n)
+    s = wp.zeros(1, dtype=wp.float64, device=device)
+    krylov.dot(dev(a), dev(c), s)
+    np.testing.assert_allclose(s.numpy()[0], a @ c, rtol=1e-12)
+    x, r, p, ap = dev(a), dev(c), dev(a[::-1].copy()), dev(c[::-1].copy())
+    rz, pap, rr = dev([2.0]), dev([4.0]), wp.zeros(1, dtype=wp.float64, device=device)
+    krylov.cg_step(x, r, p, ap, rz, pap, rr)
+    r_want = c - 0.5 * c[::-1]
+    np.testing.assert_allclose(x.numpy(), a + 0.5 * a[::-1], rtol=1e-12)
+    np.testing.assert_allclose(rr.numpy()[0], r_want @ r_want, rtol=1e-12)
+
+
+@pytest.mark.parametrize("element", ["truss", "cst"])
+@pytest.mark.parametrize("n", [4, 24])
+def test_solve_matches_cholmod(device, element, n, rng):
+    mesh, pattern, analysis, values = _system(rng, device, n=n, element=element)
+    rhs = rng.normal(size=pattern.free_count)
+    expected = CholmodSolver().solve(pattern, values, rhs)
+    solver = WarpAMGSolver(analysis, rtol=1e-11)
+    x = solver.solve(pattern, lambda: values, rhs, operator=(mesh.node_position, mesh.tri_nodes, MATERIAL, element))
+    np.testing.assert_allclose(x, expected, rtol=1e-8, atol=1e-8 * np.abs(expected).max())
+    assert solver.stats.setups == 1 and solver.stats.last_residual <= 1e-11
+    assert (len(solver.stats.level_sizes) > 1) == (n == 24)  # n = 4 is a single (dense) level
+    # A second, nearby right-hand side starts from the first solution: fewer iterations.
+    first = solver.stats.last_iterations
+    solver.solve(pattern, values, rhs * 1.001, operator=(mesh.node_position, mesh.tri_nodes, MATERIAL, element))
+    assert solver.stats.setups == 1 and solver.stats.last_iterations < max(first, 2)
+
+
+def test_vcycle_is_a_symmetric_positive_preconditioner(rng):
+    mesh, pattern, analysis, values = _system(rng, "cpu", n=24)
+    solver = WarpAMGSolver(analysis)
+    op = (mesh.node_position, mesh.tri_nodes, MATERIAL, "truss")
+    solver.solve(pattern, values, rng.normal(size=pattern.free_count), operator=op)
+    mask = (pattern.dof_free >= 0).astype(np.int32)
+    fine = solver._fine(*op, mask)
+    n = mask.shape[0]
+
+    def M(v):
+        z = wp.zeros(n, dtype=wp.float64, device="cpu")
+        solver._vcycle(fine, wp.array(v, dtype=wp.float64, device="cpu"), z, None)
+        return z.numpy()
+
+    a, b = rng.normal(size=n), rng.normal(size=n)
+    np.testing.assert_allclose(M(a) @ b, a @ M(b), rtol=1e-9)
+    assert M(a) @ a > 0 and M(b) @ b > 0
+
+
+def test_that_does_not_converge_raises(rng):
+    mesh, pattern, analysis, values = _system(rng, "cpu", n=24)
+    solver = WarpAMGSolver(analysis, rtol=1e-14, max_iterations=2)
+    with pytest.raises(SingularSystemError, match="did not converge"):
+        solver.solve(pattern, values, rng.normal(size=pattern.free_count),
+                     operator=(mesh.node_position, mesh.tri_nodes, MATERIAL, "truss"))
+
+
+def test_singular_system_is_reported(rng):
+    mesh = ref.random_mesh(rng, "grid", 12)
+    pattern = StiffnessPattern.build(mesh.tri_nodes, np.ones(mesh.node_count, bool))  # nothing fixed
+    analysis = FractureAnalysis("cpu")
+    values = analysis.stiffness_values(mesh.node_position, mesh.tri_nodes, MATERIAL, "truss", pattern)
+    with pytest.raises(SingularSystemError):
+        WarpAMGSolver(analysis, max_iterations=200).solve(
+            pattern, values, rng.normal(size=pattern.free_count),
+            operator=(mesh.node_position, mesh.tri_nodes, MATERIAL, "truss"))
+
+
+def test_operator_is_required(rng):
+    mesh, pattern, analysis, values = _system(rng, "cpu", n=4)
+    with pytest.raises(ValueError, match="operator"):
+        WarpAMGSolver(analysis).solve(pattern, values, np.ones(pattern.free_count))
+
+
+@pytest.mark.parametrize("mode", ["paper", "elastic"])
+def test_tearing_run_matches_cholmod_and_keeps_its_hierarchy(device, mode):
+    from warp_paper.config import apply_overrides, build, load_config
+
+    name, cfg = load_config("pull-apart" if mode == "paper" else "edge-notch")
+    sets = ["mesh.grid=16"] if mode == "paper" else ["run.dt=0.3"]
+    sc = build(name, apply_overrides(cfg, sets + [f'run.device="{device}"']))
+    runs = {}
+    for solver in ("cholmod", "warp-amg"):
+        sim = Simulator(sc.model, sc.control, SimConfig(**{**sc.sim_config.__dict__, "solver": solver,
+                                                          "device": device}))
+        runs[solver] = (sim, [sim.step() for _ in range(8)])
+    (_, ref_recs), (sim, recs) = runs["cholmod"], runs["warp-amg"]
+    assert sum(len(r.events) for r in recs) >= 3
+    for a, b in zip(ref_recs, recs):
+        assert [e.node for e in a.events] == [e.node for e in b.events]
+        ua, ub = a.state.node_displacement, b.state.node_displacement
+        np.testing.assert_allclose(ub, ua, rtol=1e-6, atol=1e-7 * np.abs(ua).max())
+    assert len(sim.solver.stats.level_sizes) > 1
+    assert sim.solver.stats.setups == 1  # the first hierarchy served every rebuild

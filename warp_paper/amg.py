@@ -1,0 +1,388 @@
+"""warp-amg: conjugate gradient on the device, preconditioned by a smoothed-aggregation AMG V-cycle.
+
+The solve lives on the Warp device (the GPU when present): the fine-level product K v is
+matrix-free (kernels/krylov.py gathers the element rows per node from the positions, so a rebuild
+or a moved node needs no reassembly), and the V-cycle's coarse levels are CSR matrices built once
+by PyAMG's smoothed aggregation on the host, with the rigid-body modes as near-null space, and
+uploaded. Between set-ups the hierarchy is reused as a preconditioner of the changed matrix: the
+nodes move a little every step in paper mode and a rebuild changes a few rows and appends DOFs
+(which the fine-level Jacobi sweep alone covers), so CG converges in a few more iterations. The
+hierarchy is rebuilt when the iterations grow past ``resetup_growth`` times those right after the
+last set-up, when the set of solved DOFs changes other than by appending, and before giving up on
+a solve that did not converge.
+
+CG starts from the previous solution (new DOFs at 0) and keeps alpha, beta and the residual norm
+on the device; on a GPU one iteration is captured as a CUDA graph and replayed, the host reading
+the residual every ``check_every`` iterations.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from warp_paper.kernels import krylov
+from warp_paper.kernels.material import make_material_params
+
+from .assembly import StiffnessPattern
+
+__all__ = ["WarpAMGSolver", "AMGStats"]
+
+
+@dataclass
+class AMGStats:
+    """What the solver has done: set-ups (and their seconds), the last solve's iterations and
+    relative residual, the hierarchy's level sizes."""
+
+    setups: int = 0
+    setup_seconds: float = 0.0
+    last_iterations: int = 0
+    last_residual: float = 0.0
+    factorizations: int = 0  # the solver interface's field (always 0: nothing is factored)
+    level_sizes: tuple = ()
+
+
+@dataclass
+class _Level:
+    """A coarse level on the device: its CSR matrix, the prolongation from the next level and the
+    restriction to it, the damped Jacobi scaling, and its work vectors."""
+
+    A: tuple
+    P: tuple | None
+    R: tuple | None
+    w: wp.array
+    b: wp.array
+    x: wp.array
+    x2: wp.array
+    r: wp.array
+
+
+def _csr_device(M, device) -> tuple:
+    M = M.tocsr()
+    M.sort_indices()
+    return (wp.array(M.indptr.astype(np.int32), dtype=wp.int32, device=device),
+            wp.array(M.indices.astype(np.int32), dtype=wp.int32, device=device),
+            wp.array(M.data.astype(np.float64), dtype=wp.float64, device=device))
+
+
+class WarpAMGSolver:
+    """AMG-preconditioned CG on ``analysis``' device (module docstring).
+
+    rtol: stop at |b - K u| <= rtol |b|. max_iterations: per solve, before a fresh set-up is tried
+    once and then SingularSystemError is raised. max_coarse: the coarsest level's size (solved by
+    a dense inverse). omega: Jacobi damping, divided by each level's spectral radius of D^-1 A.
+    resetup_growth: rebuild the hierarchy once a solve takes this many times the iterations of the
+    first solve after the set-up (plus 4). check_every: iterations between residual checks on a GPU.
+    """
+
+    name = "warp-amg"
+    matrix_free = True
+
+    def __init__(self, analysis, rtol: float = 1e-9, max_iterations: int = 400, max_coarse: int = 300,
+                 omega: float = 4.0 / 3.0, resetup_growth: float = 2.0, check_every: int = 4,
+                 use_graph: bool | None = None):
+        self.analysis = analysis
+        self.device = wp.get_device(analysis.device)
+        self.rtol, self.max_iterations, self.max_coarse = rtol, max_iterations, max_coarse
+        self.omega, self.resetup_growth = omega, resetup_growth
+        self.check_every = check_every if self.device.is_cuda else 1
+        self.use_graph = self.device.is_cuda if use_graph is None else use_graph
+        self.stats = AMGStats()
+        self._levels: list = []
+        self._coarse_inverse = None
+        self._mask_host = None  # (2N_setup,) int32 mask the hierarchy was built for
+        self._fine_weight = 1.0
+        self._P0 = None  # host CSR of the fine prolongation over the set-up's 2N DOFs
+        self._P0_ext = None  # host CSR rows of the DOFs appended since (interpolated from their sources)
+        self._ext_device = None  # (mask bytes, P_ext CSR, R_ext CSR) on the device
+        self._fresh_iterations = None
+        self._stale = False
+        self._previous = None  # host (2N,) last solution: CG's next starting guess
+        self._vectors: dict = {}
+        self._graph = None
+        self._graph_key = None
+        self._version = 0
+
+    # -- set-up ------------------------------------------------------------------------------
+    def _setup(self, pattern: StiffnessPattern, values: np.ndarray, x: np.ndarray, mask: np.ndarray) -> None:
+        import pyamg
+        import scipy.sparse as sp
+        from pyamg.util.linalg import approximate_spectral_radius
+
+        t0 = time.perf_counter()
+        n_full = mask.shape[0]
+        solved = np.flatnonzero(mask)  # full index of each reduced DOF (ascending)
+        K = pattern.to_scipy(values).copy()  # a copy: the pattern caches its CSR
+        K.sum_duplicates()
+        B = np.zeros((n_full, 3))
+        B[0::2, 0], B[1::2, 1] = 1.0, 1.0
+        B[0::2, 2], B[1::2, 2] = -x[:, 1], x[:, 0]
+        ml = pyamg.smoothed_aggregation_solver(K, B=B[solved], max_coarse=self.max_coarse, max_levels=12, keep=False)
+        dev = self.device
+
+        def weight(A):
+            # rho(D^-1 A) through the symmetric D^-1/2 A D^-1/2 (same spectrum): dense when small.
+            d = A.diagonal()
+            d = np.where(d > 0, d, np.inf)  # a zero column of P (a rank-deficient aggregate): not smoothed
+            s = sp.diags(1.0 / np.sqrt(d))
+            S = (s @ A @ s).tocsr()
+            if S.shape[0] <= 400:
+                rho = float(np.linalg.eigvalsh(S.toarray())[-1])
+            else:
+                rho = approximate_spectral_radius(S, symmetric=True)
+            return self.omega / rho, d
+
+        self._fine_weight = weight(K)[0]
+        if len(ml.levels) > 1:
+            # the fine level runs over all 2N DOFs: P0's rows go to the solved DOFs, the rest stay 0
+            P0 = ml.levels[0].P.tocoo()
+            P0 = sp.csr_matrix((P0.data, (solved[P0.row], P0.col)), shape=(n_full, P0.shape[1]))
+            P0.sort_indices()
+            self._P0 = P0
+            self._P0_device = _csr_device(P0, dev)
+        self._P0_ext, self._ext_device = None, None
+        levels = []
+        for k, lvl in enumerate(ml.levels):
+            last = k == len(ml.levels) - 1
+            w, d = weight(lvl.A) if k > 0 else (None, None)
+            size = lvl.A.shape[0]
+            vec = [wp.zeros(size, dtype=wp.float64, device=dev) for _ in range(4)]
+            levels.append(_Level(A=_csr_device(lvl.A, dev) if k > 0 else None,
+                                 P=None if last else (_csr_device(lvl.P, dev) if k > 0 else None),
+                                 R=None if last else _csr_device((P0 if k == 0 else lvl.P).T, dev),
+                                 w=wp.array(w / d, dtype=wp.float64, device=dev) if k > 0 else None,
+                                 b=vec[0], x=vec[1], x2=vec[2], r=vec[3]))
+        coarse = ml.levels[-1].A.toarray()
+        if len(ml.levels) == 1:  # the whole system is the coarsest level: embed it in the 2N DOFs
+            full = np.eye(n_full)
+            full[np.ix_(solved, solved)] = coarse
+            coarse = full
+        self._coarse_inverse = wp.array(np.linalg.pinv(coarse, hermitian=True), dtype=wp.float64, device=dev)
+        self._levels = levels
+        self._mask_host = mask.copy()
+        self._fresh_iterations, self._stale = None, False
+        self._version += 1
+        self.stats.setups += 1
+        self.stats.setup_seconds += time.perf_counter() - t0
+        self.stats.level_sizes = tuple(lvl.A.shape[0] for lvl in ml.levels)
+
+    def remap(self, node_map) -> None:
+        """Follow a rebuild: a DOF it appended takes its sources' interpolated row of the fine
+        prolongation (so both sides of a new crack stay in the coarse space) and their
+        interpolated last solution as CG's starting guess."""
+        import scipy.sparse as sp
+
+        k = int(node_map.node_source.shape[0])
+        if k == 0:
+            return
+        n_old = 2 * node_map.old_node_count
+        src, w = node_map.node_source, node_map.node_weight
+        rows = np.repeat(np.arange(2 * k), 2)
+        dof = np.stack([2 * src[:, 0], 2 * src[:, 1]], axis=1)  # (k, 2) x-DOFs of the two sources
+        cols = np.concatenate([dof[:, None, :], dof[:, None, :] + 1], axis=1).reshape(-1)
+        vals = np.repeat(np.stack([1.0 - w, w], axis=1), 2, axis=0).reshape(-1)
+        S = sp.csr_matrix((vals, (rows, cols)), shape=(2 * k, n_old))
+        if self._previous is not None and self._previous.shape[0] == n_old:
+            self._previous = np.concatenate([self._previous, S @ self._previous])
+        if self._P0 is not None and self._mask_host is not None:
+            n_base = self._P0.shape[0]
+            if n_old < n_base:
+                return
+            new = S[:, :n_base] @ self._P0
+            if self._P0_ext is not None and n_old > n_base:
+                new = new + S[:, n_base:] @ self._P0_ext
+            self._P0_ext = new.tocsr() if self._P0_ext is None else sp.vstack([self._P0_ext, new]).tocsr()
+            self._ext_device = None
+
+    def _prolongation_ext(self, mask: np.ndarray):
+        """(P_ext, R_ext) on the device for the appended DOFs (rows of unsolved DOFs zeroed)."""
+        import scipy.sparse as sp
+
+        n_base = self._P0.shape[0]
+        if mask.shape[0] == n_base:
+            return None
+        if self._P0_ext is None:
+            self._P0_ext = sp.csr_matrix((0, self._P0.shape[1]))
+        held = self._ext_device
+        tail = mask[n_base:]
+        if held is None or not np.array_equal(held[0], tail):
+            ext = self._P0_ext[: tail.shape[0]]
+            if ext.shape[0] < tail.shape[0]:  # appended without a remap: those DOFs get no coarse row
+                ext = sp.vstack([ext, sp.csr_matrix((tail.shape[0] - ext.shape[0], ext.shape[1]))]).tocsr()
+            ext = (sp.diags(tail.astype(np.float64)) @ ext).tocsr()
+            held = self._ext_device = (tail.copy(), _csr_device(ext, self.device), _csr_device(ext.T, self.device))
+            self._graph = None
+        return held[1], held[2]
+
+    def _compatible(self, mask: np.ndarray) -> bool:
+        old = self._mask_host
+        if old is None or (len(self._levels) == 1 and old.shape[0] != mask.shape[0]):
+            return False  # a single dense level covers exactly the DOFs it was set up for
+        return old.shape[0] <= mask.shape[0] and np.array_equal(old, mask[: old.shape[0]])
+
+    # -- device vectors ----------------------------------------------------------------------
+    def _vector(self, name: str, n: int) -> wp.array:
+        held = self._vectors.get(name)
+        if held is None or held.shape[0] != n:
+            held = self._vectors[name] = wp.zeros(n, dtype=wp.float64, device=self.device)
+            self._graph = None
+        return held
+
+    # -- the solve ---------------------------------------------------------------------------
+    def solve(self, pattern: StiffnessPattern, values, rhs: np.ndarray, key=None, touched_nodes=None,
+              matvec=None, operator=None) -> np.ndarray:
+        """Solve K_ff u = rhs. ``values``: the COO values, or a callable returning them (called
+        only for a set-up). ``operator``: (node_position, tri_nodes, material, element) of K."""
+        from .solver import SingularSystemError
+
+        if operator is None:
+            raise ValueError("warp-amg needs the operator (node_position, tri_nodes, material, element)")
+        if pattern.free_count == 0 or not np.any(rhs):
+            return np.zeros(pattern.free_count)
+        x_host, tri_nodes, material, element = operator
+        mask = (pattern.dof_free >= 0).astype(np.int32)
+        if self._stale or not self._compatible(mask):
+            self._setup(pattern, values() if callable(values) else values, x_host, mask)
+        fine = self._fine(x_host, tri_nodes, material, element, mask)
+        b = self._vector("b", mask.shape[0])
+        b.assign(wp.array(pattern.expand(rhs).reshape(-1), dtype=wp.float64, device="cpu"))
+        x = self._start(mask.shape[0])
+        ext = self._prolongation_ext(mask) if len(self._levels) > 1 else None
+        iters, residual = self._pcg(fine, b, x, ext)
+        if not residual <= self.rtol and self._fresh_iterations is not None:
+            self._setup(pattern, values() if callable(values) else values, x_host, mask)  # stale: try fresh
+            fine = self._fine(x_host, tri_nodes, material, element, mask)
+            x.zero_()
+            more, residual = self._pcg(fine, b, x, None)
+            iters += more
+        self.stats.last_iterations, self.stats.last_residual = iters, residual
+        if not np.isfinite(residual):
+            raise SingularSystemError("warp-amg: CG diverged (the stiffness matrix is singular or indefinite)")
+        if not residual <= self.rtol:
+            raise SingularSystemError(f"warp-amg did not converge: relative residual {residual:.3g} > "
+                                      f"{self.rtol:.3g} after {iters} iterations")
+        if self._fresh_iterations is None:
+            self._fresh_iterations = iters
+        elif iters > self.resetup_growth * self._fresh_iterations + 4:
+            self._stale = True  # the next solve sets up a fresh hierarchy
+        full = x.numpy()
+        self._previous = full
+        return full[mask.astype(bool)]
+
+    def _fine(self, x_host, tri_nodes, material, element, mask):
+        a = self.analysis
+        n = len(x_host)
+        xd = self._vectors.get("x")
+        if xd is None or xd.shape[0] != n:
+            xd = self._vectors["x"] = wp.zeros(n, dtype=krylov.vec2d, device=self.device)
+            self._graph = None
+        xd.assign(wp.array(np.ascontiguousarray(x_host, dtype=np.float64), dtype=krylov.vec2d, device="cpu"))
+        md = self._vectors.get("mask")
+        if md is None or not np.array_equal(md[0], mask):
+            md = self._vectors["mask"] = (mask.copy(), None, wp.array(mask, dtype=wp.int32, device=self.device))
+            self._graph = None
+        tri = a._tri_nodes(tri_nodes)
+        offset, corners = a._node_corners(tri_nodes, n)
+        params = make_material_params(wp.float64, material.E, material.A, material.t, material.nu, element)
+        w = self._vector("w0", 2 * n)
+        krylov.fine_diagonal(xd, tri, params, offset, corners, md[2], self._fine_weight, w)
+        return (xd, tri, params, offset, corners, md[2], w)
+
+    def _start(self, n_full: int) -> wp.array:
+        """CG's first iterate: the previous solution (remapped through rebuilds), else 0."""
+        x = self._vector("x_cg", n_full)
+        prev = self._previous
+        if prev is None:
+            x.zero_()
+        else:
+            start = np.zeros(n_full)
+            k = min(prev.shape[0], n_full)
+            start[:k] = prev[:k]
+            x.assign(wp.array(start, dtype=wp.float64, device="cpu"))
+        return x
+
+    def _apply_fine(self, fine, v, b, w, mode, out):
+        xd, tri, params, offset, corners, mask, _ = fine
+        krylov.fine_apply(xd, tri, params, offset, corners, mask, v, b, w, mode, out)
+
+    def _vcycle(self, fine, b0, z, ext) -> None:
+        """z = M^-1 b0: one V-cycle, one damped Jacobi sweep before and after each coarse correction."""
+        levels = self._levels
+        w0 = fine[6]
+        if len(levels) == 1:
+            krylov.dense_apply(self._coarse_inverse, b0, z)
+            return
+        n_full = b0.shape[0]
+        top = levels[0]
+        x0, r0 = self._vector("v_x0", n_full), self._vector("v_r0", n_full)
+        krylov.scale(w0, b0, x0)
+        self._apply_fine(fine, x0, b0, w0, 1, r0)
+        n_base = self._P0.shape[0]
+        krylov.csr_apply(*top.R, r0, r0, r0, 0, levels[1].b)
+        if ext is not None:  # the appended DOFs' share of the restriction
+            tail = r0[n_base:]
+            krylov.csr_apply(*ext[1], tail, levels[1].b, tail, 3, levels[1].b)
+        for k in range(1, len(levels) - 1):
+            lv, nxt = levels[k], levels[k + 1]
+            krylov.scale(lv.w, lv.b, lv.x)
+            krylov.csr_apply(*lv.A, lv.x, lv.b, lv.w, 1, lv.r)
+            krylov.csr_apply(*lv.R, lv.r, lv.r, lv.r, 0, nxt.b)
+        last = levels[-1]
+        krylov.dense_apply(self._coarse_inverse, last.b, last.x2)
+        for k in range(len(levels) - 2, 0, -1):
+            lv, nxt = levels[k], levels[k + 1]
+            krylov.csr_apply(*lv.P, nxt.x2, lv.x, lv.x, 3, lv.x)
+            krylov.csr_apply(*lv.A, lv.x, lv.b, lv.w, 2, lv.x2)
+        head = x0[:n_base] if n_full > n_base else x0
+        krylov.csr_apply(*self._P0_device, levels[1].x2, head, head, 3, head)
+        if ext is not None:
+            tail = x0[n_base:]
+            krylov.csr_apply(*ext[0], levels[1].x2, tail, tail, 3, tail)
+        self._apply_fine(fine, x0, b0, w0, 2, z)
+
+    def _pcg(self, fine, b, x, ext) -> tuple:
+        """CG from x; returns (iterations, relative residual)."""
+        n = b.shape[0]
+        r, z, p, ap = (self._vector(k, n) for k in ("r", "z", "p", "ap"))
+        s = {k: self._vector(k, 1) for k in ("rz", "rz_new", "pap", "rr", "bb")}
+        krylov.dot(b, b, s["bb"])
+        bnorm = float(np.sqrt(s["bb"].numpy()[0])) or 1.0
+        self._apply_fine(fine, x, b, b, 1, r)
+        krylov.dot(r, r, s["rr"])
+        residual = float(np.sqrt(s["rr"].numpy()[0])) / bnorm
+        if residual <= self.rtol:
+            return 0, residual
+        self._vcycle(fine, r, z, ext)
+        wp.copy(p, z)
+        krylov.dot(r, z, s["rz"])
+
+        def iteration():
+            self._apply_fine(fine, p, p, p, 0, ap)
+            krylov.dot(p, ap, s["pap"])
+            krylov.cg_step(x, r, p, ap, s["rz"], s["pap"], s["rr"])
+            self._vcycle(fine, r, z, ext)
+            krylov.dot(r, z, s["rz_new"])
+            krylov.cg_direction(p, z, s["rz_new"], s["rz"])
+            krylov.copy_scalar(s["rz_new"], s["rz"])
+
+        graph_key = (self._version, n, id(fine[1]), id(fine[3]), id(fine[4]), id(fine[5]), id(x), id(ext))
+        iters = 0
+        while iters < self.max_iterations:
+            if self.use_graph and self._graph is not None and self._graph_key == graph_key:
+                for _ in range(self.check_every):
+                    wp.capture_launch(self._graph)
+                iters += self.check_every
+            else:
+                iteration()  # eager: also loads the kernels' modules before a capture
+                iters += 1
+                if self.use_graph:
+                    with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
+                        iteration()
+                    self._graph, self._graph_key = capture.graph, graph_key
+            residual = float(np.sqrt(s["rr"].numpy()[0])) / bnorm
+            if not residual > self.rtol:  # converged, or NaN (reported by the caller)
+                break
+        return iters, residual
