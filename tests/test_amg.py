@@ -92,7 +92,8 @@ def test_solve_matches_cholmod(device, element, n, rng):
     # A second, nearby right-hand side starts from the first solution: fewer iterations.
     first = solver.stats.last_iterations
     solver.solve(pattern, values, rhs * 1.001, operator=(mesh.node_position, mesh.tri_nodes, MATERIAL, element))
-    assert solver.stats.setups == 1 and solver.stats.last_iterations < max(first, 2)
+    again = solver.stats.last_iterations  # counted in steps of check_every on a GPU
+    assert solver.stats.setups == 1 and (again < first or again <= solver.check_every)
 
 
 def test_vcycle_is_a_symmetric_positive_preconditioner(rng):

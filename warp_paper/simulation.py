@@ -42,7 +42,10 @@ class SimConfig:
     'warp-cg' (Jacobi CG on the device) or 'warp-amg' (multigrid-preconditioned CG on the device). events_per_step: at most this many
     fractures per step. criterion: 'paper' or 'scaled' (h_ref [m] for 'scaled'). dt: simulated
     seconds per step. detached: 'remove' takes unheld pieces out of the solve, 'error' raises.
-    deterministic: sum nodal forces in a fixed order instead of with atomics (reproducible on a GPU).
+    deterministic: sum nodal forces in a fixed order (a gather per node, bitwise reproducible) instead of
+    with atomics; None (the default) chooses the gather on a GPU, where it is also the faster (0.88
+    against 4.96 ms at 1e7 triangles on an H100, bench/results/kernels_cuda_float64.md), and the
+    atomics on the CPU, whose serial sums are reproducible anyway.
     """
 
     mode: str = "paper"
@@ -55,9 +58,11 @@ class SimConfig:
     h_ref: float = 0.01
     dt: float = 1.0
     detached: str = "remove"
-    deterministic: bool = False
+    deterministic: Optional[bool] = None
 
     def __post_init__(self):
+        if self.deterministic is not None and not isinstance(self.deterministic, bool):
+            raise InputError(f"run.deterministic must be true or false, got {self.deterministic!r}")
         choices = {"mode": ("paper", "elastic"), "element": ("truss", "cst"), "dtype": ("float32", "float64"),
                    "detached": ("remove", "error"), "criterion": ("paper", "scaled")}
         for key, allowed in choices.items():
@@ -228,7 +233,9 @@ class Simulator:
         timings["solve"] = time.perf_counter() - t0
 
         t0 = time.perf_counter()
-        result = self.analysis.evaluate(x, model.tri_nodes, u, model.material, cfg.element, cfg.deterministic)
+        deterministic = (self.analysis.device.startswith("cuda") if cfg.deterministic is None
+                         else cfg.deterministic)
+        result = self.analysis.evaluate(x, model.tri_nodes, u, model.material, cfg.element, deterministic)
         eligible = node_solved & ~control.node_fixed
         score = self.analysis.score(result.node_separation_value, self._node_toughness(), eligible)
         events = select_events(score, result.node_separation_value, result.node_separation_normal,
