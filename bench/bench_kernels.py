@@ -30,6 +30,7 @@ def bytes_moved(kernel: str, tris: int, nodes: int, s: int) -> int:
     table = {
         "eval_tri_stiffness": tri + v2 * nodes + 4 * 2 * nodes + 24 * s * tris,
         "eval_tri_stiffness_entries": tri + v2 * nodes + 4 * 2 * nodes + 24 * s * tris,
+        "eval_tri_stiffness_blocks": tri + v2 * nodes + 4 * 2 * nodes + 24 * s * tris,
         "eval_tri_stress": tri + 2 * v2 * nodes + m22 * tris,
         "split_tri_stress": 3 * m22 * tris,
         "accumulate_node_forces": tri + v2 * nodes + 2 * m22 * tris + 2 * (2 * v2 + 2 * m22) * nodes,
@@ -76,9 +77,12 @@ def setup(tris: int, device: str, dtype: str):
     mask = wp.array((pattern.dof_free >= 0).astype(np.int32), dtype=wp.int32, device=device)
     v64, kv = wp.array(rng.normal(size=2 * N), dtype=wp.float64, device=device), z(wp.float64, 2 * N)
     launches = {
-        "eval_tri_stiffness": lambda: stiffness.eval_tri_stiffness(x, tri, params, dof_free, values, per_entry=False),
+        "eval_tri_stiffness": lambda: stiffness.eval_tri_stiffness(x, tri, params, dof_free, values,
+                                                                   variant="triangle"),
         "eval_tri_stiffness_entries": lambda: stiffness.eval_tri_stiffness(x, tri, params, dof_free, values,
-                                                                           per_entry=True),
+                                                                           variant="entry"),
+        "eval_tri_stiffness_blocks": lambda: stiffness.eval_tri_stiffness(x, tri, params, dof_free, values,
+                                                                          variant="block"),
         "eval_tri_stress": lambda: stress.eval_tri_stress(x, tri, u, params, s),
         "split_tri_stress": lambda: split.split_tri_stress(s, sp, sm),
         "accumulate_node_forces": lambda: forces.accumulate_node_forces(x, tri, params, sp, sm, fp, fm, op, om),

@@ -49,6 +49,8 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
         times.append(time.perf_counter() - t0)
         events += len(rec.events)
         iterations.append(sim.solver.stats.last_iterations)
+        for k, v in (getattr(sim.solver.stats, "last_phases", None) or {}).items():
+            phases.setdefault(f"solve_{k}", []).append(v)
         for k, v in rec.timings.items():
             phases.setdefault(k, []).append(v)
     row = {"grid": grid, "nodes": first.node_count, "triangles": first.tri_count, "steps": steps, "events": events,

@@ -142,6 +142,31 @@ def _csr_apply_kernel(indptr: wp.array(dtype=wp.int32), indices: wp.array(dtype=
 
 
 @wp.kernel
+def _csr_apply_lanes_kernel(indptr: wp.array(dtype=wp.int32), indices: wp.array(dtype=wp.int32),
+                            data: wp.array(dtype=f64), v: wp.array(dtype=f64), b: wp.array(dtype=f64),
+                            w: wp.array(dtype=f64), mode: int, out: wp.array(dtype=f64)):
+    # A block of lanes per row: the lanes read the row's entries side by side (coalesced), and the
+    # block sums their partial sums. For long rows (the coarse levels, the restriction).
+    i, lane = wp.tid()
+    lanes = wp.block_dim()
+    s = f64(0.0)
+    for k in range(indptr[i] + lane, indptr[i + 1], lanes):
+        s += data[k] * v[indices[k]]
+    total = wp.tile_sum(wp.tile(s))
+    if lane == 0:
+        av = total[0]
+        vi = f64(0.0)
+        wi = f64(0.0)
+        if mode == 2:
+            vi = v[i]
+            wi = w[i]
+        bi = f64(0.0)
+        if mode != 0:
+            bi = b[i]
+        out[i] = _combine(mode, av, vi, bi, wi)
+
+
+@wp.kernel
 def _dense_apply_kernel(a: wp.array2d(dtype=f64), v: wp.array(dtype=f64), out: wp.array(dtype=f64)):
     i = wp.tid()
     s = f64(0.0)
@@ -219,10 +244,22 @@ def fine_diagonal(x, tri, params, offset, corners, mask, weight: float, out) -> 
               device=out.device)
 
 
-def csr_apply(indptr, indices, data, v, b, w, mode: int, out) -> None:
-    """A CSR product (module docstring's modes); one thread per row of ``out``."""
-    wp.launch(_csr_apply_kernel, dim=out.shape[0], inputs=[indptr, indices, data, v, b, w, mode, out],
-              device=out.device)
+LANES_FROM = 16
+"""Rows of this many entries on average or more get a block of :data:`LANES` lanes each on a GPU."""
+LANES = 32
+
+
+def csr_apply(indptr, indices, data, v, b, w, mode: int, out, lanes: bool | None = None) -> None:
+    """A CSR product (module docstring's modes): one thread per row of ``out``, or (``lanes``, by
+    default for long rows on a GPU) a block of lanes per row."""
+    rows = out.shape[0]
+    if lanes is None:
+        lanes = out.device.is_cuda and data.shape[0] >= LANES_FROM * rows
+    if lanes:
+        wp.launch_tiled(_csr_apply_lanes_kernel, dim=[rows], inputs=[indptr, indices, data, v, b, w, mode, out],
+                        block_dim=LANES, device=out.device)
+    else:
+        wp.launch(_csr_apply_kernel, dim=rows, inputs=[indptr, indices, data, v, b, w, mode, out], device=out.device)
 
 
 def dense_apply(a, v, out) -> None:

@@ -154,21 +154,60 @@ def _kernels(scalar):
             ia = i2
         values[e] = entry(dof_free, ia, ib, r, c, m)
 
-    return eval_tri_stiffness_kernel, apply_stiffness_kernel, eval_tri_stiffness_entries_kernel
+    @wp.func
+    def masked_block(dof_free: wp.array(dtype=wp.int32), ia: int, ib: int, k: mat22) -> mat22:
+        # The block's four entries in layout order (row-major), 0 where entry() gives 0.
+        return mat22(entry(dof_free, ia, ib, 0, 0, k), entry(dof_free, ia, ib, 0, 1, k),
+                     entry(dof_free, ia, ib, 1, 0, k), entry(dof_free, ia, ib, 1, 1, k))
+
+    @wp.kernel(module="unique")
+    def eval_tri_stiffness_blocks_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
+                                         params: Params, dof_free: wp.array(dtype=wp.int32),
+                                         blocks_out: wp.array(dtype=mat22)):
+        # One thread per triangle writing its six 2x2 blocks as six whole-matrix stores (the values
+        # array seen as mat22: entry 4 b + 2 r + c is element [r, c] of block b).
+        t = wp.tid()
+        i0 = tri_nodes[t, 0]
+        i1 = tri_nodes[t, 1]
+        i2 = tri_nodes[t, 2]
+        k00, k11, k22, k01, k12, k20 = blocks(node_position[i0], node_position[i1], node_position[i2], params)
+        blocks_out[6 * t + 0] = masked_block(dof_free, i0, i0, k00)
+        blocks_out[6 * t + 1] = masked_block(dof_free, i1, i1, k11)
+        blocks_out[6 * t + 2] = masked_block(dof_free, i2, i2, k22)
+        blocks_out[6 * t + 3] = masked_block(dof_free, i0, i1, k01)
+        blocks_out[6 * t + 4] = masked_block(dof_free, i1, i2, k12)
+        blocks_out[6 * t + 5] = masked_block(dof_free, i2, i0, k20)
+
+    return (eval_tri_stiffness_kernel, apply_stiffness_kernel, eval_tri_stiffness_entries_kernel,
+            eval_tri_stiffness_blocks_kernel)
+
+
+VARIANTS = ("triangle", "entry", "block")
 
 
 def eval_tri_stiffness(node_position: wp.array, tri_nodes: wp.array, params, dof_free: wp.array,
-                       values: wp.array, per_entry: bool | None = None) -> None:
+                       values: wp.array, per_entry: bool | None = None, variant: str | None = None) -> None:
     """Write each triangle's 24 stiffness entries into ``values`` (24 M,) [N/m].
 
     node_position: (N,) vec2 configuration K is assembled on [m]. tri_nodes: (M, 3) int32.
     dof_free: (2N,) int32 reduced index of each DOF, -1 when eliminated (its entries are 0).
-    per_entry: one thread per entry (coalesced writes; the default on a GPU) instead of one per
-    triangle (the default on the CPU, where recomputing the blocks 24 times would cost 24x).
+    variant: how threads map to the output, all with the same result: 'triangle' (one thread per
+    triangle, 24 scalar stores; the default on the CPU), 'entry' (one thread per entry, each
+    recomputing its triangle's blocks; coalesced stores) or 'block' (one thread per triangle,
+    six 2x2 stores; the default on a GPU). per_entry=True is variant='entry' (older spelling).
     """
-    per_entry = values.device.is_cuda if per_entry is None else per_entry
+    if variant is None:
+        variant = "entry" if per_entry else ("triangle" if per_entry is False or not values.device.is_cuda else "block")
+    if variant not in VARIANTS:
+        raise ValueError(f"variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
     kernels = _kernels(values.dtype)
-    kernel, dim = (kernels[2], 24 * tri_nodes.shape[0]) if per_entry else (kernels[0], tri_nodes.shape[0])
+    m = tri_nodes.shape[0]
+    if variant == "block":
+        mat22 = linalg(values.dtype).mat22
+        view = wp.array(ptr=values.ptr, dtype=mat22, shape=(6 * m,), device=values.device, copy=False)
+        wp.launch(kernels[3], dim=m, inputs=[node_position, tri_nodes, params, dof_free, view], device=values.device)
+        return
+    kernel, dim = (kernels[2], 24 * m) if variant == "entry" else (kernels[0], m)
     wp.launch(kernel, dim=dim, inputs=[node_position, tri_nodes, params, dof_free, values], device=values.device)
 
 

@@ -62,9 +62,20 @@ def test_csr_dot_and_cg_kernels_match_numpy(device, rng):
     dev = lambda a: wp.array(a, dtype=wp.float64, device=device)  # noqa: E731
     csr = (wp.array(A.indptr.astype(np.int32), dtype=wp.int32, device=device),
            wp.array(A.indices.astype(np.int32), dtype=wp.int32, device=device), dev(A.data))
-    out = wp.zeros(300, dtype=wp.float64, device=device)
-    krylov.csr_apply(*csr, dev(v), dev(b), dev(w), 3, out)
-    np.testing.assert_allclose(out.numpy(), b + A @ v, rtol=1e-12, atol=1e-12)
+    Av = A @ v
+    for lanes in (False, True):  # a thread per row, a block of lanes per row
+        for mode, want in ((0, Av), (1, b - Av), (3, b + Av)):
+            out = wp.zeros(300, dtype=wp.float64, device=device)
+            krylov.csr_apply(*csr, dev(v), dev(b), dev(w), mode, out, lanes=lanes)
+            np.testing.assert_allclose(out.numpy(), want, rtol=1e-12, atol=1e-12)
+    S = sp.random(300, 300, density=0.05, random_state=np.random.RandomState(2), format="csr")  # square: mode 2
+    sq = (wp.array(S.indptr.astype(np.int32), dtype=wp.int32, device=device),
+          wp.array(S.indices.astype(np.int32), dtype=wp.int32, device=device), dev(S.data))
+    x = rng.normal(size=300)
+    for lanes in (False, True):
+        out = wp.zeros(300, dtype=wp.float64, device=device)
+        krylov.csr_apply(*sq, dev(x), dev(b), dev(w), 2, out, lanes=lanes)
+        np.testing.assert_allclose(out.numpy(), x + w * (b - S @ x), rtol=1e-12, atol=1e-12)
     n = 1000 + krylov.CHUNK // 3  # not a multiple of the chunk
     a, c = rng.normal(size=n), rng.normal(size=n)
     s = wp.zeros(1, dtype=wp.float64, device=device)
@@ -160,3 +171,17 @@ def test_tearing_run_matches_cholmod_and_keeps_its_hierarchy(device, mode):
         np.testing.assert_allclose(ub, ua, rtol=1e-6, atol=1e-7 * np.abs(ua).max())
     assert len(sim.solver.stats.level_sizes) > 1
     assert sim.solver.stats.setups == 1  # the first hierarchy served every rebuild
+
+
+def test_default_solver_is_warp_amg_for_large_sheets_on_a_gpu():
+    from warp_paper import Control, Model, grid_mesh
+    from warp_paper.simulation import GPU_SOLVER_FROM
+
+    small, large = (Model.from_mesh(grid_mesh(1.0, 1.0, n, n), MATERIAL) for n in (8, 101))
+    assert 2 * small.node_count < GPU_SOLVER_FROM <= 2 * large.node_count
+    control = Control(node_fixed=small.node_rest_position[:, 1] <= 1e-9, node_load=np.zeros((small.node_count, 2)))
+    sim = Simulator(small, control, SimConfig(device="cpu"))
+    assert sim.solver.name == "cholmod"
+    assert sim._default_solver(large) == "cholmod"  # the CPU: CHOLMOD at every size
+    sim.analysis.device = "cuda"  # the choice on a GPU (no GPU needed to check it)
+    assert sim._default_solver(small) == "cholmod" and sim._default_solver(large) == "warp-amg"

@@ -43,6 +43,7 @@ class AMGStats:
     last_residual: float = 0.0
     factorizations: int = 0  # the solver interface's field (always 0: nothing is factored)
     level_sizes: tuple = ()
+    last_phases: dict = None  # seconds of the last solve: operator, upload, capture, cg, download
 
 
 @dataclass
@@ -243,15 +244,21 @@ class WarpAMGSolver:
         if pattern.free_count == 0 or not np.any(rhs):
             return np.zeros(pattern.free_count)
         x_host, tri_nodes, material, element = operator
+        phases = self.stats.last_phases = {"capture": 0.0}
+        t0 = time.perf_counter()
         mask = (pattern.dof_free >= 0).astype(np.int32)
         if self._stale or not self._compatible(mask):
             self._setup(pattern, values() if callable(values) else values, x_host, mask)
         fine = self._fine(x_host, tri_nodes, material, element, mask)
+        ext = self._prolongation_ext(mask) if len(self._levels) > 1 else None
+        t1 = time.perf_counter()
         b = self._vector("b", mask.shape[0])
         b.assign(wp.array(pattern.expand(rhs).reshape(-1), dtype=wp.float64, device="cpu"))
         x = self._start(mask.shape[0])
-        ext = self._prolongation_ext(mask) if len(self._levels) > 1 else None
+        t2 = time.perf_counter()
+        phases.update(operator=t1 - t0, upload=t2 - t1)
         iters, residual = self._pcg(fine, b, x, ext)
+        t3 = time.perf_counter()
         if not residual <= self.rtol and self._fresh_iterations is not None:
             self._setup(pattern, values() if callable(values) else values, x_host, mask)  # stale: try fresh
             fine = self._fine(x_host, tri_nodes, material, element, mask)
@@ -270,6 +277,7 @@ class WarpAMGSolver:
             self._stale = True  # the next solve sets up a fresh hierarchy
         full = x.numpy()
         self._previous = full
+        phases.update(cg=t3 - t2 - phases["capture"], download=time.perf_counter() - t3)
         return full[mask.astype(bool)]
 
     def _fine(self, x_host, tri_nodes, material, element, mask):
@@ -379,9 +387,11 @@ class WarpAMGSolver:
                 iteration()  # eager: also loads the kernels' modules before a capture
                 iters += 1
                 if self.use_graph:
+                    t0 = time.perf_counter()
                     with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
                         iteration()
                     self._graph, self._graph_key = capture.graph, graph_key
+                    self.stats.last_phases["capture"] += time.perf_counter() - t0
             residual = float(np.sqrt(s["rr"].numpy()[0])) / bnorm
             if not residual > self.rtol:  # converged, or NaN (reported by the caller)
                 break

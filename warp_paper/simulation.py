@@ -29,6 +29,10 @@ MATRIX_FREE_ABOVE = 50000
 """Reduced systems of this many DOFs or more multiply by K matrix-free in CG (no CSR per rebuild)."""
 
 
+GPU_SOLVER_FROM = 20000
+"""On a GPU, the default solver is warp-amg from this many DOFs (2 per node) on, CHOLMOD below."""
+
+
 class SimulationError(RuntimeError):
     """The simulation cannot go on (an inverted element, a singular system with detached='error')."""
 
@@ -38,10 +42,11 @@ class SimConfig:
     """How to simulate.
 
     mode: 'paper' or 'elastic'. element: 'truss' or 'cst'. device: Warp device ('cpu', 'cuda',
-    None for the GPU when present). dtype: kernel precision. solver: 'cholmod' (the default, on the host), 'scipy',
-    'warp-cg' (Jacobi CG on the device) or 'warp-amg' (multigrid-preconditioned CG on the device). events_per_step: at most this many
-    fractures per step. criterion: 'paper' or 'scaled' (h_ref [m] for 'scaled'). dt: simulated
-    seconds per step. detached: 'remove' takes unheld pieces out of the solve, 'error' raises.
+    None for the GPU when present). dtype: kernel precision. solver: 'cholmod' (on the host), 'scipy',
+    'warp-cg' (Jacobi CG on the device) or 'warp-amg' (multigrid-preconditioned CG on the device);
+    None picks warp-amg on a GPU for large sheets (:data:`GPU_SOLVER_FROM`), else cholmod.
+    events_per_step: at most this many fractures per step. criterion: 'paper' or 'scaled' (h_ref [m]
+    for 'scaled'). dt: simulated seconds per step. detached: 'remove' takes unheld pieces out of the solve, 'error' raises.
     deterministic: sum nodal forces in a fixed order (a gather per node, bitwise reproducible) instead of
     with atomics; None (the default) chooses the gather on a GPU, where it is also the faster (0.88
     against 4.96 ms at 1e7 triangles on an H100, bench/results/kernels_cuda_float64.md), and the
@@ -112,13 +117,18 @@ class Simulator:
             raise InputError("boundary: no node is fixed; fix at least two nodes so the sheet is held")
         self.config = config
         self.analysis = FractureAnalysis(config.device, config.dtype)
-        # CHOLMOD on the host beats the Jacobi CG on the device at every size measured (bench/results/
-        # step_cuda*.md), so it is the default everywhere; warp-cg keeps the whole solve on the GPU.
-        solver_name = config.solver or "cholmod"
-        self.solver = make_solver(solver_name, self.analysis.device, self.analysis)
+        self.solver = make_solver(self._default_solver(model) if config.solver is None else config.solver,
+                                  self.analysis.device, self.analysis)
         self.criterion = make_criterion(config.criterion, config.h_ref)
         self._initial = (model, control)
         self.reset()
+
+    def _default_solver(self, model: Model) -> str:
+        """warp-amg on a GPU for sheets of GPU_SOLVER_FROM DOFs or more, else CHOLMOD on the host.
+        Measured on an H100 host (bench/results/step_cuda_warp-amg.md, step_cpu_cholmod.md): at
+        1152 DOFs CHOLMOD's step takes 5.0 ms against 21 ms, at 200k DOFs 636 ms against 90 ms."""
+        on_gpu = self.analysis.device.startswith("cuda")
+        return "warp-amg" if on_gpu and 2 * model.node_count >= GPU_SOLVER_FROM else "cholmod"
 
     def reset(self) -> None:
         """Back to the initial model, control and rest state."""
