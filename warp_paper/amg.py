@@ -351,6 +351,16 @@ class WarpAMGSolver:
             krylov.csr_apply(*ext[0], levels[1].x2, tail, tail, 3, tail)
         self._apply_fine(fine, x0, b0, w0, 2, z)
 
+    def _iteration(self, fine, x, r, z, p, ap, s, ext) -> None:
+        """One CG iteration, all on the device (no host synchronisation, so it can be captured)."""
+        self._apply_fine(fine, p, p, p, 0, ap)
+        krylov.dot(p, ap, s["pap"])
+        krylov.cg_step(x, r, p, ap, s["rz"], s["pap"], s["rr"])
+        self._vcycle(fine, r, z, ext)
+        krylov.dot(r, z, s["rz_new"])
+        krylov.cg_direction(p, z, s["rz_new"], s["rz"])
+        krylov.copy_scalar(s["rz_new"], s["rz"])
+
     def _pcg(self, fine, b, x, ext) -> tuple:
         """CG from x; returns (iterations, relative residual)."""
         n = b.shape[0]
@@ -368,13 +378,7 @@ class WarpAMGSolver:
         krylov.dot(r, z, s["rz"])
 
         def iteration():
-            self._apply_fine(fine, p, p, p, 0, ap)
-            krylov.dot(p, ap, s["pap"])
-            krylov.cg_step(x, r, p, ap, s["rz"], s["pap"], s["rr"])
-            self._vcycle(fine, r, z, ext)
-            krylov.dot(r, z, s["rz_new"])
-            krylov.cg_direction(p, z, s["rz_new"], s["rz"])
-            krylov.copy_scalar(s["rz_new"], s["rz"])
+            self._iteration(fine, x, r, z, p, ap, s, ext)
 
         graph_key = (self._version, n, id(fine[1]), id(fine[3]), id(fine[4]), id(fine[5]), id(x), id(ext))
         iters = 0

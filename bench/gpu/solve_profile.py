@@ -2,7 +2,7 @@
 iteration and of the V-cycle (per level, thread-per-row against lanes-per-row CSR), an eager
 iteration against its CUDA-graph replay, and whole solves warm and cold.
 
-    python bench/gpu/solve_profile.py [--grid 708] [--device cuda]
+    python bench/gpu/solve_profile.py [--grids 24,708] [--device cuda]
 """
 
 import argparse
@@ -23,10 +23,16 @@ from warp_paper.kernels import krylov  # noqa: E402
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--grid", type=int, default=708)
+    ap.add_argument("--grids", default="24,708")
     ap.add_argument("--device", default="cuda")
     args = ap.parse_args(argv)
-    sim = simulator(args.grid, "paper", args.device, "warp-amg")
+    results = [profile(int(g), args) for g in args.grids.split(",")]
+    print(json.dumps(results, indent=1))
+    (RESULTS / f"solve_profile_{args.device.split(':')[0]}.json").write_text(json.dumps(results, indent=1))
+
+
+def profile(grid: int, args) -> dict:
+    sim = simulator(grid, "paper", args.device, "warp-amg")
     for _ in range(2):
         sim.step()
     solver, model = sim.solver, sim.model
@@ -67,6 +73,17 @@ def main(argv=None):
     r, z = solver._vector("r", n), solver._vector("z", n)
     wp.copy(r, v)
     rows["vcycle"] = t(lambda: solver._vcycle(fine, r, z, ext))
+    # one CG iteration, eager and as a replayed CUDA graph (on a copy of the solver's vectors)
+    vecs = [wp.clone(solver._vector(k, n)) for k in ("x_cg", "r", "z", "p", "ap")]
+    sc = {k: wp.clone(solver._vector(k, 1)) for k in ("rz", "rz_new", "pap", "rr", "bb")}
+    it = lambda: solver._iteration(fine, *vecs, sc, ext)  # noqa: E731
+    rows["iteration_eager"] = t(it)
+    if wp.get_device(args.device).is_cuda:
+        with wp.ScopedCapture(device=args.device, force_module_load=False) as cap:
+            it()
+        rows["iteration_graph"] = t(lambda: wp.capture_launch(cap.graph))
+        rows["iteration_graph_x10"] = t(lambda: [wp.capture_launch(cap.graph) for _ in range(10)]) / 10
+    rows["sync"] = t(lambda: None)
     # a whole solve, warm (from the last solution) and cold
     rhs = pattern.reduce(sim.control.node_load)
     op = (x, model.tri_nodes, model.material, sim.config.element)
@@ -82,10 +99,8 @@ def main(argv=None):
             its.append(solver.stats.last_iterations)
         solves[label] = {"ms": statistics.median(times), "iterations": its}
     per_it = solves["cold"]["ms"] / max(solves["cold"]["iterations"][0], 1)
-    result = {"machine": machine(args.device), "grid": args.grid, "dofs": n, "kernels_ms": rows, "levels": levels,
-              "solves": solves, "ms_per_iteration_cold": per_it, "level_sizes": solver.stats.level_sizes}
-    print(json.dumps(result, indent=1))
-    (RESULTS / f"solve_profile_{args.device.split(':')[0]}.json").write_text(json.dumps(result, indent=1))
+    return {"machine": machine(args.device), "grid": grid, "dofs": n, "kernels_ms": rows, "levels": levels,
+            "solves": solves, "ms_per_iteration_cold": per_it, "level_sizes": solver.stats.level_sizes}
 
 
 if __name__ == "__main__":
