@@ -50,7 +50,7 @@ def profile(grid: int, args) -> dict:
             "fine_diagonal": t(lambda: krylov.fine_diagonal(*fine[:6], 1.0, out)),
             "dot": t(lambda: krylov.dot(v, v, solver._vector("rr", 1)))}
     levels = []
-    for k, lv in enumerate(solver._levels):
+    for k, lv in enumerate(solver._levels if len(solver._levels) > 1 else []):
         entry = {"level": k, "size": int(lv.b.shape[0])}
         mats = {"R": lv.R, "A": lv.A, "P": lv.P if k > 0 else solver._P0_device}
         for name, csr in mats.items():
