@@ -28,8 +28,9 @@ from .types import linalg
 __all__ = ["CHUNK", "fine_apply", "fine_diagonal", "csr_apply", "dense_apply", "scale", "dot", "cg_step",
            "cg_direction", "copy_scalar"]
 
-CHUNK = 256
-"""Elements each thread of a reduction sums before one atomic add (few atomics, coalesced reads)."""
+CHUNK = 1024
+"""Items each block of a reduction sums before one atomic add (REDUCE_LANES lanes, coalesced reads)."""
+REDUCE_LANES = 256
 
 f64 = wp.float64
 vec2d, mat22d = linalg(f64).vec2, linalg(f64).mat22
@@ -183,14 +184,17 @@ def _scale_kernel(w: wp.array(dtype=f64), b: wp.array(dtype=f64), out: wp.array(
 
 @wp.kernel
 def _dot_kernel(a: wp.array(dtype=f64), b: wp.array(dtype=f64), n: int, out: wp.array(dtype=f64)):
-    t = wp.tid()
-    blocks = (n + CHUNK - 1) // CHUNK
+    # Block k sums items [k CHUNK, (k + 1) CHUNK), its lanes side by side (coalesced), then adds the
+    # block's total once. On the CPU a block has one lane, which walks the whole chunk.
+    k, lane = wp.tid()
     s = f64(0.0)
-    for k in range(CHUNK):  # thread t reads t, t + blocks, ...: neighbouring threads, neighbouring values
-        i = t + k * blocks
+    for j in range(lane, CHUNK, wp.block_dim()):
+        i = k * CHUNK + j
         if i < n:
             s += a[i] * b[i]
-    wp.atomic_add(out, 0, s)
+    total = wp.tile_sum(wp.tile(s))
+    if lane == 0:
+        wp.atomic_add(out, 0, total[0])
 
 
 @wp.func
@@ -204,19 +208,20 @@ def _ratio(num: f64, den: f64) -> f64:
 @wp.kernel
 def _cg_step_kernel(x: wp.array(dtype=f64), r: wp.array(dtype=f64), p: wp.array(dtype=f64), ap: wp.array(dtype=f64),
                     rz: wp.array(dtype=f64), pap: wp.array(dtype=f64), n: int, rr: wp.array(dtype=f64)):
-    # x += alpha p, r -= alpha Ap with alpha = rz / pAp; rr accumulates |r|^2.
-    t = wp.tid()
+    # x += alpha p, r -= alpha Ap with alpha = rz / pAp; rr accumulates |r|^2 (blocks as in _dot_kernel).
+    k, lane = wp.tid()
     alpha = _ratio(rz[0], pap[0])
-    blocks = (n + CHUNK - 1) // CHUNK
     s = f64(0.0)
-    for k in range(CHUNK):
-        i = t + k * blocks
+    for j in range(lane, CHUNK, wp.block_dim()):
+        i = k * CHUNK + j
         if i < n:
             x[i] = x[i] + alpha * p[i]
             ri = r[i] - alpha * ap[i]
             r[i] = ri
             s += ri * ri
-    wp.atomic_add(rr, 0, s)
+    total = wp.tile_sum(wp.tile(s))
+    if lane == 0:
+        wp.atomic_add(rr, 0, total[0])
 
 
 @wp.kernel
@@ -280,14 +285,15 @@ def dot(a, b, out, n: int | None = None) -> None:
     """out[0] = a . b (zeroes out first) over the first n items."""
     n = a.shape[0] if n is None else n
     out.zero_()
-    wp.launch(_dot_kernel, dim=_threads(n), inputs=[a, b, n, out], device=out.device)
+    wp.launch_tiled(_dot_kernel, dim=[_threads(n)], inputs=[a, b, n, out], block_dim=REDUCE_LANES, device=out.device)
 
 
 def cg_step(x, r, p, ap, rz, pap, rr) -> None:
     """x += alpha p, r -= alpha Ap (alpha = rz / pAp, read on the device); rr[0] = |r|^2."""
     n = x.shape[0]
     rr.zero_()
-    wp.launch(_cg_step_kernel, dim=_threads(n), inputs=[x, r, p, ap, rz, pap, n, rr], device=x.device)
+    wp.launch_tiled(_cg_step_kernel, dim=[_threads(n)], inputs=[x, r, p, ap, rz, pap, n, rr], block_dim=REDUCE_LANES,
+                    device=x.device)
 
 
 def cg_direction(p, z, rz_new, rz_old) -> None:
