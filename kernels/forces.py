@@ -7,7 +7,7 @@ the two sums the separation tensor needs (section 6).
 
 Two ways to sum: ``accumulate_node_forces`` scatters with atomics (one thread per triangle);
 ``gather_node_forces`` has one thread per node walk its corners in a fixed order (a node-to-corner
-list the host sorts once per topology), so its sums are bitwise reproducible on a GPU too.
+table the host keeps up to date through rebuilds), so its sums are bitwise reproducible on a GPU too.
 """
 
 
@@ -73,7 +73,8 @@ def _kernel(scalar):
     def gather_node_forces_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
                                   params: Params, tri_stress_tensile: wp.array(dtype=mat22),
                                   tri_stress_compressive: wp.array(dtype=mat22),
-                                  node_corner_offset: wp.array(dtype=wp.int32), node_corner: wp.array(dtype=wp.int32),
+                                  node_corner_count: wp.array(dtype=wp.int32),
+                                  node_corners: wp.array2d(dtype=wp.int32),
                                   node_force_tensile: wp.array(dtype=vec2),
                                   node_force_compressive: wp.array(dtype=vec2),
                                   node_tensile_outer: wp.array(dtype=mat22),
@@ -83,8 +84,8 @@ def _kernel(scalar):
         fm_sum = vec2(scalar(0.0))
         op_sum = mat22(scalar(0.0))
         om_sum = mat22(scalar(0.0))
-        for c in range(node_corner_offset[i], node_corner_offset[i + 1]):
-            corner = node_corner[c]
+        for c in range(node_corner_count[i]):
+            corner = node_corners[i, c]
             t = corner // 3
             g, area = corner_gradient(node_position[tri_nodes[t, 0]], node_position[tri_nodes[t, 1]],
                                       node_position[tri_nodes[t, 2]], corner - 3 * t)
@@ -119,17 +120,18 @@ def accumulate_node_forces(node_position: wp.array, tri_nodes: wp.array, params,
 
 
 def gather_node_forces(node_position: wp.array, tri_nodes: wp.array, params, tri_stress_tensile: wp.array,
-                       tri_stress_compressive: wp.array, node_corner_offset: wp.array, node_corner: wp.array,
+                       tri_stress_compressive: wp.array, node_corner_count: wp.array, node_corners: wp.array,
                        node_force_tensile: wp.array, node_force_compressive: wp.array, node_tensile_outer: wp.array,
                        node_compressive_outer: wp.array) -> None:
     """The same sums as :func:`accumulate_node_forces`, written (not accumulated), in a fixed order.
 
-    node_corner_offset: (N + 1,) int32; node_corner: (3 M,) int32 corner ids 3 t + k of each
-    node's triangles, ascending (so that on the CPU the sums equal the atomic ones bit for bit).
+    node_corner_count: (N,) int32; node_corners: (N, W) int32, row i holding the corner ids 3 t + k
+    of node i's triangles, ascending (so that on the CPU the sums equal the atomic ones bit for
+    bit), then padding (warp_paper.corners.NodeCorners).
     """
     kernel = _kernel(node_force_tensile.dtype._wp_scalar_type_)[1]
     wp.launch(kernel, dim=node_force_tensile.shape[0],
               inputs=[node_position, tri_nodes, params, tri_stress_tensile, tri_stress_compressive,
-                      node_corner_offset, node_corner, node_force_tensile, node_force_compressive,
+                      node_corner_count, node_corners, node_force_tensile, node_force_compressive,
                       node_tensile_outer, node_compressive_outer],
               device=node_force_tensile.device)

@@ -5,7 +5,7 @@ Vectors are float64 arrays over all 2N DOFs (node-major, x then y). A DOF that i
 system is blockdiag(K_ff, I) and the reduced solution is its solved rows.
 
 The fine-level product ``K v`` is matrix-free and gathered: one thread per node walks the node's
-triangle corners (the node-to-corner list the analysis keeps) and sums the rows of each element
+triangle corners (the node-to-corner table the analysis keeps through rebuilds) and sums the rows of each element
 matrix, recomputed from the positions (no atomics, no assembled matrix to rebuild after a mesh
 change). The coarse levels are CSR matrices. Every product kernel has a ``mode``:
 
@@ -80,13 +80,13 @@ def _fine_kernels():
 
     @wp.kernel(module="unique")
     def fine_apply_kernel(x: wp.array(dtype=vec2d), tri: wp.array2d(dtype=wp.int32), p: Params,
-                          offset: wp.array(dtype=wp.int32), corners: wp.array(dtype=wp.int32),
+                          count: wp.array(dtype=wp.int32), corners: wp.array2d(dtype=wp.int32),
                           mask: wp.array(dtype=wp.int32), v: wp.array(dtype=f64), b: wp.array(dtype=f64),
                           w: wp.array(dtype=f64), mode: int, out: wp.array(dtype=f64)):
         i = wp.tid()
         s = vec2d(f64(0.0))
-        for c in range(offset[i], offset[i + 1]):
-            s = s + row_block(x, tri, p, corners[c], v, mask)
+        for c in range(count[i]):
+            s = s + row_block(x, tri, p, corners[i, c], v, mask)
         for r in range(2):
             d = 2 * i + r
             av = v[d]  # an unsolved DOF has an identity row
@@ -96,13 +96,13 @@ def _fine_kernels():
 
     @wp.kernel(module="unique")
     def fine_diagonal_kernel(x: wp.array(dtype=vec2d), tri: wp.array2d(dtype=wp.int32), p: Params,
-                             offset: wp.array(dtype=wp.int32), corners: wp.array(dtype=wp.int32),
+                             count: wp.array(dtype=wp.int32), corners: wp.array2d(dtype=wp.int32),
                              mask: wp.array(dtype=wp.int32), weight: f64, out: wp.array(dtype=f64)):
         # out = weight / diag(A): the damped Jacobi scaling of the fine level.
         i = wp.tid()
         s = vec2d(f64(0.0))
-        for c in range(offset[i], offset[i + 1]):
-            corner = corners[c]
+        for c in range(count[i]):
+            corner = corners[i, c]
             t = corner // 3
             k = corner - 3 * t
             k00, k11, k22, k01, k12, k20 = blocks(x[tri[t, 0]], x[tri[t, 1]], x[tri[t, 2]], p)
@@ -236,16 +236,17 @@ def _copy_scalar_kernel(src: wp.array(dtype=f64), dst: wp.array(dtype=f64)):
     dst[0] = src[0]
 
 
-def fine_apply(x, tri, params, offset, corners, mask, v, b, w, mode: int, out) -> None:
+def fine_apply(x, tri, params, count, corners, mask, v, b, w, mode: int, out) -> None:
     """The fine-level product (module docstring's modes) on (2N,) float64 vectors; x: (N,) vec2d
-    positions, tri: (M, 3), offset/corners: the node-to-corner CSR, mask: (2N,) int32."""
-    wp.launch(_fine_kernels()[0], dim=x.shape[0], inputs=[x, tri, params, offset, corners, mask, v, b, w, mode, out],
+    positions, tri: (M, 3), count/corners: the node-to-corner table (warp_paper.corners),
+    mask: (2N,) int32."""
+    wp.launch(_fine_kernels()[0], dim=x.shape[0], inputs=[x, tri, params, count, corners, mask, v, b, w, mode, out],
               device=out.device)
 
 
-def fine_diagonal(x, tri, params, offset, corners, mask, weight: float, out) -> None:
+def fine_diagonal(x, tri, params, count, corners, mask, weight: float, out) -> None:
     """out = weight / diag(blockdiag(K_ff, I)) over the 2N DOFs."""
-    wp.launch(_fine_kernels()[1], dim=x.shape[0], inputs=[x, tri, params, offset, corners, mask, f64(weight), out],
+    wp.launch(_fine_kernels()[1], dim=x.shape[0], inputs=[x, tri, params, count, corners, mask, f64(weight), out],
               device=out.device)
 
 

@@ -293,11 +293,11 @@ class WarpAMGSolver:
             md = self._vectors["mask"] = (mask.copy(), None, wp.array(mask, dtype=wp.int32, device=self.device))
             self._graph = None
         tri = a._tri_nodes(tri_nodes)
-        offset, corners = a._node_corners(tri_nodes, n)
+        count, corners = a._node_corners(tri_nodes, n)
         params = make_material_params(wp.float64, material.E, material.A, material.t, material.nu, element)
         w = self._vector("w0", 2 * n)
-        krylov.fine_diagonal(xd, tri, params, offset, corners, md[2], self._fine_weight, w)
-        return (xd, tri, params, offset, corners, md[2], w)
+        krylov.fine_diagonal(xd, tri, params, count, corners, md[2], self._fine_weight, w)
+        return (xd, tri, params, count, corners, md[2], w)
 
     def _start(self, n_full: int) -> wp.array:
         """CG's first iterate: the previous solution (remapped through rebuilds), else 0."""
@@ -313,8 +313,8 @@ class WarpAMGSolver:
         return x
 
     def _apply_fine(self, fine, v, b, w, mode, out):
-        xd, tri, params, offset, corners, mask, _ = fine
-        krylov.fine_apply(xd, tri, params, offset, corners, mask, v, b, w, mode, out)
+        xd, tri, params, count, corners, mask, _ = fine
+        krylov.fine_apply(xd, tri, params, count, corners, mask, v, b, w, mode, out)
 
     def _vcycle(self, fine, b0, z, ext) -> None:
         """z = M^-1 b0: one V-cycle, one damped Jacobi sweep before and after each coarse correction."""

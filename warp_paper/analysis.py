@@ -98,12 +98,20 @@ class FractureAnalysis:
         self._buffers[name] = (source, source.shape, dev, arr)  # arr kept alive: the CPU array wraps it
         return dev
 
-    def update_topology(self, tri_nodes: np.ndarray, changed: np.ndarray) -> None:
+    def update_topology(self, tri_nodes: np.ndarray, changed: np.ndarray, node_count: int | None = None,
+                        touched_nodes: np.ndarray | None = None) -> None:
         """Bring the device triangles up to date after a rebuild that changed (or appended) the
         triangles ``changed``: on a GPU only those rows are uploaded while the buffer's capacity
-        lasts; on the CPU the host array is used in place."""
+        lasts; on the CPU the host array is used in place. With ``node_count`` and
+        ``touched_nodes`` (every node whose triangles changed) the node-to-corner table is updated
+        in the same way; without them it is rebuilt when next needed."""
         self._buffers.pop("dof_free", None)
-        self._buffers.pop("node_corners", None)
+        corners = self._buffers.get("node_corners")
+        if corners is not None and node_count is not None and touched_nodes is not None:
+            corners[1].update(tri_nodes, node_count, changed, touched_nodes)
+            self._buffers["node_corners"] = ((tri_nodes, (tri_nodes.shape, node_count)), corners[1])
+        else:
+            self._buffers.pop("node_corners", None)
         held = self._buffers.get("tri_nodes")
         if self.device == "cpu" or held is None:
             self._buffers.pop("tri_nodes", None)
@@ -163,17 +171,16 @@ class FractureAnalysis:
         return out.numpy().astype(np.float64)
 
     def _node_corners(self, tri_nodes: np.ndarray, node_count: int):
-        """Each node's triangle corners (ids 3 t + k, ascending) as CSR, once per topology."""
+        """Device (count (N,), table (N, W)) of each node's triangle corners (ids 3 t + k,
+        ascending): built once, then kept up to date by :meth:`update_topology`."""
         held = self._buffers.get("node_corners")
-        if held is not None and held[0] is tri_nodes and held[1] == (tri_nodes.shape, node_count):
-            return held[2], held[3]
-        flat = np.asarray(tri_nodes, dtype=np.int64).reshape(-1)
-        corner = np.argsort(flat, kind="stable").astype(np.int32)  # stable: ascending corner id per node
-        offset = np.zeros(node_count + 1, dtype=np.int32)
-        np.cumsum(np.bincount(flat, minlength=node_count), out=offset[1:])
-        dev = (wp.array(offset, dtype=wp.int32, device=self.device), wp.array(corner, dtype=wp.int32, device=self.device))
-        self._buffers["node_corners"] = (tri_nodes, (tri_nodes.shape, node_count)) + dev
-        return dev
+        if held is None or held[0][0] is not tri_nodes or held[0][1] != (tri_nodes.shape, node_count):
+            from .corners import NodeCorners
+
+            table = NodeCorners(self.device)
+            table.build(tri_nodes, node_count)
+            held = self._buffers["node_corners"] = ((tri_nodes, (tri_nodes.shape, node_count)), table)
+        return held[1].arrays()
 
     def evaluate(self, node_position: np.ndarray, tri_nodes: np.ndarray, node_displacement: np.ndarray,
                  material: Material, element: str, deterministic: bool = False) -> AnalysisResult:

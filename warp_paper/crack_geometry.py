@@ -287,7 +287,8 @@ def _concave_width_limit(f: _Frames, c, sin, convex) -> np.ndarray:
     and at the segment's other end.
     """
     safe_sin = np.where(sin > 0, sin, 1.0)
-    tan_half = np.where(sin > 0, (1.0 + c) / safe_sin, np.where(c > 0, np.inf, 0.0))
+    with np.errstate(over="ignore"):  # a denormal sine: tan(alpha / 2) is +inf, no limit, as intended
+        tan_half = np.where(sin > 0, (1.0 + c) / safe_sin, np.where(c > 0, np.inf, 0.0))
     reach = np.where(convex, np.inf, _CONCAVE_REACH * tan_half)  # per metre of segment
     prev_reach = np.where(f.first, np.inf, np.roll(reach, 1))
     next_reach = np.where(f.last, np.inf, np.roll(reach, -1))

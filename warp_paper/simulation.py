@@ -318,7 +318,7 @@ class Simulator:
         if hasattr(self.solver, "remap"):
             self.solver.remap(node_map)
         self._topology_version += 1
-        self.analysis.update_topology(self.model.tri_nodes, changed)
+        self.analysis.update_topology(self.model.tri_nodes, changed, self.model.node_count, touched)
         return node_map
 
     def drop_solver_cache(self) -> None:
