@@ -253,7 +253,11 @@ class WarpAMGSolver:
         ext = self._prolongation_ext(mask) if len(self._levels) > 1 else None
         t1 = time.perf_counter()
         b = self._vector("b", mask.shape[0])
-        b.assign(wp.array(pattern.expand(rhs).reshape(-1), dtype=wp.float64, device="cpu"))
+        solved = mask.astype(bool)
+        staged = self._staging("b", mask.shape[0])
+        staged[:] = 0.0
+        staged[solved] = rhs
+        self._upload(b, "b")
         x = self._start(mask.shape[0])
         t2 = time.perf_counter()
         phases.update(operator=t1 - t0, upload=t2 - t1)
@@ -275,10 +279,10 @@ class WarpAMGSolver:
             self._fresh_iterations = iters
         elif iters > self.resetup_growth * self._fresh_iterations + 4:
             self._stale = True  # the next solve sets up a fresh hierarchy
-        full = x.numpy()
+        full = self._download(x, "x_cg")
         self._previous = full
         phases.update(cg=t3 - t2 - phases["capture"], download=time.perf_counter() - t3)
-        return full[mask.astype(bool)]
+        return full[solved]
 
     def _fine(self, x_host, tri_nodes, material, element, mask):
         a = self.analysis
@@ -299,6 +303,24 @@ class WarpAMGSolver:
         krylov.fine_diagonal(xd, tri, params, count, corners, md[2], self._fine_weight, w)
         return (xd, tri, params, count, corners, md[2], w)
 
+    def _staging(self, name: str, n: int) -> np.ndarray:
+        """A host buffer for transfers of ``name``: page-locked on a GPU (copies at full bus speed)."""
+        held = self._vectors.get("host_" + name)
+        if held is None or held.shape[0] != n:
+            held = self._vectors["host_" + name] = wp.zeros(n, dtype=wp.float64, device="cpu",
+                                                            pinned=self.device.is_cuda)
+        return held.numpy()
+
+    def _upload(self, dev: wp.array, name: str) -> None:
+        wp.copy(dev, self._vectors["host_" + name])
+
+    def _download(self, dev: wp.array, name: str) -> np.ndarray:
+        self._staging(name, dev.shape[0])
+        host = self._vectors["host_" + name]
+        wp.copy(host, dev)
+        wp.synchronize_device(self.device)
+        return host.numpy().copy()
+
     def _start(self, n_full: int) -> wp.array:
         """CG's first iterate: the previous solution (remapped through rebuilds), else 0."""
         x = self._vector("x_cg", n_full)
@@ -306,10 +328,11 @@ class WarpAMGSolver:
         if prev is None:
             x.zero_()
         else:
-            start = np.zeros(n_full)
+            start = self._staging("x_cg", n_full)
             k = min(prev.shape[0], n_full)
             start[:k] = prev[:k]
-            x.assign(wp.array(start, dtype=wp.float64, device="cpu"))
+            start[k:] = 0.0
+            self._upload(x, "x_cg")
         return x
 
     def _apply_fine(self, fine, v, b, w, mode, out):
