@@ -304,22 +304,22 @@ class WarpAMGSolver:
         return (xd, tri, params, count, corners, md[2], w)
 
     def _staging(self, name: str, n: int) -> np.ndarray:
-        """A host buffer for transfers of ``name``: page-locked on a GPU (copies at full bus speed)."""
+        """A host buffer of n items for transfers of ``name``: page-locked on a GPU (copies at full
+        bus speed), with spare capacity, so the DOFs a rebuild appends need no new allocation."""
         held = self._vectors.get("host_" + name)
-        if held is None or held.shape[0] != n:
-            held = self._vectors["host_" + name] = wp.zeros(n, dtype=wp.float64, device="cpu",
+        if held is None or held.shape[0] < n:
+            held = self._vectors["host_" + name] = wp.zeros(max(n * 5 // 4, 16), dtype=wp.float64, device="cpu",
                                                             pinned=self.device.is_cuda)
-        return held.numpy()
+        return held.numpy()[:n]
 
     def _upload(self, dev: wp.array, name: str) -> None:
-        wp.copy(dev, self._vectors["host_" + name])
+        wp.copy(dev, self._vectors["host_" + name], count=dev.shape[0])
 
     def _download(self, dev: wp.array, name: str) -> np.ndarray:
-        self._staging(name, dev.shape[0])
-        host = self._vectors["host_" + name]
-        wp.copy(host, dev)
+        host = self._staging(name, dev.shape[0])
+        wp.copy(self._vectors["host_" + name], dev, count=dev.shape[0])
         wp.synchronize_device(self.device)
-        return host.numpy().copy()
+        return host.copy()
 
     def _start(self, n_full: int) -> wp.array:
         """CG's first iterate: the previous solution (remapped through rebuilds), else 0."""

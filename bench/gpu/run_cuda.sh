@@ -10,7 +10,9 @@ python3 -m pip install -q --no-index --no-deps --target /tmp/site .gpu/wheels/*.
 python3 -m pip install -q --no-build-isolation --no-deps -e . 2>&1 | tail -2 || true
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT/gpu.txt"
 python3 -c "import warp as wp; wp.init(); print('warp', wp.__version__, wp.get_cuda_devices())"
-[ -n "${SKIP_TESTS:-}" ] || python3 -m pytest tests/test_kernels.py tests/test_physics.py tests/test_solver.py tests/test_amg.py tests/test_simulation.py -q -rs 2>&1 | tee "$OUT/pytest_cuda.log" | tail -15
+# every test module with device-parametrised tests (the rest need the viewer / OpenCL packages)
+TESTS=$(grep -l "def test_.*(.*device" tests/test_*.py)
+[ -n "${SKIP_TESTS:-}" ] || python3 -m pytest $TESTS -v -rs 2>&1 | tee "$OUT/pytest_cuda.log" | tail -15
 for b in ${BENCHES:-kernels step}; do
   case $b in
     kernels) timeout 300 python3 bench/bench_kernels.py --device cuda --sizes 1e5,1e6,1e7 2>&1 | tail -25 ;;
