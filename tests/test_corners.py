@@ -44,3 +44,52 @@ def test_row_that_outgrows_the_width_rebuilds_the_table():
     fan = np.array([[0, 1 + k, 2 + k] for k in range(width + 2)], dtype=np.int32)  # node 0 in every one
     table.update(fan, width + 4, np.arange(len(fan)), np.array([0]))
     assert table.full_builds == 2 and table.lists() == _fresh_lists(fan, width + 4)
+
+
+def _same_partition(a, b):
+    pairs = set(zip(a.tolist(), b.tolist()))
+    return len(pairs) == len(set(a.tolist())) == len(set(b.tolist()))
+
+
+def test_pieces_followed_through_rebuilds_until_the_sheet_separates(monkeypatch):
+    from warp_paper import pieces
+    from warp_paper.config import apply_overrides, build, load_config
+
+    name, cfg = load_config("pull-apart")
+    sc = build(name, apply_overrides(cfg, ["mesh.grid=10", 'run.device="cpu"']))
+    sim = Simulator(sc.model, sc.control, sc.sim_config)
+    calls = {"followed": 0, "global": 0}
+    follow = pieces.follow_rebuild
+
+    def counted(*args, **kwargs):
+        out = follow(*args, **kwargs)
+        calls["followed" if out is not None else "global"] += 1
+        return out
+
+    monkeypatch.setattr(pieces, "follow_rebuild", counted)
+    for _ in range(60):
+        sim.step()
+        labels = sim._piece_labels()
+        assert _same_partition(labels, sim.model.pieces())
+        if sim.piece_count() > 1:
+            break
+    assert sim.piece_count() == 2  # the split was found ...
+    assert calls["followed"] >= 3 and calls["global"] >= 1  # ... by the global pass, the rest followed
+
+
+def test_follow_rebuild_finds_a_cut_that_separates():
+    from warp_paper.corners import NodeCorners
+    from warp_paper.pieces import follow_rebuild
+
+    # two triangles sharing edge (1, 2), then "cut": the second triangle gets copies 4, 5 of 1, 2
+    tri = np.array([[0, 1, 2], [4, 3, 5]], dtype=np.int32)
+    table = NodeCorners("cpu")
+    table.build(tri, 6)
+    labels = follow_rebuild(np.zeros(4, np.int32), np.array([[1, 1], [2, 2]]), np.array([1, 2, 3, 4, 5]), tri,
+                            table.count[:6], table.table[:6])
+    assert labels is None  # nodes 1, 2 cannot reach 3: labelled anew
+    joined = np.array([[0, 1, 2], [1, 3, 5]], dtype=np.int32)  # copy 5 only: still joined through node 1
+    table.build(joined, 6)
+    labels = follow_rebuild(np.zeros(5, np.int32), np.array([[2, 2]]), np.array([1, 2, 3, 5]), joined,
+                            table.count[:6], table.table[:6])
+    assert labels is not None and labels.tolist() == [0] * 6

@@ -170,6 +170,11 @@ class FractureAnalysis:
         stiffness.apply_stiffness(x, tri, self.params(material, element), active, u, out)
         return out.numpy().astype(np.float64)
 
+    def corner_table(self, tri_nodes: np.ndarray, node_count: int):
+        """The host :class:`~warp_paper.corners.NodeCorners` of the mesh (built if needed)."""
+        self._node_corners(tri_nodes, node_count)
+        return self._buffers["node_corners"][1]
+
     def _node_corners(self, tri_nodes: np.ndarray, node_count: int):
         """Device (count (N,), table (N, W)) of each node's triangle corners (ids 3 t + k,
         ascending): built once, then kept up to date by :meth:`update_topology`."""

@@ -145,13 +145,14 @@ class Simulator:
         self._pattern_cache = None
         self._toughness = None
         self._solved = None
+        self._pieces = None  # (topology version, (N,) piece labels)
 
     # -- topology-derived data, recomputed only after a rebuild --------------------------------
     def _solved_nodes(self):
         """(N,) bool nodes in the solve, (M,) int32 active triangles, list of newly detached pieces."""
         if self._solved is not None and self._solved[0] == self._topology_version:
             return self._solved[1], self._solved[2], []
-        piece = self.model.pieces()
+        piece = self._piece_labels()
         fixed_per_piece = np.bincount(piece, weights=self.control.node_fixed, minlength=piece.max() + 1)
         held = fixed_per_piece >= 2
         node_solved = held[piece]
@@ -170,6 +171,14 @@ class Simulator:
             raise SingularSystemError("no piece of the sheet is held by two or more fixed nodes")
         self._solved = (self._topology_version, node_solved, tri_active)
         return node_solved, tri_active, new
+
+    def _piece_labels(self) -> np.ndarray:
+        """(N,) piece of each node: followed through the last rebuild when possible (pieces.py),
+        else from a global connected-components pass."""
+        held = self._pieces
+        if held is None or held[0] != self._topology_version:
+            held = self._pieces = (self._topology_version, self.model.pieces())
+        return held[1]
 
     def _pattern(self, node_solved: np.ndarray) -> StiffnessPattern:
         """The stiffness pattern, updated incrementally for the triangles the rebuilds changed."""
@@ -317,8 +326,17 @@ class Simulator:
         self.state = self.state.remapped(node_map)
         if hasattr(self.solver, "remap"):
             self.solver.remap(node_map)
+        version = self._topology_version
         self._topology_version += 1
         self.analysis.update_topology(self.model.tri_nodes, changed, self.model.node_count, touched)
+        if self._pieces is not None and self._pieces[0] == version:
+            from .pieces import follow_rebuild
+
+            table = self.analysis.corner_table(self.model.tri_nodes, self.model.node_count)
+            n = self.model.node_count
+            labels = follow_rebuild(self._pieces[1], node_map.node_source, touched, self.model.tri_nodes,
+                                    table.count[:n], table.table[:n])
+            self._pieces = None if labels is None else (self._topology_version, labels)
         return node_map
 
     def drop_solver_cache(self) -> None:
