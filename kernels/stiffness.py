@@ -81,15 +81,21 @@ def _kernels(scalar):
             for c in range(2):
                 vals[24 * t + 4 * b + 2 * r + c] = entry(dof_free, ia, ib, r, c, k)
 
+    @wp.func
+    def triangle_blocks(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32), params: Params,
+                        t: int):
+        i0 = tri_nodes[t, 0]
+        i1 = tri_nodes[t, 1]
+        i2 = tri_nodes[t, 2]
+        k00, k11, k22, k01, k12, k20 = blocks(node_position[i0], node_position[i1], node_position[i2], params)
+        return i0, i1, i2, k00, k11, k22, k01, k12, k20
+
     @wp.kernel(module="unique")
     def eval_tri_stiffness_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
                                   params: Params, dof_free: wp.array(dtype=wp.int32),
                                   values: wp.array(dtype=scalar)):
         t = wp.tid()
-        i0 = tri_nodes[t, 0]
-        i1 = tri_nodes[t, 1]
-        i2 = tri_nodes[t, 2]
-        k00, k11, k22, k01, k12, k20 = blocks(node_position[i0], node_position[i1], node_position[i2], params)
+        i0, i1, i2, k00, k11, k22, k01, k12, k20 = triangle_blocks(node_position, tri_nodes, params, t)
         emit(values, dof_free, t, 0, i0, i0, k00)
         emit(values, dof_free, t, 1, i1, i1, k11)
         emit(values, dof_free, t, 2, i2, i2, k22)
@@ -167,10 +173,7 @@ def _kernels(scalar):
         # One thread per triangle writing its six 2x2 blocks as six whole-matrix stores (the values
         # array seen as mat22: entry 4 b + 2 r + c is element [r, c] of block b).
         t = wp.tid()
-        i0 = tri_nodes[t, 0]
-        i1 = tri_nodes[t, 1]
-        i2 = tri_nodes[t, 2]
-        k00, k11, k22, k01, k12, k20 = blocks(node_position[i0], node_position[i1], node_position[i2], params)
+        i0, i1, i2, k00, k11, k22, k01, k12, k20 = triangle_blocks(node_position, tri_nodes, params, t)
         blocks_out[6 * t + 0] = masked_block(dof_free, i0, i0, k00)
         blocks_out[6 * t + 1] = masked_block(dof_free, i1, i1, k11)
         blocks_out[6 * t + 2] = masked_block(dof_free, i2, i2, k22)
