@@ -13,7 +13,7 @@ import warp as wp
 from .material import material_struct
 from .types import TRUSS, linalg
 
-__all__ = ["eval_tri_stress"]
+__all__ = ["eval_tri_stress", "first_inverted_triangle"]
 
 
 @functools.lru_cache(maxsize=None)
@@ -54,12 +54,34 @@ def _kernel(scalar):
             mu = params.E / (scalar(2.0) * (one + params.nu))
             tri_stress[t] = wp.identity(n=2, dtype=scalar) * (lam * wp.trace(eps)) + eps * (scalar(2.0) * mu)
 
-    return eval_tri_stress_kernel
+    @wp.kernel(module="unique")
+    def first_inverted_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
+                              node_displacement: wp.array(dtype=vec2), first: wp.array(dtype=wp.int32)):
+        # first[0] = the lowest t whose signed area at x + u is not positive (left alone if none)
+        t = wp.tid()
+        a = node_position[tri_nodes[t, 0]] + node_displacement[tri_nodes[t, 0]]
+        b = node_position[tri_nodes[t, 1]] + node_displacement[tri_nodes[t, 1]]
+        c = node_position[tri_nodes[t, 2]] + node_displacement[tri_nodes[t, 2]]
+        e = b - a
+        f = c - a
+        if e[0] * f[1] - e[1] * f[0] <= scalar(0.0):
+            wp.atomic_min(first, 0, t)
+
+    return eval_tri_stress_kernel, first_inverted_kernel
 
 
 def eval_tri_stress(node_position: wp.array, tri_nodes: wp.array, node_displacement: wp.array, params,
                     tri_stress: wp.array) -> None:
     """tri_stress (M,) mat22 [Pa] from positions (N,) vec2 [m] and displacements (N,) vec2 [m]."""
-    kernel = _kernel(tri_stress.dtype._wp_scalar_type_)
+    kernel = _kernel(tri_stress.dtype._wp_scalar_type_)[0]
     wp.launch(kernel, dim=tri_nodes.shape[0],
               inputs=[node_position, tri_nodes, node_displacement, params, tri_stress], device=tri_stress.device)
+
+
+def first_inverted_triangle(node_position: wp.array, tri_nodes: wp.array, node_displacement: wp.array,
+                            first: wp.array) -> None:
+    """first[0] = min(first[0], lowest triangle whose signed area at x + u is <= 0): set first[0]
+    to M beforehand; it stays M when no triangle inverts (the paper-mode check of a step)."""
+    kernel = _kernel(node_position.dtype._wp_scalar_type_)[1]
+    wp.launch(kernel, dim=tri_nodes.shape[0], inputs=[node_position, tri_nodes, node_displacement, first],
+              device=first.device)

@@ -111,3 +111,17 @@ def test_stress_split_sums_to_stress(device, rng):
     scale = np.abs(r.tri_stress).max()
     assert np.linalg.eigvalsh(r.tri_stress_tensile).min() >= -1e-12 * scale
     assert np.linalg.eigvalsh(r.tri_stress_compressive).max() <= 1e-12 * scale
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_first_inverted_triangle_matches_signed_areas(device, dtype, rng):
+    from warp_paper.mesh import signed_areas
+
+    mesh = ref.random_mesh(rng, "polygon", 8)
+    an = FractureAnalysis(device, dtype)
+    for scale in (1e-3, 0.2):  # small moves invert nothing; large random ones invert some
+        u = rng.normal(size=mesh.node_position.shape) * scale
+        got = an.evaluate(mesh.node_position, mesh.tri_nodes, u, MATERIAL, "truss").first_inverted
+        bad = np.flatnonzero(signed_areas(mesh.node_position + u, mesh.tri_nodes) <= 0)
+        assert got == (int(bad[0]) if bad.size else -1)
+    assert bad.size  # the large moves did invert triangles

@@ -44,6 +44,8 @@ class AnalysisResult:
     node_force_tensile, node_force_compressive: (N, 2) [N], sums over each node's triangles.
     node_separation: (N, 2, 2) [N]; node_separation_value: (N,) its largest eigenvalue [N];
     node_separation_normal: (N, 2) the unit eigenvector (the crack normal).
+    first_inverted: the lowest triangle whose signed area at position + displacement is not
+    positive, -1 when none is (the nodes moved by the solved u in paper mode).
     """
 
     tri_stress: np.ndarray
@@ -54,6 +56,7 @@ class AnalysisResult:
     node_separation: np.ndarray
     node_separation_value: np.ndarray
     node_separation_normal: np.ndarray
+    first_inverted: int = -1
 
 
 class FractureAnalysis:
@@ -218,8 +221,13 @@ class FractureAnalysis:
         value = self._buffer("node_separation_value", n, self.scalar)
         normal = self._buffer("node_separation_normal", n, self.vec2)
         separation.eval_node_separation(fp, fm, op, om, zeta, value, normal)
+        first = self._buffer("first_inverted", 1, wp.int32)
+        first.fill_(m)
+        stress.first_inverted_triangle(x, tri, u, first)
+        inverted = int(first.numpy()[0])
         return AnalysisResult(s.numpy().copy(), sp.numpy().copy(), sm.numpy().copy(), fp.numpy().copy(),
-                              fm.numpy().copy(), zeta.numpy().copy(), value.numpy().copy(), normal.numpy().copy())
+                              fm.numpy().copy(), zeta.numpy().copy(), value.numpy().copy(), normal.numpy().copy(),
+                              inverted if inverted < m else -1)
 
     def score(self, node_separation_value: np.ndarray, node_toughness: np.ndarray,
               node_eligible: np.ndarray) -> np.ndarray:

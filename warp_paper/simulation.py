@@ -265,6 +265,9 @@ class Simulator:
         record = self._record(x, shown, result, events, lam, load, timings, newly_detached)
         if keep_model:
             record.model = model.copy()
+        if cfg.mode == "paper" and result.first_inverted >= 0:
+            raise SimulationError(f"step {self.state.step}: triangle {result.first_inverted} inverted under the load "
+                                  "(reduce the load or the step size)")
         self._advance(x, u, node_solved, sim_time)
         t0 = time.perf_counter()
         if events:
@@ -299,17 +302,7 @@ class Simulator:
         else:
             displacement = np.where(node_solved[:, None], u, self.state.node_displacement)
             position = self.model.node_rest_position + displacement
-        self._check_orientation(position)
         self.state = State(position, displacement, time=sim_time, step=self.state.step + 1)
-
-    def _check_orientation(self, position: np.ndarray) -> None:
-        from .mesh import signed_areas
-
-        area = signed_areas(position, self.model.tri_nodes)
-        if self.config.mode == "paper" and np.any(area <= 0):
-            t = int(np.flatnonzero(area <= 0)[0])
-            raise SimulationError(f"step {self.state.step}: triangle {t} inverted under the load "
-                                  "(reduce the load or the step size)")
 
     def _rebuild(self, events: list[FractureEvent]) -> NodeMap:
         from .rebuild import rebuild
