@@ -123,3 +123,13 @@ def test_low_rank_correction_after_rebuilds_matches_a_fresh_solve(mode):
     expected = ScipySolver().solve(pattern, values, rhs)
     np.testing.assert_allclose(pattern.reduce(rec.state.node_displacement), expected, rtol=1e-7,
                                atol=1e-8 * np.abs(expected).max())
+
+
+def test_submatrix_from_incident_triangles_equals_the_full_pass(rng):
+    mesh, pattern, values, _ = _system(rng, n=10)
+    dofs = rng.choice(pattern.free_count, 12, replace=False)
+    tris = pattern.incident_triangles(mesh.tri_nodes, dofs)
+    assert 0 < tris.size < mesh.tri_count
+    np.testing.assert_array_equal(pattern.submatrix(values, dofs, tris), pattern.submatrix(values, dofs))
+    dense = pattern.to_scipy(values).toarray()
+    np.testing.assert_allclose(pattern.submatrix(values, dofs), dense[np.ix_(dofs, dofs)], rtol=1e-12)

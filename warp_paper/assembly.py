@@ -115,17 +115,30 @@ class StiffnessPattern:
         on = self.rows == self.cols
         return np.bincount(self.rows[on], weights=values[on], minlength=self.free_count)
 
-    def submatrix(self, values: np.ndarray, dofs: np.ndarray) -> np.ndarray:
-        """Dense symmetric K_ff[dofs, dofs] for a small index set (one pass over the entries)."""
+    def submatrix(self, values: np.ndarray, dofs: np.ndarray, tris: np.ndarray | None = None) -> np.ndarray:
+        """Dense symmetric K_ff[dofs, dofs] for a small index set: one pass over the entries, or
+        over the entries of ``tris`` alone when given (they must hold every triangle of the dofs'
+        nodes, e.g. :meth:`incident_triangles`)."""
+        rows, cols, vals = self.rows, self.cols, values
+        if tris is not None:
+            at = (np.asarray(tris, dtype=np.int64)[:, None] * ENTRIES_PER_TRI + np.arange(ENTRIES_PER_TRI)).reshape(-1)
+            rows, cols, vals = rows[at], cols[at], values[at]
         where = np.full(self.free_count, -1, dtype=np.int64)
         where[dofs] = np.arange(len(dofs))
-        r, c = where[self.rows], where[self.cols]
+        r, c = where[rows], where[cols]
         m = (r >= 0) & (c >= 0)
         out = np.zeros((len(dofs), len(dofs)))
-        np.add.at(out, (r[m], c[m]), values[m])
-        off = m & (self.rows != self.cols)
-        np.add.at(out, (c[off], r[off]), values[off])
+        np.add.at(out, (r[m], c[m]), vals[m])
+        off = m & (rows != cols)
+        np.add.at(out, (c[off], r[off]), vals[off])
         return out
+
+    def incident_triangles(self, tri_nodes: np.ndarray, dofs: np.ndarray) -> np.ndarray:
+        """Triangles with a node that owns one of the reduced ``dofs`` (one gather over the triangles)."""
+        node = np.zeros(self.node_count, dtype=bool)
+        full = np.flatnonzero(self.dof_free >= 0)[np.asarray(dofs, dtype=np.int64)]
+        node[full // 2] = True
+        return np.flatnonzero(node[tri_nodes].any(axis=1))
 
     def to_scipy(self, values: np.ndarray):
         """The full symmetric reduced matrix as scipy CSR (duplicates kept as separate entries,

@@ -92,7 +92,7 @@ class CholmodSolver:
         if not compatible or pattern.free_count < self.refactor_below or (
                 changed and pattern.free_count < self.refactor_after_rebuild_below):
             return self._factor_and_solve(pattern, values, rhs, key)
-        precondition = self._preconditioner(pattern, values)
+        precondition = self._preconditioner(pattern, values, None if operator is None else operator[1])
         if precondition is None:
             return self._factor_and_solve(pattern, values, rhs, key)
         if matvec is None:
@@ -160,8 +160,9 @@ class CholmodSolver:
                 self._columns[d] = X[:, k].copy()
         return np.stack([self._columns[int(d)] for d in dofs], axis=1) if len(dofs) else np.zeros((self._factor_size, 0))
 
-    def _preconditioner(self, pattern: StiffnessPattern, values: np.ndarray):
-        """M^-1 as a function, or None when the changed set is too large (refactor instead)."""
+    def _preconditioner(self, pattern: StiffnessPattern, values: np.ndarray, tri_nodes=None):
+        """M^-1 as a function, or None when the changed set is too large (refactor instead).
+        With ``tri_nodes`` the entries of the changed set are read from its triangles alone."""
         import scipy.linalg as la
 
         n_old, n = self._factor_size, pattern.free_count
@@ -169,14 +170,20 @@ class CholmodSolver:
         new = np.arange(n_old, n)
         if S_o.size + new.size > self.max_rank or (self._ref is None and S_o.size):
             return None
-        diag_new = pattern.diagonal(values)[n_old:]
+        S = np.concatenate([S_o, new])
+        tris = None if tri_nodes is None or S.size == 0 else pattern.incident_triangles(tri_nodes, S)
+        if new.size == 0:
+            diag_new = np.zeros(0)
+        elif tris is not None:
+            diag_new = np.diag(pattern.submatrix(values, new, tris)).copy()
+        else:
+            diag_new = pattern.diagonal(values)[n_old:]
         if S_o.size == 0 and new.size == 0:
             return self._apply_factor_block(diag_new)
-        S = np.concatenate([S_o, new])
         ext = np.zeros((S.size, S.size))
         ext[: S_o.size, : S_o.size] = self._ref[S_o][:, S_o].toarray()
         ext[S_o.size:, S_o.size:] = np.diag(diag_new)
-        E = pattern.submatrix(values, S) - ext
+        E = pattern.submatrix(values, S, tris) - ext
         W_o = self._w_columns(S_o)
         WS = np.zeros_like(ext)
         WS[: S_o.size, : S_o.size] = W_o[S_o]
