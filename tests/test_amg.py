@@ -149,6 +149,9 @@ def test_operator_is_required(rng):
     mesh, pattern, analysis, values = _system(rng, "cpu", n=4)
     with pytest.raises(ValueError, match="operator"):
         WarpAMGSolver(analysis).solve(pattern, values, np.ones(pattern.free_count))
+    with pytest.raises(ValueError, match="stiffness values"):
+        WarpAMGSolver(analysis).solve(pattern, None, np.ones(pattern.free_count),
+                                      operator=(mesh.node_position, mesh.tri_nodes, MATERIAL, "truss"))
 
 
 @pytest.mark.parametrize("mode", ["paper", "elastic"])

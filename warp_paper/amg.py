@@ -248,7 +248,7 @@ class WarpAMGSolver:
         t0 = time.perf_counter()
         mask = (pattern.dof_free >= 0).astype(np.int32)
         if self._stale or not self._compatible(mask):
-            self._setup(pattern, values() if callable(values) else values, x_host, mask)
+            self._setup(pattern, self._values(values), x_host, mask)
         fine = self._fine(x_host, tri_nodes, material, element, mask)
         ext = self._prolongation_ext(mask) if len(self._levels) > 1 else None
         t1 = time.perf_counter()
@@ -264,7 +264,7 @@ class WarpAMGSolver:
         iters, residual = self._pcg(fine, b, x, ext)
         t3 = time.perf_counter()
         if not residual <= self.rtol and self._fresh_iterations is not None:
-            self._setup(pattern, values() if callable(values) else values, x_host, mask)  # stale: try fresh
+            self._setup(pattern, self._values(values), x_host, mask)  # stale: try fresh
             fine = self._fine(x_host, tri_nodes, material, element, mask)
             x.zero_()
             more, residual = self._pcg(fine, b, x, None)
@@ -283,6 +283,13 @@ class WarpAMGSolver:
         self._previous = full
         phases.update(cg=t3 - t2 - phases["capture"], download=time.perf_counter() - t3)
         return full[solved]
+
+    @staticmethod
+    def _values(values) -> np.ndarray:
+        values = values() if callable(values) else values
+        if values is None:
+            raise ValueError("warp-amg sets up its hierarchy from the stiffness values: pass them (or a callable)")
+        return values
 
     def _fine(self, x_host, tri_nodes, material, element, mask):
         a = self.analysis
