@@ -50,6 +50,22 @@ def _combine(mode: int, av: f64, v: f64, b: f64, w: f64) -> f64:
 
 
 @wp.func
+def _row_result(mode: int, av: f64, v: wp.array(dtype=f64), b: wp.array(dtype=f64), w: wp.array(dtype=f64),
+                i: int) -> f64:
+    # Row i of a CSR product in ``mode``: reads v[i], b[i], w[i] only where the mode uses them
+    # (v and the output have different lengths in a restriction or prolongation).
+    vi = f64(0.0)
+    wi = f64(0.0)
+    if mode == 2:
+        vi = v[i]
+        wi = w[i]
+    bi = f64(0.0)
+    if mode != 0:
+        bi = b[i]
+    return _combine(mode, av, vi, bi, wi)
+
+
+@wp.func
 def _masked(v: wp.array(dtype=f64), mask: wp.array(dtype=wp.int32), i: int) -> vec2d:
     return vec2d(v[2 * i] * f64(mask[2 * i]), v[2 * i + 1] * f64(mask[2 * i + 1]))
 
@@ -130,16 +146,7 @@ def _csr_apply_kernel(indptr: wp.array(dtype=wp.int32), indices: wp.array(dtype=
     av = f64(0.0)
     for k in range(indptr[i], indptr[i + 1]):
         av += data[k] * v[indices[k]]
-    vi = f64(0.0)
-    if mode == 2:
-        vi = v[i]
-    bi = f64(0.0)
-    if mode != 0:
-        bi = b[i]
-    wi = f64(0.0)
-    if mode == 2:
-        wi = w[i]
-    out[i] = _combine(mode, av, vi, bi, wi)
+    out[i] = _row_result(mode, av, v, b, w, i)
 
 
 @wp.kernel
@@ -155,16 +162,7 @@ def _csr_apply_lanes_kernel(indptr: wp.array(dtype=wp.int32), indices: wp.array(
         s += data[k] * v[indices[k]]
     total = wp.tile_sum(wp.tile(s))
     if lane == 0:
-        av = total[0]
-        vi = f64(0.0)
-        wi = f64(0.0)
-        if mode == 2:
-            vi = v[i]
-            wi = w[i]
-        bi = f64(0.0)
-        if mode != 0:
-            bi = b[i]
-        out[i] = _combine(mode, av, vi, bi, wi)
+        out[i] = _row_result(mode, total[0], v, b, w, i)
 
 
 @wp.kernel

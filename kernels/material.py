@@ -7,7 +7,7 @@ import warp as wp
 
 from .types import CST, TRUSS
 
-__all__ = ["material_struct", "make_material_params"]
+__all__ = ["material_struct", "make_material_params", "lame_func"]
 
 
 @functools.lru_cache(maxsize=None)
@@ -23,6 +23,18 @@ def material_struct(scalar):
         model: wp.int32
 
     return MaterialParams
+
+
+@functools.lru_cache(maxsize=None)
+def lame_func(scalar):
+    """``wp.func`` params -> (lambda, mu), the plane-stress Lame constants of the CST [Pa]."""
+    Params = material_struct(scalar)
+
+    @wp.func
+    def lame(p: Params):
+        return p.E * p.nu / (scalar(1.0) - p.nu * p.nu), p.E / (scalar(2.0) * (scalar(1.0) + p.nu))
+
+    return lame
 
 
 def make_material_params(scalar, E: float, A: float, t: float, nu: float, model: str):

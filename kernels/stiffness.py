@@ -12,7 +12,7 @@ import functools
 import numpy as np
 import warp as wp
 
-from .material import material_struct
+from .material import lame_func, material_struct
 from .types import TRUSS, linalg
 
 __all__ = ["tri_stiffness_func", "eval_tri_stiffness", "apply_stiffness", "BLOCK_PAIRS"]
@@ -27,7 +27,7 @@ def tri_stiffness_func(scalar):
     la = linalg(scalar)
     vec2, mat22 = la.vec2, la.mat22
     Params = material_struct(scalar)
-    one = scalar(1.0)
+    lame = lame_func(scalar)
 
     @wp.func
     def bar(xa: vec2, xb: vec2, p: Params) -> mat22:
@@ -50,8 +50,7 @@ def tri_stiffness_func(scalar):
             b2 = bar(x0, x1, p)
             return b1 + b2, b0 + b2, b0 + b1, -b2, -b0, -b1
         g0, g1, g2, area = la.shape_gradients(x0, x1, x2)
-        lam = p.E * p.nu / (one - p.nu * p.nu)
-        mu = p.E / (scalar(2.0) * (one + p.nu))
+        lam, mu = lame(p)
         st = area * p.t
         return (cst_block(g0, g0, lam, mu, st), cst_block(g1, g1, lam, mu, st), cst_block(g2, g2, lam, mu, st),
                 cst_block(g0, g1, lam, mu, st), cst_block(g1, g2, lam, mu, st), cst_block(g2, g0, lam, mu, st))
@@ -105,60 +104,15 @@ def _kernels(scalar):
 
     @wp.kernel(module="unique")
     def apply_stiffness_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
-                               params: Params, tri_active: wp.array(dtype=wp.int32),
-                               u: wp.array(dtype=vec2), out: wp.array(dtype=vec2)):
+                               params: Params, u: wp.array(dtype=vec2), out: wp.array(dtype=vec2)):
         t = wp.tid()
-        if tri_active[t] == 0:
-            return
-        i0 = tri_nodes[t, 0]
-        i1 = tri_nodes[t, 1]
-        i2 = tri_nodes[t, 2]
-        k00, k11, k22, k01, k12, k20 = blocks(node_position[i0], node_position[i1], node_position[i2], params)
+        i0, i1, i2, k00, k11, k22, k01, k12, k20 = triangle_blocks(node_position, tri_nodes, params, t)
         u0 = u[i0]
         u1 = u[i1]
         u2 = u[i2]
         wp.atomic_add(out, i0, k00 * u0 + k01 * u1 + wp.transpose(k20) * u2)
         wp.atomic_add(out, i1, wp.transpose(k01) * u0 + k11 * u1 + k12 * u2)
         wp.atomic_add(out, i2, k20 * u0 + wp.transpose(k12) * u1 + k22 * u2)
-
-    @wp.kernel(module="unique")
-    def eval_tri_stiffness_entries_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
-                                          params: Params, dof_free: wp.array(dtype=wp.int32),
-                                          values: wp.array(dtype=scalar)):
-        # One thread per COO entry, so that neighbouring threads write neighbouring values (coalesced
-        # on a GPU); each recomputes its triangle's blocks, which costs arithmetic, not memory.
-        e = wp.tid()
-        t = e // 24
-        k = e - 24 * t
-        b = k // 4
-        r = (k // 2) % 2
-        c = k % 2
-        i0 = tri_nodes[t, 0]
-        i1 = tri_nodes[t, 1]
-        i2 = tri_nodes[t, 2]
-        k00, k11, k22, k01, k12, k20 = blocks(node_position[i0], node_position[i1], node_position[i2], params)
-        m = k00
-        ia = i0
-        ib = i0
-        if b == 1:
-            m = k11
-            ia = i1
-            ib = i1
-        elif b == 2:
-            m = k22
-            ia = i2
-            ib = i2
-        elif b == 3:
-            m = k01
-            ib = i1
-        elif b == 4:
-            m = k12
-            ia = i1
-            ib = i2
-        elif b == 5:
-            m = k20
-            ia = i2
-        values[e] = entry(dof_free, ia, ib, r, c, m)
 
     @wp.func
     def masked_block(dof_free: wp.array(dtype=wp.int32), ia: int, ib: int, k: mat22) -> mat22:
@@ -181,26 +135,23 @@ def _kernels(scalar):
         blocks_out[6 * t + 4] = masked_block(dof_free, i1, i2, k12)
         blocks_out[6 * t + 5] = masked_block(dof_free, i2, i0, k20)
 
-    return (eval_tri_stiffness_kernel, apply_stiffness_kernel, eval_tri_stiffness_entries_kernel,
-            eval_tri_stiffness_blocks_kernel)
+    return eval_tri_stiffness_kernel, apply_stiffness_kernel, eval_tri_stiffness_blocks_kernel
 
 
-VARIANTS = ("triangle", "entry", "block")
+VARIANTS = ("triangle", "block")
 
 
 def eval_tri_stiffness(node_position: wp.array, tri_nodes: wp.array, params, dof_free: wp.array,
-                       values: wp.array, per_entry: bool | None = None, variant: str | None = None) -> None:
+                       values: wp.array, variant: str | None = None) -> None:
     """Write each triangle's 24 stiffness entries into ``values`` (24 M,) [N/m].
 
     node_position: (N,) vec2 configuration K is assembled on [m]. tri_nodes: (M, 3) int32.
     dof_free: (2N,) int32 reduced index of each DOF, -1 when eliminated (its entries are 0).
-    variant: how threads map to the output, all with the same result: 'triangle' (one thread per
-    triangle, 24 scalar stores; the default on the CPU), 'entry' (one thread per entry, each
-    recomputing its triangle's blocks; coalesced stores) or 'block' (one thread per triangle,
-    six 2x2 stores; the default on a GPU). per_entry=True is variant='entry' (older spelling).
+    variant: how a thread writes its triangle's entries, with the same result: 'triangle' (24
+    scalar stores; the default on the CPU) or 'block' (six 2x2 stores; the default on a GPU,
+    1.6x faster there at 1e7 triangles, bench/results/kernels_cuda_float64.md).
     """
-    if variant is None:
-        variant = "entry" if per_entry else ("triangle" if per_entry is False or not values.device.is_cuda else "block")
+    variant = variant or ("block" if values.device.is_cuda else "triangle")
     if variant not in VARIANTS:
         raise ValueError(f"variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
     kernels = _kernels(values.dtype)
@@ -208,15 +159,13 @@ def eval_tri_stiffness(node_position: wp.array, tri_nodes: wp.array, params, dof
     if variant == "block":
         mat22 = linalg(values.dtype).mat22
         view = wp.array(ptr=values.ptr, dtype=mat22, shape=(6 * m,), device=values.device, copy=False)
-        wp.launch(kernels[3], dim=m, inputs=[node_position, tri_nodes, params, dof_free, view], device=values.device)
-        return
-    kernel, dim = (kernels[2], 24 * m) if variant == "entry" else (kernels[0], m)
-    wp.launch(kernel, dim=dim, inputs=[node_position, tri_nodes, params, dof_free, values], device=values.device)
+        wp.launch(kernels[2], dim=m, inputs=[node_position, tri_nodes, params, dof_free, view], device=values.device)
+    else:
+        wp.launch(kernels[0], dim=m, inputs=[node_position, tri_nodes, params, dof_free, values], device=values.device)
 
 
-def apply_stiffness(node_position: wp.array, tri_nodes: wp.array, params, tri_active: wp.array,
-                    u: wp.array, out: wp.array) -> None:
-    """Accumulate out += K u over the triangles with ``tri_active`` != 0 (u, out: (N,) vec2)."""
+def apply_stiffness(node_position: wp.array, tri_nodes: wp.array, params, u: wp.array, out: wp.array) -> None:
+    """Accumulate out += K u over all triangles (u, out: (N,) vec2). Rows of DOFs that are not
+    solved for (a detached piece's) receive only their own piece's terms: callers drop them."""
     kernel = _kernels(out.dtype._wp_scalar_type_)[1]
-    wp.launch(kernel, dim=tri_nodes.shape[0], inputs=[node_position, tri_nodes, params, tri_active, u, out],
-              device=out.device)
+    wp.launch(kernel, dim=tri_nodes.shape[0], inputs=[node_position, tri_nodes, params, u, out], device=out.device)

@@ -10,7 +10,7 @@ import functools
 
 import warp as wp
 
-from .material import material_struct
+from .material import lame_func, material_struct
 from .types import TRUSS, linalg
 
 __all__ = ["eval_tri_stress", "first_inverted_triangle"]
@@ -21,7 +21,7 @@ def _kernel(scalar):
     la = linalg(scalar)
     vec2, mat22 = la.vec2, la.mat22
     Params = material_struct(scalar)
-    one = scalar(1.0)
+    lame = lame_func(scalar)
 
     @wp.func
     def bar_virial(xa: vec2, xb: vec2, ua: vec2, ub: vec2) -> mat22:
@@ -50,8 +50,7 @@ def _kernel(scalar):
         else:
             grad_u = wp.outer(u0, g0) + wp.outer(u1, g1) + wp.outer(u2, g2)
             eps = (grad_u + wp.transpose(grad_u)) * scalar(0.5)
-            lam = params.E * params.nu / (one - params.nu * params.nu)
-            mu = params.E / (scalar(2.0) * (one + params.nu))
+            lam, mu = lame(params)
             tri_stress[t] = wp.identity(n=2, dtype=scalar) * (lam * wp.trace(eps)) + eps * (scalar(2.0) * mu)
 
     @wp.kernel(module="unique")

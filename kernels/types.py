@@ -11,7 +11,7 @@ from types import SimpleNamespace
 import numpy as np
 import warp as wp
 
-__all__ = ["scalar_type", "linalg", "to_device", "TRUSS", "CST"]
+__all__ = ["scalar_type", "linalg", "TRUSS", "CST"]
 
 TRUSS = 0
 """Element model id: the paper's truss triangle, three bars of stiffness E A / l (PAPER.md 2)."""
@@ -33,11 +33,6 @@ def scalar_type(dtype) -> type:
     if dt == np.float64:
         return wp.float64
     raise ValueError(f"dtype must be float32 or float64, got {dt}")
-
-
-def to_device(array: np.ndarray, dtype, device) -> wp.array:
-    """A Warp array of ``dtype`` holding ``array``; zero-copy on the CPU when the layout allows."""
-    return wp.array(np.ascontiguousarray(array), dtype=dtype, device=device)
 
 
 @functools.lru_cache(maxsize=None)

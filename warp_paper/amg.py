@@ -301,14 +301,14 @@ class WarpAMGSolver:
         xd.assign(wp.array(np.ascontiguousarray(x_host, dtype=np.float64), dtype=krylov.vec2d, device="cpu"))
         md = self._vectors.get("mask")
         if md is None or not np.array_equal(md[0], mask):
-            md = self._vectors["mask"] = (mask.copy(), None, wp.array(mask, dtype=wp.int32, device=self.device))
+            md = self._vectors["mask"] = (mask.copy(), wp.array(mask, dtype=wp.int32, device=self.device))
             self._graph = None
         tri = a._tri_nodes(tri_nodes)
         count, corners = a._node_corners(tri_nodes, n)
         params = make_material_params(wp.float64, material.E, material.A, material.t, material.nu, element)
         w = self._vector("w0", 2 * n)
-        krylov.fine_diagonal(xd, tri, params, count, corners, md[2], self._fine_weight, w)
-        return (xd, tri, params, count, corners, md[2], w)
+        krylov.fine_diagonal(xd, tri, params, count, corners, md[1], self._fine_weight, w)
+        return (xd, tri, params, count, corners, md[1], w)
 
     def _staging(self, name: str, n: int) -> np.ndarray:
         """A host buffer of n items for transfers of ``name``: page-locked on a GPU (copies at full

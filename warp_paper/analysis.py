@@ -91,6 +91,12 @@ class FractureAnalysis:
         wp.copy(buf, wp.array(array, dtype=dtype, device="cpu", copy=False))
         return buf
 
+    def _host(self, array: wp.array) -> np.ndarray:
+        """A host copy the caller may keep: ``numpy()`` already copies from a GPU, while on the CPU
+        it is a view of a buffer the next call reuses."""
+        host = array.numpy()
+        return host.copy() if self.device == "cpu" else host
+
     def _cached(self, name: str, source: np.ndarray, dtype) -> wp.array:
         """Device copy of a topology array, refreshed only when the host array object changes."""
         held = self._buffers.get(name)
@@ -157,21 +163,15 @@ class FractureAnalysis:
         return values.numpy().astype(np.float64)  # a copy: the device buffer is reused next call
 
     def apply_stiffness(self, node_position: np.ndarray, tri_nodes: np.ndarray, material: Material, element: str,
-                        node_vector: np.ndarray, tri_active: np.ndarray | None = None) -> np.ndarray:
+                        node_vector: np.ndarray) -> np.ndarray:
         """K u for the full (N, 2) vector ``node_vector`` (reactions, prescribed displacements)."""
         x = self._upload("x", node_position, self.vec2)
         tri = self._tri_nodes(tri_nodes)
-        if tri_active is None:
-            active = self._buffers.get("all_active")
-            if active is None or active.shape[0] != len(tri_nodes):
-                active = self._buffers["all_active"] = wp.ones(len(tri_nodes), dtype=wp.int32, device=self.device)
-        else:
-            active = wp.array(tri_active.astype(np.int32), dtype=wp.int32, device=self.device)
         u = self._upload("u_apply", node_vector, self.vec2)
         out = self._buffer("k_times_u", len(node_position), self.vec2)
         out.zero_()
-        stiffness.apply_stiffness(x, tri, self.params(material, element), active, u, out)
-        return out.numpy().astype(np.float64)
+        stiffness.apply_stiffness(x, tri, self.params(material, element), u, out)
+        return out.numpy().astype(np.float64)  # a copy (astype copies): the buffer is reused
 
     def corner_table(self, tri_nodes: np.ndarray, node_count: int):
         """The host :class:`~warp_paper.corners.NodeCorners` of the mesh (built if needed)."""
@@ -225,8 +225,8 @@ class FractureAnalysis:
         first.fill_(m)
         stress.first_inverted_triangle(x, tri, u, first)
         inverted = int(first.numpy()[0])
-        return AnalysisResult(s.numpy().copy(), sp.numpy().copy(), sm.numpy().copy(), fp.numpy().copy(),
-                              fm.numpy().copy(), zeta.numpy().copy(), value.numpy().copy(), normal.numpy().copy(),
+        h = self._host
+        return AnalysisResult(h(s), h(sp), h(sm), h(fp), h(fm), h(zeta), h(value), h(normal),
                               inverted if inverted < m else -1)
 
     def score(self, node_separation_value: np.ndarray, node_toughness: np.ndarray,
@@ -238,4 +238,4 @@ class FractureAnalysis:
         eligible = wp.array(node_eligible.astype(np.int32), dtype=wp.int32, device=self.device)
         out = self._buffer("node_score", n, self.scalar)
         selection.score_fracture_nodes(value, tau, eligible, out)
-        return out.numpy().copy()
+        return self._host(out)

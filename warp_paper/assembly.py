@@ -11,6 +11,7 @@ numbering of the old DOFs updates just the triangles it changed or appended (:me
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -95,25 +96,21 @@ class StiffnessPattern:
     def nnz(self) -> int:
         return int(self.rows.shape[0])
 
+    @functools.cached_property
+    def solved(self) -> np.ndarray:
+        """(2N,) bool, the DOFs solved for; their reduced indices ascend with the full ones, so
+        the reduced vector is the full one at these DOFs, in order."""
+        return self.dof_free >= 0
+
     def reduce(self, node_vector: np.ndarray) -> np.ndarray:
-        """(N, 2) per-node vector -> (free_count,) reduced vector."""
-        flat = node_vector.reshape(-1)
-        out = np.zeros(self.free_count, dtype=flat.dtype)
-        m = self.dof_free >= 0
-        out[self.dof_free[m]] = flat[m]
-        return out
+        """(N, 2) per-node vector -> (free_count,) reduced vector (a copy)."""
+        return node_vector.reshape(-1)[self.solved]
 
     def expand(self, reduced: np.ndarray, fill: np.ndarray | None = None) -> np.ndarray:
         """(free_count,) reduced vector -> (N, 2), eliminated DOFs taken from ``fill`` (or 0)."""
-        flat = np.zeros(2 * self.node_count) if fill is None else fill.reshape(-1).astype(np.float64).copy()
-        m = self.dof_free >= 0
-        flat[m] = reduced[self.dof_free[m]]
+        flat = np.zeros(2 * self.node_count) if fill is None else fill.reshape(-1).astype(np.float64)
+        flat[self.solved] = reduced
         return flat.reshape(-1, 2)
-
-    def diagonal(self, values: np.ndarray) -> np.ndarray:
-        """(free_count,) diagonal of K_ff."""
-        on = self.rows == self.cols
-        return np.bincount(self.rows[on], weights=values[on], minlength=self.free_count)
 
     def submatrix(self, values: np.ndarray, dofs: np.ndarray, tris: np.ndarray | None = None) -> np.ndarray:
         """Dense symmetric K_ff[dofs, dofs] for a small index set: one pass over the entries, or

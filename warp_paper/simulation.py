@@ -149,28 +149,26 @@ class Simulator:
 
     # -- topology-derived data, recomputed only after a rebuild --------------------------------
     def _solved_nodes(self):
-        """(N,) bool nodes in the solve, (M,) int32 active triangles, list of newly detached pieces."""
+        """(N,) bool nodes in the solve, and the list of newly detached pieces."""
         if self._solved is not None and self._solved[0] == self._topology_version:
-            return self._solved[1], self._solved[2], []
+            return self._solved[1], []
         piece = self._piece_labels()
         fixed_per_piece = np.bincount(piece, weights=self.control.node_fixed, minlength=piece.max() + 1)
         held = fixed_per_piece >= 2
         node_solved = held[piece]
-        tri_active = node_solved[self.model.tri_nodes[:, 0]].astype(np.int32)
-        new = []
-        for p in np.flatnonzero(~held):
-            nodes = np.flatnonzero(piece == p)
-            key = (int(nodes.min()), len(nodes))
-            if key not in {(d["first_node"], d["node_count"]) for d in self.detached}:
-                new.append({"first_node": key[0], "node_count": key[1], "fixed_nodes": int(fixed_per_piece[p])})
+        known = {(d["first_node"], d["node_count"]) for d in self.detached}
+        unheld = np.flatnonzero(~node_solved)  # one pass over the unheld nodes for every unheld piece
+        pieces, first, count = np.unique(piece[unheld], return_index=True, return_counts=True)
+        new = [{"first_node": int(unheld[f]), "node_count": int(c), "fixed_nodes": int(fixed_per_piece[p])}
+               for p, f, c in zip(pieces, first, count) if (int(unheld[f]), int(c)) not in known]
         if new and self.config.detached == "error":
             d = new[0]
             raise SingularSystemError(f"piece starting at node {d['first_node']} ({d['node_count']} nodes) is "
                                       f"held by {d['fixed_nodes']} fixed node(s); it needs at least two")
         if not node_solved.any():
             raise SingularSystemError("no piece of the sheet is held by two or more fixed nodes")
-        self._solved = (self._topology_version, node_solved, tri_active)
-        return node_solved, tri_active, new
+        self._solved = (self._topology_version, node_solved)
+        return node_solved, new
 
     def _piece_labels(self) -> np.ndarray:
         """(N,) piece of each node: followed through the last rebuild when possible (pieces.py),
@@ -211,7 +209,7 @@ class Simulator:
         cfg, model, control = self.config, self.model, self.control
         timings = {}
         t0 = time.perf_counter()
-        node_solved, tri_active, newly_detached = self._solved_nodes()
+        node_solved, newly_detached = self._solved_nodes()
         self.detached.extend(dict(d, step=self.state.step) for d in newly_detached)
         pattern = self._pattern(node_solved)
         sim_time = self.state.time + cfg.dt
@@ -231,7 +229,7 @@ class Simulator:
         rhs = pattern.reduce(load)
         if np.any(prescribed):
             rhs -= pattern.reduce(self.analysis.apply_stiffness(x, model.tri_nodes, model.material, cfg.element,
-                                                                prescribed, tri_active))
+                                                                prescribed))
         timings["assemble"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         key = "elastic" if cfg.mode == "elastic" else None
@@ -354,4 +352,4 @@ class Simulator:
         return records
 
     def piece_count(self) -> int:
-        return int(self.model.pieces().max()) + 1
+        return int(self._piece_labels().max()) + 1

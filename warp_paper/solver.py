@@ -171,19 +171,15 @@ class CholmodSolver:
         if S_o.size + new.size > self.max_rank or (self._ref is None and S_o.size):
             return None
         S = np.concatenate([S_o, new])
-        tris = None if tri_nodes is None or S.size == 0 else pattern.incident_triangles(tri_nodes, S)
-        if new.size == 0:
-            diag_new = np.zeros(0)
-        elif tris is not None:
-            diag_new = np.diag(pattern.submatrix(values, new, tris)).copy()
-        else:
-            diag_new = pattern.diagonal(values)[n_old:]
-        if S_o.size == 0 and new.size == 0:
-            return self._apply_factor_block(diag_new)
+        if S.size == 0:
+            return self._apply_factor_block(np.zeros(0))
+        tris = None if tri_nodes is None else pattern.incident_triangles(tri_nodes, S)
+        K_S = pattern.submatrix(values, S, tris)
+        diag_new = np.diag(K_S)[S_o.size:].copy()
         ext = np.zeros((S.size, S.size))
         ext[: S_o.size, : S_o.size] = self._ref[S_o][:, S_o].toarray()
         ext[S_o.size:, S_o.size:] = np.diag(diag_new)
-        E = pattern.submatrix(values, S, tris) - ext
+        E = K_S - ext
         W_o = self._w_columns(S_o)
         WS = np.zeros_like(ext)
         WS[: S_o.size, : S_o.size] = W_o[S_o]
