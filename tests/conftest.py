@@ -18,6 +18,19 @@ wp.init()
 
 DEVICES = ["cpu"] + (["cuda"] if wp.is_cuda_available() else [])
 
+REQUIRE_ALL = os.environ.get("WARP_PAPER_REQUIRE_ALL") == "1"
+"""Set by .ci/run: a test that would skip (a package, EGL, Xvfb or OpenCL missing) fails instead,
+so a set-up that lost a dependency cannot pass by skipping."""
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    if REQUIRE_ALL and report.skipped and not hasattr(report, "wasxfail"):
+        report.outcome = "failed"
+        report.longrepr = f"skipped, but WARP_PAPER_REQUIRE_ALL=1 requires every test to run: {report.longrepr}"
+
 
 def pytest_generate_tests(metafunc):
     if "device" in metafunc.fixturenames:

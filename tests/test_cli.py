@@ -209,11 +209,11 @@ def test_figure_command_writes_the_figure(tmp_path, name, expected):
 
 def test_png_export_writes_frames_and_a_video(tmp_path):
     pytest.importorskip("moderngl")
-    from warp_paper.viewer.gpu import headless_context
+    from warp_paper.viewer.gpu import GLUnavailable, headless_context
 
     try:
         headless_context().release()
-    except Exception as exc:  # no EGL here
+    except GLUnavailable as exc:  # no EGL here (any other error is a failure)
         pytest.skip(f"no EGL context: {exc}")
     out = tmp_path / "out"
     assert run("run", "--scenario", "pull-apart", "--grid", "8", "--steps", "3", "--out", out, "--export", "png",
@@ -253,8 +253,7 @@ def test_elastic_detached_piece_stays_where_it_was_in_the_state_files(tmp_path):
     assert run("run", "--scenario", "pull-apart", "--grid", "8", "--mode", "elastic", "--steps", "60",
                "--save-states", "--out", out, "--quiet") == 0
     summary = json.loads((out / "summary.json").read_text())
-    if not summary["detached_pieces"]:
-        pytest.skip("no piece detached in this run")
+    assert summary["detached_pieces"], "the scene is meant to tear a piece off within 60 steps"
     d = summary["detached_pieces"][0]
     node, step = d["first_node"], d["step"]
     shown = [read_state(out / "states" / f"step_{k:05d}.npz") for k in (step - 1, step, step + 1)]
