@@ -17,6 +17,7 @@ from typing import Optional
 
 import numpy as np
 
+from warp_paper.mesh import unique_edges
 from warp_paper.model import CrackEdges, Model
 
 __all__ = ["SceneSnapshot", "SnapshotTaker", "sym2_max_eig", "crack_tip_nodes", "unique_edges"]
@@ -130,13 +131,6 @@ def _padded(values: Optional[np.ndarray], count: int, fill: float) -> np.ndarray
         k = min(count, values.shape[0])
         out[:k] = values[:k]
     return out
-
-
-def unique_edges(tri_nodes: np.ndarray) -> np.ndarray:
-    """(E, 2) int32 undirected edges of a triangle list, each once."""
-    e = np.sort(tri_nodes[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1).astype(np.int64)
-    key = np.unique(e[:, 0] << 32 | e[:, 1])
-    return np.stack([key >> 32, key & 0xFFFFFFFF], axis=1).astype(np.int32)
 
 
 def crack_tip_nodes(cracks: CrackEdges) -> np.ndarray:

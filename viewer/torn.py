@@ -1,9 +1,10 @@
 """Torn-edge strips and their mask texture for the renderer (PAPER.md 8).
 
 The geometry is :func:`warp_paper.crack_geometry.crack_strips` (mitred strips straddling each
-crack side) and the mask is :class:`warp_paper.texture.TornEdgeAtlas` (turbulence coverage that
-both sides of a crack share). This module only hands their arrays to the renderer as a
-:class:`TornEdges`, which a test can also build by hand.
+crack side; the crack polylines are chained once per change of the cracks and only moved to each
+snapshot's positions) and the mask is :class:`warp_paper.texture.TornEdgeAtlas` (turbulence
+coverage that both sides of a crack share). This module only hands their arrays to the renderer
+as a :class:`TornEdges`, which a test can also build by hand.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from typing import Optional
 
 import numpy as np
 
-from warp_paper.crack_geometry import crack_strips
+from warp_paper.crack_geometry import crack_polylines, strip_mesh
 from warp_paper.texture import TornEdgeAtlas, TornEdgeStyle
 
 from .snapshot import SceneSnapshot
@@ -53,6 +54,10 @@ class TornEdgeBuilder:
         self.seed = int(seed)
         self.backend = backend
         self._octaves = octaves
+        # The crack polylines, chained once per CrackEdges object (a fracture event) and only
+        # moved to each snapshot's positions after that.
+        self._chained = None
+        self._polylines = None
         self.set_texel_world_size(texel_world_size)
 
     @property
@@ -95,6 +100,10 @@ class TornEdgeBuilder:
             if self.atlas.update(cracks):
                 self._version = next(_mask_versions)
             self._cracks = cracks
-        strips = crack_strips(cracks, snap.node_position, self.style.half_width)
+        if cracks is not self._chained:
+            self._polylines = crack_polylines(cracks, snap.node_position)
+            self._chained = cracks
+        half = self.style.half_width
+        strips = strip_mesh(self._polylines.at(snap.node_position), half, half)
         return TornEdges(strips.vertex_position.astype(np.float32), self.atlas.texcoord(strips),
                          strips.tri_vertices, strips.erase_tri_count, self.atlas.mask, self._version)

@@ -139,9 +139,14 @@ def cmd_run(args) -> int:
 def _options(args):
     from .runner import RunOptions
 
-    export = tuple(f for f in args.export.split(",") if f) if args.export else ()
     return RunOptions(out_dir=args.out, save_states=args.save_states, save_every=args.save_every,
-                      checkpoint_every=args.checkpoint_every, export=export, overwrite=args.overwrite)
+                      checkpoint_every=args.checkpoint_every, export=_export_formats(args.export, ()),
+                      overwrite=args.overwrite)
+
+
+def _export_formats(text: str, unset):
+    """The --export comma list as a tuple of formats, or ``unset`` where the flag was not given."""
+    return tuple(f for f in text.split(",") if f) if text else unset
 
 
 def _execute(run, args) -> int:
@@ -165,18 +170,19 @@ def _execute(run, args) -> int:
 
 
 def cmd_resume(args) -> int:
-    from .runner import prepare_out_dir, resume, resume_options
+    from .runner import load_checkpoint, prepare_out_dir, resume, resume_options
 
     if args.out is None:
         raise InputError("resume needs --out DIR")
-    export = tuple(f for f in args.export.split(",") if f) if args.export else None
-    options = resume_options(args.checkpoint, args.out, {
+    checkpoint = load_checkpoint(args.checkpoint)
+    options = resume_options(checkpoint, args.out, {
         "save_states": args.save_states or None, "save_every": args.save_every,
-        "checkpoint_every": args.checkpoint_every, "export": export, "overwrite": args.overwrite})
+        "checkpoint_every": args.checkpoint_every, "export": _export_formats(args.export, None),
+        "overwrite": args.overwrite})
     src = Path(args.checkpoint).resolve()
     if Path(options.out_dir).resolve() in src.parents and options.overwrite:
         raise InputError("--out would overwrite the directory that holds the checkpoint; choose another")
-    run = resume(args.checkpoint, options)
+    run = resume(checkpoint, options)
     prepare_out_dir(options.out_dir, options.overwrite)
     return _execute(run, args)
 

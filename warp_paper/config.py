@@ -317,16 +317,13 @@ def _traction_weights(m: meshes.Mesh, nodes: np.ndarray) -> np.ndarray:
     """Shares of a total force among ``nodes`` (sum 1): a uniform traction along the boundary
     edges joining them (each edge gives half its length to each end), so the ends of a loaded
     edge are not overloaded; equal shares when the nodes share no boundary edge."""
-    t = m.tri_nodes
-    a, b = t.reshape(-1), t[:, [1, 2, 0]].reshape(-1)
-    key = meshes.edge_key(a, b)
-    uniq, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
-    boundary = counts[inverse] == 1
+    a, b = m.boundary_edges()
     selected = np.zeros(m.node_count, bool)
     selected[nodes] = True
-    use = boundary & selected[a] & selected[b]
-    length = np.linalg.norm(m.node_position[a[use]] - m.node_position[b[use]], axis=1)
-    weight = np.bincount(a[use], length / 2, m.node_count) + np.bincount(b[use], length / 2, m.node_count)
+    use = selected[a] & selected[b]
+    a, b = a[use], b[use]
+    length = np.linalg.norm(m.node_position[a] - m.node_position[b], axis=1)
+    weight = np.bincount(a, length / 2, m.node_count) + np.bincount(b, length / 2, m.node_count)
     w = weight[nodes]
     return w / w.sum() if w.sum() > 0 else np.full(len(nodes), 1.0 / len(nodes))
 

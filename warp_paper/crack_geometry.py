@@ -31,6 +31,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .mesh import _orient_ccw
 from .model import CrackEdges
 
 __all__ = ["CrackPolylines", "StripMesh", "crack_polylines", "strip_mesh", "crack_strips"]
@@ -321,7 +322,7 @@ def _assemble(pl: CrackPolylines, f: _Frames, halves: list) -> StripMesh:
         wedge_tris = np.stack([index[wedge, 0], index[wedge, k_end], index[wedge, k_start]], axis=1)
         tris.append(np.concatenate([_split_quads(position, quads), wedge_tris]))
     erase_count = tris[0].shape[0]
-    tri = _counter_clockwise(position, np.concatenate(tris)).astype(np.int32)
+    tri = _orient_ccw(position, np.concatenate(tris))
     return StripMesh(
         vertex_position=position,
         vertex_uv=uv,
@@ -345,11 +346,3 @@ def _split_quads(position: np.ndarray, quads: np.ndarray) -> np.ndarray:
     t1 = np.where(use_b[:, None], b1, a1)
     t2 = np.where(use_b[:, None], b2, a2)
     return np.concatenate([t1, t2])
-
-
-def _counter_clockwise(position: np.ndarray, tri: np.ndarray) -> np.ndarray:
-    a, b, c = (position[tri[:, k]] for k in range(3))
-    cw = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]) < 0
-    tri = tri.copy()
-    tri[cw] = tri[cw][:, [0, 2, 1]]
-    return tri

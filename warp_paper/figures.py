@@ -19,9 +19,10 @@ from pathlib import Path
 import numpy as np
 
 from .crack_geometry import CrackPolylines, StripMesh, crack_polylines, crack_strips
-from .mesh import cut_along_edges, grid_mesh
+from .mesh import cut_along_edges, grid_mesh, unique_edges
 from .model import CrackEdges, Model
 from .texture import TornEdgeAtlas, TornEdgeStyle
+from .topology import boundary_half_edges
 
 __all__ = ["straight_tear", "Frame", "Rendering", "render_tear", "tear_roughness", "figure_noise",
            "figure_mesh_independence"]
@@ -66,7 +67,7 @@ def _on_outline(p: np.ndarray, size) -> bool:
 
 def _edges_on_segment(pos, tri, start, end) -> np.ndarray:
     """(K, 2) undirected mesh edges lying on the segment start -> end."""
-    e = np.unique(np.sort(np.stack([tri, tri[:, [1, 2, 0]]], axis=2).reshape(-1, 2), axis=1), axis=0)
+    e = unique_edges(tri)
     on = _on_segment(pos[e[:, 0]], start, end) & _on_segment(pos[e[:, 1]], start, end)
     if not on.any():
         raise ValueError(f"no mesh edge lies on the segment {start.tolist()} -> {end.tolist()}")
@@ -83,17 +84,14 @@ def _on_segment(p, start, end, tol=1e-9) -> np.ndarray:
 
 def _crack_edges_on_segment(pos, tri, start, d, end) -> CrackEdges:
     """Boundary edges on the segment, as CCW-ordered node pairs with partners and arc length."""
-    a = tri.reshape(-1)
-    b = tri[:, [1, 2, 0]].reshape(-1)
-    directed = set(zip(a.tolist(), b.tolist()))
-    keep = [(u, v) for u, v in zip(a.tolist(), b.tolist())
-            if (v, u) not in directed and _on_segment(pos[[u, v]], start, end).all()]
-    nodes = np.array(keep, dtype=np.int32)
+    u, w = boundary_half_edges(tri)
+    on = _on_segment(pos[u], start, end) & _on_segment(pos[w], start, end)
+    nodes = np.stack([u[on], w[on]], axis=1).astype(np.int32)
     arc = (pos[nodes] - start) @ d
     # Partners: the same two material points, reversed.
     key = {(round(x0, 12), round(x1, 12)): i for i, (x0, x1) in enumerate(arc.tolist())}
     partner = np.array([key[(round(x1, 12), round(x0, 12))] for x0, x1 in arc.tolist()], dtype=np.int32)
-    return CrackEdges(nodes, partner, np.zeros(len(keep), np.int32), arc)
+    return CrackEdges(nodes, partner, np.zeros(len(nodes), np.int32), arc)
 
 
 def _node_side(pos, tri, start, normal) -> np.ndarray:

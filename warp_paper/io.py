@@ -24,6 +24,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from io import BytesIO
 from pathlib import Path
 
 import numpy as np
@@ -31,8 +32,8 @@ import numpy as np
 from .model import CrackEdges, Model
 from .simulation import StepRecord
 
-__all__ = ["STATE_ARRAYS", "write_state", "read_state", "atomic_write_bytes", "atomic_write_text",
-           "model_from_state"]
+__all__ = ["STATE_ARRAYS", "write_state", "read_state", "atomic_write_bytes", "atomic_write_text", "write_npz",
+           "read_npz", "crack_edge_arrays", "crack_edges_from_arrays"]
 
 STATE_ARRAYS = (
     "node_position", "node_rest_position", "tri_nodes", "node_fixed", "node_load", "node_displacement",
@@ -62,10 +63,34 @@ def atomic_write_text(path: Path, text: str) -> None:
     atomic_write_bytes(path, text.encode())
 
 
+def write_npz(path: Path, arrays: dict) -> None:
+    """Write ``arrays`` (name -> array) as a compressed .npz file, atomically."""
+    buf = BytesIO()
+    np.savez_compressed(buf, **arrays)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def read_npz(path: Path) -> dict:
+    """An .npz file's arrays as a dict (name -> array); never unpickles."""
+    with np.load(path, allow_pickle=False) as data:
+        return {k: data[k] for k in data.files}
+
+
+def crack_edge_arrays(crack: CrackEdges) -> dict:
+    """The ``crack_edge_*`` arrays of a file (state or checkpoint) holding ``crack``."""
+    return {"crack_edge_nodes": crack.nodes, "crack_edge_partner": crack.partner, "crack_edge_crack": crack.crack,
+            "crack_edge_arc": crack.arc}
+
+
+def crack_edges_from_arrays(arrays: dict) -> CrackEdges:
+    """The :class:`CrackEdges` of a file's ``crack_edge_*`` arrays (see :func:`crack_edge_arrays`)."""
+    return CrackEdges(arrays["crack_edge_nodes"], arrays["crack_edge_partner"], arrays["crack_edge_crack"],
+                      arrays["crack_edge_arc"])
+
+
 def state_arrays(record: StepRecord, model: Model, params: dict) -> dict:
     """The arrays of one state file (see the module docstring)."""
     s = record.state
-    crack = model.crack_edges
     f8 = lambda a: np.asarray(a, dtype=np.float64)  # noqa: E731  (float32 runs too: the schema is f8)
     return {
         "node_position": s.node_position, "node_rest_position": model.node_rest_position,
@@ -76,8 +101,7 @@ def state_arrays(record: StepRecord, model: Model, params: dict) -> dict:
         "node_force_compressive": f8(s.node_force_compressive), "node_separation": f8(s.node_separation),
         "fracture_node": np.array([e.node for e in record.events], dtype=np.int64),
         "fracture_normal": np.array([e.normal for e in record.events], dtype=np.float64).reshape(-1, 2),
-        "crack_edge_nodes": crack.nodes, "crack_edge_partner": crack.partner, "crack_edge_crack": crack.crack,
-        "crack_edge_arc": crack.arc,
+        **crack_edge_arrays(model.crack_edges),
         "params": np.array(json.dumps(dict(params, step=record.step, time=record.time,
                                            load_factor=record.load_factor))),
     }
@@ -85,28 +109,12 @@ def state_arrays(record: StepRecord, model: Model, params: dict) -> dict:
 
 def write_state(path: Path, record: StepRecord, model: Model, params: dict) -> None:
     """Write one step's state file atomically. ``model`` is the model that step analysed."""
-    import io
-
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **state_arrays(record, model, params))
-    atomic_write_bytes(path, buf.getvalue())
+    write_npz(path, state_arrays(record, model, params))
 
 
 def read_state(path: Path) -> dict:
     """A state file as a dict of arrays (``params`` decoded from JSON); never unpickles."""
-    with np.load(path, allow_pickle=False) as data:
-        out = {k: data[k] for k in data.files}
+    out = read_npz(path)
     out["params"] = json.loads(str(out["params"]))
     return out
 
-
-def model_from_state(state: dict) -> tuple[Model, np.ndarray]:
-    """(Model, node_position) of a state file's arrays, for figures, exports and viewing."""
-    from .model import Material
-
-    p = state["params"]
-    material = Material(E=p["E"], A=p["A"], t=p["t"], nu=p["nu"], tau=p["tau"])
-    crack = CrackEdges(state["crack_edge_nodes"], state["crack_edge_partner"], state["crack_edge_crack"],
-                       state["crack_edge_arc"]) if "crack_edge_nodes" in state else CrackEdges()
-    model = Model(state["node_rest_position"], state["tri_nodes"], material, crack)
-    return model, state["node_position"] + state["node_displacement"]

@@ -20,6 +20,7 @@ __all__ = [
     "cut_along_edges",
     "signed_areas",
     "edge_key",
+    "unique_edges",
 ]
 
 
@@ -38,6 +39,16 @@ def edge_key(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     lo = np.minimum(a, b).astype(np.int64)
     hi = np.maximum(a, b).astype(np.int64)
     return (hi << 32) | lo
+
+
+def unique_edges(tri_nodes: np.ndarray) -> np.ndarray:
+    """(E, 2) int32 undirected edges of a triangle list, each once: sorted pairs (lo, hi) in
+    lexicographic order."""
+    a, b = _directed_edges(np.asarray(tri_nodes))
+    lo = np.minimum(a, b).astype(np.int64)
+    hi = np.maximum(a, b).astype(np.int64)
+    key = np.unique((lo << 32) | hi)
+    return np.stack([key >> 32, key & 0xFFFFFFFF], axis=1).astype(np.int32)
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,22 +84,18 @@ class Mesh:
     def tri_count(self) -> int:
         return self.tri_nodes.shape[0]
 
-    def area(self) -> float:
-        """Total rest area [m^2]."""
-        return float(signed_areas(self.node_position, self.tri_nodes).sum())
-
-    def edge_length(self) -> float:
-        """Median edge length [m]."""
-        t = self.tri_nodes
-        d = self.node_position[t[:, [1, 2, 0]]] - self.node_position[t]
-        return float(np.median(np.linalg.norm(d, axis=2)))
+    def boundary_edges(self) -> tuple[np.ndarray, np.ndarray]:
+        """(a, b) int32 node arrays of the directed triangle edges a -> b used by one triangle only
+        (outer boundary, holes, slits), in triangle order."""
+        a, b = _directed_edges(self.tri_nodes)
+        _, inverse, counts = np.unique(edge_key(a, b), return_inverse=True, return_counts=True)
+        once = counts[inverse] == 1
+        return a[once], b[once]
 
     def boundary_nodes(self) -> np.ndarray:
         """Indices of the nodes on a boundary edge (outer boundary, holes, slits)."""
-        a, b = _directed_edges(self.tri_nodes)
-        keys, counts = np.unique(edge_key(a, b), return_counts=True)
-        once = np.isin(edge_key(a, b), keys[counts == 1])
-        return np.unique(np.concatenate([a[once], b[once]]))
+        a, b = self.boundary_edges()
+        return np.unique(np.concatenate([a, b]))
 
     def transformed(self, matrix: np.ndarray, offset=(0.0, 0.0)) -> "Mesh":
         """A new mesh with positions x -> matrix @ x + offset (orientation-preserving only)."""
@@ -244,9 +251,7 @@ def equilateral_mesh(width: float, height: float, edge_length: float, slits: Seq
 def _cut_lattice_slits(pos, tri, slits, h):
     segments = []
     for k, s in enumerate(slits):
-        s = np.asarray(s, dtype=np.float64)
-        if s.shape != (2, 2) or not np.isfinite(s).all():
-            raise MeshError(f"slits[{k}] must be two finite points [[x0, y0], [x1, y1]], got {s.tolist()}")
+        s = _as_slit(s, k)
         ends = pos[[np.argmin(np.linalg.norm(pos - p, axis=1)) for p in s]]
         cut = _edges_on_segments(pos, tri, [ends], h)
         covered = np.linalg.norm(pos[cut[:, 0]] - pos[cut[:, 1]], axis=1).sum() if len(cut) else 0.0
@@ -286,25 +291,23 @@ def polygon_mesh(outline: Sequence, edge_length: float, holes: Sequence = (), sl
     outline = _as_polygon(outline, "outline")
     if not edge_length > 0:
         raise MeshError(f"edge_length must be positive, got {edge_length}")
+    holes = [_as_polygon(h, f"holes[{k}]") for k, h in enumerate(holes)]
     verts, segs = [], []
-    for poly in [outline] + [_as_polygon(h, f"holes[{k}]") for k, h in enumerate(holes)]:
+    for poly in [outline] + holes:
         poly = _resample(poly, edge_length)
         base = len(verts)
         verts.extend(poly.tolist())
         segs.extend((base + k, base + (k + 1) % len(poly)) for k in range(len(poly)))
     slit_segs = []
     for k, s in enumerate(slits):
-        s = np.asarray(s, dtype=np.float64)
-        if s.shape != (2, 2) or not np.isfinite(s).all():
-            raise MeshError(f"slits[{k}] must be two finite points [[x0, y0], [x1, y1]], got {s.tolist()}")
-        pts = _resample(s, edge_length, closed=False)
+        pts = _resample(_as_slit(s, k), edge_length, closed=False)
         base = len(verts)
         verts.extend(pts.tolist())
         segs.extend((base + i, base + i + 1) for i in range(len(pts) - 1))
         slit_segs.append(pts)
     verts, segs = _merge_duplicate_vertices(np.array(verts), np.array(segs), 1e-9 * edge_length)
     data = {"vertices": verts, "segments": segs}
-    hole_points = [_interior_point(_as_polygon(h, "hole")) for h in holes]
+    hole_points = [_interior_point(h) for h in holes]
     if hole_points:
         data["holes"] = np.array(hole_points)
     area = np.sqrt(3) / 4 * edge_length ** 2
@@ -335,6 +338,14 @@ def _as_polygon(poly, name: str) -> np.ndarray:
     if _self_intersects(poly):
         raise MeshError(f"{name} intersects itself")
     return poly
+
+
+def _as_slit(slit, k: int) -> np.ndarray:
+    """slits[k] as a (2, 2) float64 segment, or MeshError."""
+    s = np.asarray(slit, dtype=np.float64)
+    if s.shape != (2, 2) or not np.isfinite(s).all():
+        raise MeshError(f"slits[{k}] must be two finite points [[x0, y0], [x1, y1]], got {s.tolist()}")
+    return s
 
 
 def _self_intersects(poly: np.ndarray) -> bool:

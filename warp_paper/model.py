@@ -12,7 +12,7 @@ from typing import Optional
 
 import numpy as np
 
-from .mesh import Mesh, signed_areas
+from .mesh import Mesh, signed_areas, unique_edges
 
 __all__ = ["Material", "CrackEdges", "Model", "Control", "State", "NodeMap", "FractureEvent", "InputError"]
 
@@ -124,9 +124,7 @@ class Model:
 
     def edges(self) -> np.ndarray:
         """(E, 2) int32 unique undirected edges, sorted pairs."""
-        t = self.tri_nodes
-        e = np.sort(np.stack([t, t[:, [1, 2, 0]]], axis=2).reshape(-1, 2), axis=1)
-        return np.unique(e, axis=0).astype(np.int32)
+        return unique_edges(self.tri_nodes)
 
     def pieces(self) -> np.ndarray:
         """(N,) int32 connected-component label of each node (triangles joined through nodes)."""
@@ -235,10 +233,6 @@ class NodeMap:
         s, w = self.node_source, self.node_weight.reshape((-1,) + (1,) * (old_values.ndim - 1))
         new = (1.0 - w) * old_values[s[:, 0]] + w * old_values[s[:, 1]]
         return np.concatenate([old_values, new.astype(old_values.dtype)])
-
-    def tri_values(self, old_values: np.ndarray) -> np.ndarray:
-        """Per-triangle values on the new numbering (appended triangles inherit their parent's)."""
-        return np.concatenate([old_values, old_values[self.tri_source]])
 
 
 @dataclass

@@ -109,14 +109,12 @@ class _Split:
     source_q2: Optional[tuple]
 
 
-def rebuild(model: Model, events: Sequence[FractureEvent],
-            node_position: np.ndarray | None = None) -> tuple[Model, NodeMap]:
+def rebuild(model: Model, events: Sequence[FractureEvent]) -> tuple[Model, NodeMap]:
     """Cut ``model`` through each event's node (in order) and return (new model, node map).
 
-    The cut is decided in rest coordinates; ``node_position`` is not used (remap current positions
-    with ``NodeMap.interpolate`` or ``State.remapped``) and is accepted so callers may pass it.
-    The input model is consumed (see the module docstring). Raises :class:`RebuildError` on a bad
-    event or a consumed model before changing anything.
+    The cut is decided in rest coordinates (remap current positions with ``NodeMap.interpolate``
+    or ``State.remapped``). The input model is consumed (see the module docstring). Raises
+    :class:`RebuildError` on a bad event or a consumed model before changing anything.
     """
     checked = _checked_events(model, events)
     topo = _topology_of(model)
@@ -138,8 +136,7 @@ def copy_model(model: Model) -> Model:
     other valid."""
     topo = model.topology
     if topo is None:
-        return Model(model.node_rest_position.copy(), model.tri_nodes.copy(), model.material,
-                     model.crack_edges.copy())
+        return model.copy()
     _check_fresh(topo, model)
     new = topo.copy()
     node_rest, tri_nodes, crack = new.views()

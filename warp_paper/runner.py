@@ -22,8 +22,8 @@ import numpy as np
 
 from . import __version__
 from .config import Scenario, build
-from .io import atomic_write_bytes, atomic_write_text, write_state
-from .model import Control, CrackEdges, FractureEvent, InputError, Model, State
+from .io import atomic_write_text, crack_edge_arrays, crack_edges_from_arrays, read_npz, write_npz, write_state
+from .model import Control, FractureEvent, InputError, Model, State
 from .simulation import Simulator, StepRecord
 
 __all__ = ["RunOptions", "Run", "prepare_out_dir", "resume", "resume_options", "load_checkpoint", "EXPORT_FORMATS"]
@@ -212,8 +212,6 @@ class Run:
 
     # -- checkpoints -------------------------------------------------------------------------
     def write_checkpoint(self) -> Path:
-        import io
-
         sim = self.simulator
         arrays = checkpoint_arrays(sim.model, sim.control, sim.state)
         meta = {"scenario": self.scenario.name, "config": self.scenario.config, "steps": self.steps,
@@ -224,10 +222,8 @@ class Run:
                     "checkpoint_every": self.options.checkpoint_every, "export": list(self.options.export)},
                 "topology_version": sim._topology_version, "stopped": self.stopped}
         arrays["meta"] = np.array(json.dumps(meta))
-        buf = io.BytesIO()
-        np.savez_compressed(buf, **arrays)
         path = Path(self.options.out_dir) / "checkpoints" / f"step_{sim.state.step:05d}.npz"
-        atomic_write_bytes(path, buf.getvalue())
+        write_npz(path, arrays)
         return path
 
 
@@ -249,11 +245,9 @@ def _check_gl() -> None:
 
 
 def checkpoint_arrays(model: Model, control: Control, state: State) -> dict:
-    c = model.crack_edges
     return {
         "node_rest_position": model.node_rest_position, "tri_nodes": model.tri_nodes,
-        "crack_edge_nodes": c.nodes, "crack_edge_partner": c.partner, "crack_edge_crack": c.crack,
-        "crack_edge_arc": c.arc, "node_fixed": control.node_fixed, "node_load": control.node_load,
+        **crack_edge_arrays(model.crack_edges), "node_fixed": control.node_fixed, "node_load": control.node_load,
         "node_fixed_displacement": control.node_fixed_displacement, "load_rate": np.array(control.load_rate),
         "node_position": state.node_position, "node_displacement": state.node_displacement,
     }
@@ -265,8 +259,7 @@ def load_checkpoint(path: Path) -> dict:
     if not path.is_file():
         raise InputError(f"checkpoint {str(path)!r}: no such file")
     try:
-        with np.load(path, allow_pickle=False) as data:
-            out = {k: data[k] for k in data.files}
+        out = read_npz(path)
         out["meta"] = json.loads(str(out["meta"]))
     except (OSError, ValueError, KeyError) as exc:
         raise InputError(f"checkpoint {str(path)!r}: not a warp-paper checkpoint ({exc})") from None
@@ -276,29 +269,28 @@ def load_checkpoint(path: Path) -> dict:
     return out
 
 
-def resume_options(path: Path, out_dir: Path, overrides: dict) -> RunOptions:
-    """The run's own output options from its checkpoint, with the given ones (not None) replacing them."""
-    saved = load_checkpoint(path)["meta"]["options"]
-    merged = {k: v for k, v in saved.items()}
+def resume_options(checkpoint: dict, out_dir: Path, overrides: dict) -> RunOptions:
+    """The run's own output options from its checkpoint (as :func:`load_checkpoint` returns it),
+    with the given ones (not None) replacing them."""
+    merged = dict(checkpoint["meta"]["options"])
     merged.update({k: v for k, v in overrides.items() if v is not None})
     merged["export"] = tuple(merged.get("export", ()))
     return RunOptions(out_dir=out_dir, **merged)
 
 
-def resume(path: Path, options: RunOptions) -> Run:
-    """A Run continuing from a checkpoint, its outputs going to ``options.out_dir``."""
-    data = load_checkpoint(path)
-    meta = data["meta"]
+def resume(checkpoint: dict, options: RunOptions) -> Run:
+    """A Run continuing from a checkpoint (as :func:`load_checkpoint` returns it), its outputs going
+    to ``options.out_dir``."""
+    meta = checkpoint["meta"]
     scenario = build(meta["scenario"], meta["config"])
-    model = Model(data["node_rest_position"], data["tri_nodes"], scenario.model.material,
-                  CrackEdges(data["crack_edge_nodes"], data["crack_edge_partner"], data["crack_edge_crack"],
-                             data["crack_edge_arc"]))
-    control = Control(data["node_fixed"], data["node_load"], data["node_fixed_displacement"],
-                      float(data["load_rate"]))
+    model = Model(checkpoint["node_rest_position"], checkpoint["tri_nodes"], scenario.model.material,
+                  crack_edges_from_arrays(checkpoint))
+    control = Control(checkpoint["node_fixed"], checkpoint["node_load"], checkpoint["node_fixed_displacement"],
+                      float(checkpoint["load_rate"]))
     run = Run(scenario, options)
     sim = run.simulator
     sim.model, sim.control = model, control
-    sim.state = State(data["node_position"], data["node_displacement"], time=meta["state_time"],
+    sim.state = State(checkpoint["node_position"], checkpoint["node_displacement"], time=meta["state_time"],
                       step=meta["state_step"])
     sim.events = [(s, FractureEvent(e["node"], tuple(e["normal"]), e["eigenvalue"])) for s, e in meta["sim_events"]]
     sim.detached = meta["detached"]

@@ -62,9 +62,7 @@ def _doubled(buf: np.ndarray, fill) -> np.ndarray:
 def _tri_adjacency(tri_nodes: np.ndarray) -> np.ndarray:
     """(M, 3) int32: the triangle across edge k = (tri[k], tri[k+1]) of each triangle, -1 on a boundary."""
     m = tri_nodes.shape[0]
-    u = tri_nodes.reshape(-1).astype(np.int64)
-    w = tri_nodes[:, [1, 2, 0]].reshape(-1).astype(np.int64)
-    key = (u << 32) | w
+    u, w, key = _directed_keys(tri_nodes)
     order = np.argsort(key, kind="stable")
     sorted_key = key[order]
     if m and (sorted_key[1:] == sorted_key[:-1]).any():
