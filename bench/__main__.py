@@ -1,5 +1,5 @@
 """``python -m bench [NAME ...] [--quick] [--device cpu|cuda]``: run benchmarks by name
-(default: all that exist), each in turn; every one prints its table and writes bench/results/."""
+(default: all), each in turn; every one prints its table and writes bench/results/."""
 
 import argparse
 import importlib
@@ -19,16 +19,10 @@ def main(argv=None) -> None:
     ap.add_argument("--device", default="cpu")
     args = ap.parse_args(argv)
     for name in args.names or NAMES:
-        try:
-            module = importlib.import_module(f"bench.bench_{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"bench.bench_{name}":
-                raise
-            print(f"== {name}: not available ({exc.name} missing)", flush=True)
-            continue
+        module = importlib.import_module(f"bench.bench_{name}")
         print(f"== {name}", flush=True)
         extra = ["--quick"] if args.quick else []
-        if name not in ("rebuild", "noise", "viewer", "scaling"):
+        if name not in ("rebuild", "noise", "viewer"):
             extra += ["--device", args.device]
         module.main(extra)
 

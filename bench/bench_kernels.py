@@ -18,7 +18,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench.common import machine, median_time, print_table, write_results  # noqa: E402
+from bench.common import grid_side, machine, median_time, print_table, write_results  # noqa: E402
 
 
 def bytes_moved(kernel: str, tris: int, nodes: int, s: int) -> int:
@@ -51,7 +51,7 @@ def setup(tris: int, device: str, dtype: str):
     from warp_paper.kernels.material import make_material_params
     from warp_paper.model import Material
 
-    n = max(2, int(round(np.sqrt(tris / 2))) + 1)
+    n = grid_side(tris)
     mesh = grid_mesh(1.0, 1.0, n, n)
     an = FractureAnalysis(device, dtype)
     rng = np.random.default_rng(0)

@@ -9,14 +9,13 @@ mesh. The figure is the median wall time of one call (the first event of a crack
 the others from the tip) in the fastest of several replays of the same cracks, as the machine's
 other load only ever adds time; the topology build (done once, on the first rebuild) is reported
 separately. The goal is <= 100 us per event and flat: the cost of an event must not grow with the
-mesh. Prints a table and writes ``bench/results/rebuild_cpu.json`` (or ``--out``). Never part of
+mesh. Prints a table and writes ``bench/results/rebuild_cpu.json`` and ``.md``. Never part of
 the test suite.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -25,7 +24,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench.common import machine  # noqa: E402
+from bench.common import grid_side, machine, print_table, write_results  # noqa: E402
 from warp_paper.mesh import grid_mesh
 from warp_paper.model import FractureEvent, Model
 from warp_paper.rebuild import copy_model, rebuild, validate
@@ -35,7 +34,7 @@ SIZES = (1_000, 10_000, 100_000, 1_000_000)
 
 def grid_for(triangles: int) -> Model:
     """A unit-square one-diagonal grid with about ``triangles`` triangles (2 (n - 1)^2)."""
-    n = int(round(np.sqrt(triangles / 2))) + 1
+    n = grid_side(triangles)
     return Model.from_mesh(grid_mesh(1.0, 1.0, n, n))
 
 
@@ -101,25 +100,22 @@ def run_size(triangles: int, chains: int, chain_length: int, repeats: int, seed:
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer events, sizes up to 1e5")
-    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "rebuild_cpu.json")
     args = parser.parse_args(argv)
     sizes = SIZES[:3] if args.quick else SIZES
     chains, length, repeats = (10, 8, 2) if args.quick else (60, 8, 5)
     rows = []
-    print(f"{'triangles':>10} {'build [s]':>10} {'events':>7} {'median [us]':>12} {'p90 [us]':>9}")
     for size in sizes:
         r = run_size(size, chains, length, repeats)
         r["triangles"] = size
         rows.append(r)
-        print(f"{size:>10.0e} {r['topology_build_s']:>10.3f} {r['events']:>7} "
-              f"{r['event_median_us']:>12.1f} {r['event_p90_us']:>9.1f}")
+        print(f"  {size:.0e} triangles done", file=sys.stderr, flush=True)
+    table = print_table(rows, [("triangles", "triangles", ".0e"), ("topology_build_s", "build s", ".3f"),
+                               ("events", "events", "d"), ("event_median_us", "median us", ".1f"),
+                               ("event_p90_us", "p90 us", ".1f")])
     ratio = rows[-1]["event_median_us"] / rows[0]["event_median_us"]
     print(f"largest / smallest median: {ratio:.2f}")
-    out = args.out
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"machine": machine(), "quick": args.quick, "results": rows,
-                               "flatness_ratio": ratio}, indent=1))
-    print(f"wrote {out}")
+    write_results("rebuild_cpu", {"machine": machine(), "quick": args.quick, "results": rows, "flatness_ratio": ratio},
+                  table)
 
 
 if __name__ == "__main__":

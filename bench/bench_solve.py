@@ -20,7 +20,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench.common import machine, median_time, print_table, write_results  # noqa: E402
+from bench.common import grid_side, machine, median_time, print_table, write_results  # noqa: E402
 
 
 def system(tris: int, device: str):
@@ -29,7 +29,7 @@ def system(tris: int, device: str):
     from warp_paper.assembly import StiffnessPattern
     from warp_paper.model import Material
 
-    n = max(2, int(round(np.sqrt(tris / 2))) + 1)
+    n = grid_side(tris)
     mesh = grid_mesh(1.0, 1.0, n, n)
     fixed = mesh.node_position[:, 1] <= 1e-12
     pattern = StiffnessPattern.build(mesh.tri_nodes, ~fixed)

@@ -21,7 +21,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench.common import machine, median_time, print_table, write_results  # noqa: E402
+from bench.common import grid_side, machine, median_time, print_table, write_results  # noqa: E402
 
 TRIANGLES = [1_000, 10_000, 100_000]
 GOAL = {"triangles": 10_000, "fps": 30.0}
@@ -34,7 +34,7 @@ def torn_sheet(triangles: int):
     from warp_paper.model import FractureEvent, Model
     from warp_paper.rebuild import rebuild
 
-    n = int(round(1 + np.sqrt(triangles / 2)))
+    n = grid_side(triangles)
     model = Model.from_mesh(grid_mesh(0.2, 0.2, n, n))
     row = n // 2
     for col in range(int(0.6 * n)):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import resource
@@ -32,13 +33,15 @@ def machine(device: str = "cpu") -> dict:
     if device.startswith("cuda"):
         wp.init()
         info["gpu"] = wp.get_device(device).name
-    try:
-        import scipy
+    import scipy
 
-        info["scipy"] = scipy.__version__
-    except ImportError:
-        pass
+    info["scipy"] = scipy.__version__
     return info
+
+
+def grid_side(triangles: float) -> int:
+    """Nodes per side of the one-diagonal square grid with about ``triangles`` triangles."""
+    return max(2, int(round(math.sqrt(triangles / 2))) + 1)
 
 
 def median_time(fn: Callable[[], object], repeat: int = 7, warmup: int = 1, sync: Callable | None = None,

@@ -57,7 +57,6 @@ def profile(grid: int, args) -> dict:
             if csr is None:
                 continue
             rows_n = csr[0].shape[0] - 1
-            src = {"R": lv.b.shape[0] if k == 0 else lv.x.shape[0], "A": lv.x.shape[0]}.get(name)
             if name == "R":
                 vin, vout = (v if k == 0 else lv.r), solver._levels[k + 1].b
             elif name == "A":
@@ -68,7 +67,6 @@ def profile(grid: int, args) -> dict:
             for lanes in (False, True):
                 entry[f"{name}_{'lanes' if lanes else 'thread'}_ms"] = t(
                     lambda: krylov.csr_apply(*csr, vin, vout, vout, 0, vout, lanes=lanes))
-            del src
         levels.append(entry)
     r, z = solver._vector("r", n), solver._vector("z", n)
     wp.copy(r, v)
