@@ -54,8 +54,6 @@ def test_dragging_a_node_in_the_window_tears_the_sheet(tmp_path):
         pytest.skip("the Xvfb binary is not installed (apt-get install xvfb)")
     if find_spec("glfw") is None or find_spec("moderngl") is None:
         pytest.skip("glfw and moderngl are not installed (pip install 'warp-paper[viewer]')")
-    if find_spec("warp_paper.rebuild") is None:
-        pytest.skip("warp_paper.rebuild is not there yet: a drag cannot fracture the sheet")
     with xvfb_display() as display:
         env = dict(os.environ, DISPLAY=display)
         env.pop("WAYLAND_DISPLAY", None)

@@ -50,10 +50,11 @@ def _rows(center, axis, length, width, color) -> np.ndarray:
     return out
 
 
-def separation_glyphs(snap: SceneSnapshot, edge_length: float) -> np.ndarray:
+def separation_glyphs(snap: SceneSnapshot) -> np.ndarray:
     """DOUBLE_ARROW instances (world units), one per node with a positive separation eigenvalue v:
-    along the crack normal n (the paper's Fig. 6), ``edge_length`` long at v = tau_i, growing with
-    v up to twice that, coloured from blue (v = 0) to red (v >= tau_i)."""
+    along the crack normal n (the paper's Fig. 6), ``snap.edge_length`` long at v = tau_i, growing
+    with v up to twice that, coloured from blue (v = 0) to red (v >= tau_i)."""
+    edge_length = snap.edge_length
     value, normal = sym2_max_eig(snap.node_separation)
     ratio = value / snap.node_toughness
     show = ratio > 1e-3

@@ -12,9 +12,10 @@ from .camera import Camera
 from .gpu import headless_context
 from .renderer import Renderer, RenderOptions
 from .session import SimSession
+from .snapshot import SceneSnapshot
 from .torn import TornEdgeBuilder
 
-__all__ = ["HeadlessResult", "render_frames", "write_video"]
+__all__ = ["HeadlessResult", "FrameRenderer", "render_frames", "write_video"]
 
 VIDEO_FPS = 15
 
@@ -32,29 +33,53 @@ class HeadlessResult:
     fracture_count: int = 0
 
 
+class FrameRenderer:
+    """Renders the snapshots of one run to PNG files on its own EGL context.
+
+    The camera is fitted to the first snapshot's shape, so the frames line up into a video.
+    """
+
+    def __init__(self, size=(960, 720), options: RenderOptions = RenderOptions(), seed: int = 0):
+        self.size, self.options, self.seed = size, options, seed
+        self.ctx = headless_context()
+        self.renderer = Renderer(self.ctx, *size)
+        self.camera: Optional[Camera] = None
+        self.torn: Optional[TornEdgeBuilder] = None
+
+    def save(self, snap: SceneSnapshot, path: Path) -> Path:
+        """Render ``snap`` and write it to ``path`` (through a temporary file, so a PNG that is
+        there is complete); returns ``path``."""
+        from PIL import Image
+
+        if self.camera is None:
+            self.camera = Camera.fit(snap.bounds(), *self.size, margin=0.15)
+            self.torn = TornEdgeBuilder(self.camera.pixel_size(), seed=self.seed)
+        self.renderer.render(snap, self.camera, self.options, self.torn.build(snap))
+        tmp = path.with_name(f".{path.name}.tmp.png")
+        Image.fromarray(self.renderer.read()).save(tmp)
+        tmp.replace(path)
+        return path
+
+    def release(self) -> None:
+        """Free the renderer and the GL context."""
+        self.renderer.release()
+        self.ctx.release()
+
+
 def render_frames(session: SimSession, frames: int, out_dir: Path, size=(960, 720),
                   options: RenderOptions = RenderOptions(), seed: int = 0, video: bool = True) -> HeadlessResult:
     """Frame 0 shows the sheet at rest; every later frame follows ``session.steps_per_frame``
     steps. The camera is fitted once to the rest shape, so frames line up into a video. A
     simulation that stops early leaves the last frames showing where it stopped."""
-    from PIL import Image
-
     out_dir = Path(out_dir)
-    ctx = headless_context()
-    result = HeadlessResult(renderer=ctx.info["GL_RENDERER"])
-    renderer = Renderer(ctx, *size)
+    writer = FrameRenderer(size, options, seed)
+    result = HeadlessResult(renderer=writer.ctx.info["GL_RENDERER"])
     try:
-        camera = Camera.fit(session.snapshot.bounds(), *size, margin=0.15)
-        torn = TornEdgeBuilder(camera.pixel_size(), seed=seed)
         for frame in range(frames):
             snap = session.advance() if frame else session.snapshot
-            renderer.render(snap, camera, options, torn.build(snap))
-            path = out_dir / f"frame_{frame:05d}.png"
-            Image.fromarray(renderer.read()).save(path)
-            result.frames.append(path)
+            result.frames.append(writer.save(snap, out_dir / f"frame_{frame:05d}.png"))
     finally:
-        renderer.release()
-        ctx.release()
+        writer.release()
     result.message, result.halted, result.fracture_count = session.message, session.halted, session.fracture_count
     if video and result.frames:
         result.video = write_video(result.frames, out_dir / "run")
@@ -62,18 +87,17 @@ def render_frames(session: SimSession, frames: int, out_dir: Path, size=(960, 72
 
 
 def write_video(frames: list, stem: Path) -> Optional[Path]:
-    """``stem``.mp4 through imageio-ffmpeg when present, else ``stem``.gif; None without imageio."""
+    """``stem``.mp4 through imageio-ffmpeg when present, else ``stem``.gif; None without imageio.
+    The frames are read and appended one at a time."""
     try:
         import imageio.v2 as imageio
     except ImportError:
         return None
-    images = [imageio.imread(f) for f in frames]
     if find_spec("imageio_ffmpeg") is None:
-        path = stem.with_suffix(".gif")
-        imageio.mimsave(path, images, duration=1.0 / VIDEO_FPS)
-        return path
-    path = stem.with_suffix(".mp4")
-    with imageio.get_writer(path, fps=VIDEO_FPS, codec="libx264", quality=7, macro_block_size=8) as writer:
-        for image in images:
-            writer.append_data(image)
+        path, options = stem.with_suffix(".gif"), dict(mode="I", duration=1.0 / VIDEO_FPS)
+    else:
+        path, options = stem.with_suffix(".mp4"), dict(fps=VIDEO_FPS, codec="libx264", quality=7, macro_block_size=8)
+    with imageio.get_writer(path, **options) as writer:
+        for frame in frames:
+            writer.append_data(imageio.imread(frame))
     return path

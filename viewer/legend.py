@@ -6,6 +6,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from .snapshot import sym2_max_eigenvalue
+
 __all__ = ["colormap", "stress_range", "legend_image", "max_principal_stress"]
 
 # Moreland's cool-warm diverging map: compression blue, zero grey, tension red.
@@ -25,9 +27,7 @@ def colormap(size: int = 256) -> np.ndarray:
 
 def max_principal_stress(tri_stress: np.ndarray) -> np.ndarray:
     """(M,) float32 largest principal stress [Pa] (what tears paper); NO_DATA where unknown."""
-    a, c = tri_stress[:, 0, 0], tri_stress[:, 1, 1]
-    b = 0.5 * (tri_stress[:, 0, 1] + tri_stress[:, 1, 0])
-    value = 0.5 * (a + c) + np.hypot(0.5 * (a - c), b)
+    value = sym2_max_eigenvalue(tri_stress)
     return np.where(np.isfinite(value), value, NO_DATA).astype(np.float32)
 
 

@@ -10,8 +10,12 @@ Passes, in order, into an offscreen target cleared to (0, 0, 0, 0):
 4. overlays, alpha-blended: wireframe, separation glyphs, nodes and crack tips, the legend.
 
 The same code serves the window (the target is copied to the screen) and headless rendering
-(the target is read back). The renderer keeps GPU copies of the last snapshot's arrays and
-re-uploads topology only when the snapshot's ``tri_nodes`` array object changes.
+(the target is read back). The window draws at up to 60 frames per second while snapshots come
+at most 20 times a second, so the renderer keeps GPU copies of the last snapshot's arrays and of
+what it derives from them: positions, the stress texture and the glyph rows are rewritten only
+when the snapshot object changes (the stress and glyphs only while shown), the torn strips only
+when the TornEdges object changes, and topology only when the snapshot's ``tri_nodes`` array
+object changes. What depends on the camera, the frame size or the options is set every frame.
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ BACKGROUND = (0.13, 0.15, 0.19)  # dark slate, far from any paper or stress colo
 PAPER = (0.96, 0.94, 0.88)
 WIRE_COLOR = (0.20, 0.22, 0.30, 0.55)
 TRI_VALUE_WIDTH = 1024  # columns of the per-triangle value texture
+GRAIN_OCTAVES = 5       # turbulence octaves of the paper grain
 
 
 @dataclass
@@ -58,24 +63,33 @@ class RenderOptions:
 
 
 class Renderer:
-    """Draws snapshots into ``self.target`` (an RGBA8 framebuffer of width x height pixels)."""
+    """Draws snapshots into ``self.target`` (an RGBA8 framebuffer of width x height pixels).
 
-    def __init__(self, ctx: moderngl.Context, width: int, height: int, grain_octaves: int = 5):
+    A snapshot's arrays must not change once it has been drawn (SceneSnapshot's contract): what
+    the renderer derived from it is kept until another snapshot object is drawn.
+    """
+
+    def __init__(self, ctx: moderngl.Context, width: int, height: int):
         self.ctx = ctx
         self.target = None
         self.resize(width, height)
         p = self._programs = _build_programs(ctx)
         self._sheet = _SheetBuffers(ctx, p["sheet"], p["wire"])
         self._torn = _TornBuffers(ctx, p["torn"])
+        # One batch per kind of row (the drag's spring and handle have their own), so each keeps
+        # its rows on the GPU until its snapshot (or, for the drag, the pixel size) changes.
         self._glyphs = {name: _GlyphBatch(ctx, p["glyph"], tpl) for name, tpl in
-                        (("double", glyphs.DOUBLE_ARROW), ("arrow", glyphs.ARROW),
-                         ("square", glyphs.SQUARE), ("diamond", glyphs.DIAMOND))}
+                        (("separation", glyphs.DOUBLE_ARROW), ("fixed", glyphs.SQUARE), ("load", glyphs.ARROW),
+                         ("tips", glyphs.DIAMOND), ("spring", glyphs.ARROW), ("handle", glyphs.SQUARE))}
         self._panel = _Panel(ctx, p["panel"])
         self._fullscreen = ctx.vertex_array(p["under"], [])
         self._colormap = texture_from_array(ctx, colormap()[None, :, :])
-        self._grain = None
-        self._value_range = 1.0
-        self.set_grain_octaves(grain_octaves)
+        self._grain = texture_from_array(ctx, np.round(paper_grain(256, GRAIN_OCTAVES) * 255).astype(np.uint8),
+                                         repeat=True)
+        self._grain.build_mipmaps()  # grain finer than a pixel must average out, not alias
+        self._snap: Optional[SceneSnapshot] = None
+        self._stale: set = set()  # what is still to be derived from self._snap when next shown
+        self._drag_pixel_size: Optional[float] = None
 
     @property
     def size(self) -> tuple[int, int]:
@@ -88,33 +102,29 @@ class Renderer:
             self.target.release()
         self.target = self.ctx.simple_framebuffer((max(1, width), max(1, height)), components=4)
 
-    def set_grain_octaves(self, octaves: int) -> None:
-        """Rebuild the paper-grain texture with this many turbulence octaves."""
-        if self._grain is not None:
-            self._grain.release()
-        self._grain = texture_from_array(self.ctx, np.round(paper_grain(256, octaves) * 255).astype(np.uint8),
-                                         repeat=True)
-        self._grain.build_mipmaps()  # grain finer than a pixel must average out, not alias
-
     def render(self, snap: SceneSnapshot, camera: Camera, options: RenderOptions = RenderOptions(),
                torn: Optional[TornEdges] = None) -> None:
         """Draw one frame; ``camera`` must have the target's size."""
         ctx = self.ctx
+        if snap is not self._snap:
+            self._snap = snap
+            self._sheet.set_snapshot(snap)
+            self._stale = {"stress", "separation", "nodes", "drag"}
         self.target.use()
         ctx.viewport = (0, 0) + self.size
         self.target.clear(0.0, 0.0, 0.0, 0.0)
         view = camera.matrix().tobytes()
         ctx.disable(moderngl.BLEND)
-        self._draw_sheet(snap, view, options)
+        self._draw_sheet(view, options)
         if options.torn and torn is not None:
             self._torn.draw(torn, view, options.paper)
         ctx.enable(moderngl.BLEND)
         ctx.blend_equation = moderngl.FUNC_ADD
         ctx.blend_func = moderngl.ONE_MINUS_DST_ALPHA, moderngl.ONE
-        self._programs["under"]["u_background"].value = tuple(options.background)
+        self._programs["under"]["u_color"].value = (*options.background, 1.0)
         self._fullscreen.render(moderngl.TRIANGLES, vertices=3)
         ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
-        self._draw_overlays(snap, camera, view, options)
+        self._draw_overlays(camera, view, options)
         ctx.disable(moderngl.BLEND)
 
     def read(self) -> np.ndarray:
@@ -123,7 +133,14 @@ class Renderer:
         data = self.target.read(components=3, alignment=1)
         return np.frombuffer(data, np.uint8).reshape(h, w, 3)[::-1].copy()
 
-    def _draw_sheet(self, snap: SceneSnapshot, view: bytes, options: RenderOptions) -> None:
+    def _fresh(self, part: str) -> bool:
+        """True once per snapshot: ``part`` has to be derived from it now."""
+        if part not in self._stale:
+            return False
+        self._stale.discard(part)
+        return True
+
+    def _draw_sheet(self, view: bytes, options: RenderOptions) -> None:
         prog = self._programs["sheet"]
         prog["u_view"].write(view)
         prog["u_paper"].value = tuple(options.paper)
@@ -133,11 +150,13 @@ class Renderer:
         self._grain.use(0)
         self._colormap.use(1)
         if options.stress:
-            self._value_range = self._sheet.upload_stress(snap)
-            prog["u_value_range"].value = self._value_range
-        self._sheet.draw(snap)
+            if self._fresh("stress"):
+                self._sheet.upload_stress(self._snap)
+            self._sheet.tri_value.use(2)
+            prog["u_value_range"].value = self._sheet.value_range
+        self._sheet.draw()
 
-    def _draw_overlays(self, snap: SceneSnapshot, camera: Camera, view: bytes, options: RenderOptions) -> None:
+    def _draw_overlays(self, camera: Camera, view: bytes, options: RenderOptions) -> None:
         if options.wireframe:
             self._programs["wire"]["u_view"].write(view)
             self._programs["wire"]["u_color"].value = WIRE_COLOR
@@ -145,28 +164,33 @@ class Renderer:
         prog = self._programs["glyph"]
         prog["u_view"].write(view)
         prog["u_viewport"].value = tuple(float(x) for x in self.size)
+        snap, batch = self._snap, self._glyphs
         if options.glyphs:
-            self._glyphs["double"].draw(glyphs.separation_glyphs(snap, self._sheet.edge_length), pixels=False)
+            if self._fresh("separation"):
+                batch["separation"].upload(glyphs.separation_glyphs(snap))
+            batch["separation"].draw(pixels=False)
         if options.nodes:
-            self._draw_nodes(snap)
-        self._draw_drag(snap, camera)  # always: it is the feedback of a mouse drag
+            if self._fresh("nodes"):
+                batch["fixed"].upload(glyphs.fixed_node_markers(snap))
+                batch["load"].upload(glyphs.load_arrows(snap))
+                batch["tips"].upload(glyphs.crack_tip_markers(snap))
+            for name in ("fixed", "load", "tips"):
+                batch[name].draw(pixels=True)
+        # Always: it is the feedback of a mouse drag. The spring's length is in pixels.
+        pixel_size = camera.pixel_size()
+        if self._fresh("drag") or pixel_size != self._drag_pixel_size:
+            spring, handle = glyphs.drag_markers(snap, pixel_size)
+            batch["spring"].upload(spring)
+            batch["handle"].upload(handle)
+            self._drag_pixel_size = pixel_size
+        batch["spring"].draw(pixels=True)
+        batch["handle"].draw(pixels=True)
         if options.stress:
             # The legend keeps its size relative to the frame: 1 at the window's default 720 rows.
             scale = round(float(np.clip(self.size[1] / 720.0, 0.6, 2.0)), 1)
-            image = legend_image(self._value_range, scale)
+            image = legend_image(self._sheet.value_range, scale)
             margin = int(12 * scale)
             self._panel.draw(image, self.size[0] - image.shape[1] - margin, margin, self.size)
-
-    def _draw_nodes(self, snap: SceneSnapshot) -> None:
-        batches = (("square", glyphs.fixed_node_markers(snap)), ("arrow", glyphs.load_arrows(snap)),
-                   ("diamond", glyphs.crack_tip_markers(snap)))
-        for name, rows in batches:
-            self._glyphs[name].draw(rows, pixels=True)
-
-    def _draw_drag(self, snap: SceneSnapshot, camera: Camera) -> None:
-        spring, handle = glyphs.drag_markers(snap, camera.pixel_size())
-        self._glyphs["arrow"].draw(spring, pixels=True)
-        self._glyphs["square"].draw(handle, pixels=True)
 
     def release(self) -> None:
         """Free every GPU object (the context itself belongs to the caller)."""
@@ -181,10 +205,10 @@ class Renderer:
 def _build_programs(ctx) -> dict:
     s = shaders
     programs = {
-        "sheet": ctx.program(vertex_shader=s.SHEET_VERTEX, fragment_shader=s.SHEET_FRAGMENT),
+        "sheet": ctx.program(vertex_shader=s.WORLD_UV_VERTEX, fragment_shader=s.SHEET_FRAGMENT),
         "wire": ctx.program(vertex_shader=s.WORLD_VERTEX, fragment_shader=s.UNIFORM_FRAGMENT),
-        "torn": ctx.program(vertex_shader=s.TORN_VERTEX, fragment_shader=s.TORN_FRAGMENT),
-        "under": ctx.program(vertex_shader=s.FULLSCREEN_VERTEX, fragment_shader=s.UNDER_FRAGMENT),
+        "torn": ctx.program(vertex_shader=s.WORLD_UV_VERTEX, fragment_shader=s.TORN_FRAGMENT),
+        "under": ctx.program(vertex_shader=s.FULLSCREEN_VERTEX, fragment_shader=s.UNIFORM_FRAGMENT),
         "glyph": ctx.program(vertex_shader=s.GLYPH_VERTEX, fragment_shader=s.COLOR_FRAGMENT),
         "panel": ctx.program(vertex_shader=s.PANEL_VERTEX, fragment_shader=s.PANEL_FRAGMENT),
     }
@@ -201,28 +225,33 @@ class _SheetBuffers:
         self.ctx = ctx
         self.position, self.rest, self.tris, self.edges = (Stream(ctx) for _ in range(4))
         self.vao = ctx.vertex_array(sheet_prog, [(self.position.buffer, "2f", "in_position"),
-                                                 (self.rest.buffer, "2f", "in_rest")],
+                                                 (self.rest.buffer, "2f", "in_uv")],
                                     index_buffer=self.tris.buffer, index_element_size=4)
         self.wire_vao = ctx.vertex_array(wire_prog, [(self.position.buffer, "2f", "in_position")],
                                          index_buffer=self.edges.buffer, index_element_size=4)
         self.tri_value = None
+        self.value_range = 1.0
         self._topology = None
+        self._tri_count = 0
         self._edge_count = 0
-        self.edge_length = 0.0
+
+    def set_snapshot(self, snap: SceneSnapshot) -> None:
+        """Upload a new snapshot's positions (and its topology, if that changed too)."""
+        self._upload_topology(snap)
+        self.position.write(snap.node_position.astype(np.float32, copy=False))
+        self._tri_count = snap.tri_count
 
     def _upload_topology(self, snap: SceneSnapshot) -> None:
         if snap.tri_nodes is self._topology:
             return
         self._topology = snap.tri_nodes
-        self.rest.write(snap.node_rest_position.astype(np.float32))
-        self.tris.write(snap.tri_nodes.astype(np.int32))
-        self.edges.write(snap.edge_nodes.astype(np.int32))
-        e = snap.edge_nodes
-        lengths = np.linalg.norm(snap.node_rest_position[e[:, 0]] - snap.node_rest_position[e[:, 1]], axis=1)
-        self.edge_length = float(np.median(lengths)) if lengths.size else 0.0
+        self.rest.write(snap.node_rest_position.astype(np.float32, copy=False))
+        self.tris.write(snap.tri_nodes.astype(np.int32, copy=False))
+        self.edges.write(snap.edge_nodes.astype(np.int32, copy=False))
+        self._edge_count = int(snap.edge_nodes.shape[0])
 
-    def upload_stress(self, snap: SceneSnapshot) -> float:
-        """Write the per-triangle max principal stress; returns the colour range [Pa]."""
+    def upload_stress(self, snap: SceneSnapshot) -> None:
+        """Write the per-triangle max principal stress and set value_range, its colour range [Pa]."""
         value = max_principal_stress(snap.tri_stress)
         rows = max(1, -(-value.size // TRI_VALUE_WIDTH))
         padded = np.zeros(rows * TRI_VALUE_WIDTH, np.float32)
@@ -233,15 +262,11 @@ class _SheetBuffers:
             self.tri_value = self.ctx.texture((TRI_VALUE_WIDTH, rows), 1, dtype="f4")
             self.tri_value.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self.tri_value.write(padded.tobytes())
-        self.tri_value.use(2)
-        return stress_range(value)
+        self.value_range = stress_range(value)
 
-    def draw(self, snap: SceneSnapshot) -> None:
-        self._upload_topology(snap)
-        self.position.write(snap.node_position.astype(np.float32))
-        if snap.tri_count:
-            self.vao.render(moderngl.TRIANGLES, vertices=3 * snap.tri_count)
-        self._edge_count = int(snap.edge_nodes.shape[0])
+    def draw(self) -> None:
+        if self._tri_count:
+            self.vao.render(moderngl.TRIANGLES, vertices=3 * self._tri_count)
 
     def draw_wire(self) -> None:
         if self._edge_count:
@@ -254,26 +279,33 @@ class _SheetBuffers:
 
 
 class _TornBuffers:
-    """Strip geometry and the mask texture; the mask is re-uploaded when its version changes."""
+    """Strip geometry and the mask texture, re-uploaded when the TornEdges object changes (the
+    mask only when its version changes too)."""
 
     def __init__(self, ctx, prog):
         self.ctx, self.prog = ctx, prog
         self.position, self.texcoord, self.tris = Stream(ctx), Stream(ctx), Stream(ctx)
         self.vao = ctx.vertex_array(prog, [(self.position.buffer, "2f", "in_position"),
-                                           (self.texcoord.buffer, "2f", "in_texcoord")],
+                                           (self.texcoord.buffer, "2f", "in_uv")],
                                     index_buffer=self.tris.buffer, index_element_size=4)
         self.mask = None
         self._version = None
+        self._torn: Optional[TornEdges] = None
 
-    def draw(self, torn: TornEdges, view: bytes, paper: tuple) -> None:
+    def _upload(self, torn: TornEdges) -> None:
         if torn.mask_version != self._version:
             if self.mask is not None:
                 self.mask.release()
-            self.mask = texture_from_array(self.ctx, torn.mask.astype(np.float32))
+            self.mask = texture_from_array(self.ctx, torn.mask.astype(np.float32, copy=False))
             self._version = torn.mask_version
-        self.position.write(torn.vertex_position.astype(np.float32))
-        self.texcoord.write(torn.vertex_texcoord.astype(np.float32))
-        self.tris.write(torn.tri_vertices.astype(np.int32))
+        self.position.write(torn.vertex_position.astype(np.float32, copy=False))
+        self.texcoord.write(torn.vertex_texcoord.astype(np.float32, copy=False))
+        self.tris.write(torn.tri_vertices.astype(np.int32, copy=False))
+        self._torn = torn
+
+    def draw(self, torn: TornEdges, view: bytes, paper: tuple) -> None:
+        if torn is not self._torn:
+            self._upload(torn)
         self.prog["u_view"].write(view)
         self.prog["u_paper"].value = tuple(paper)
         self.mask.use(0)
@@ -297,23 +329,29 @@ class _TornBuffers:
 
 
 class _GlyphBatch:
-    """One glyph template drawn instanced from rows of :data:`glyphs.INSTANCE_FLOATS` floats."""
+    """One glyph template drawn instanced from rows of :data:`glyphs.INSTANCE_FLOATS` floats; the
+    rows stay on the GPU until the next :meth:`upload`."""
 
     def __init__(self, ctx, prog, template: np.ndarray):
         self.prog = prog
         self.template = ctx.buffer(template.astype(np.float32).tobytes())
         self.vertex_count = template.shape[0]
+        self.instance_count = 0
         self.instances = Stream(ctx)
         self.vao = ctx.vertex_array(prog, [(self.template, "2f", "in_shape"),
                                            (self.instances.buffer, "2f 2f 2f 4f/i",
                                             "in_center", "in_axis", "in_size", "in_color")])
 
-    def draw(self, rows: np.ndarray, pixels: bool) -> None:
-        if not len(rows):
+    def upload(self, rows: np.ndarray) -> None:
+        self.instance_count = len(rows)
+        if self.instance_count:
+            self.instances.write(rows.astype(np.float32, copy=False))
+
+    def draw(self, pixels: bool) -> None:
+        if not self.instance_count:
             return
-        self.instances.write(rows.astype(np.float32))
         self.prog["u_pixels"].value = pixels
-        self.vao.render(moderngl.TRIANGLES, vertices=self.vertex_count, instances=len(rows))
+        self.vao.render(moderngl.TRIANGLES, vertices=self.vertex_count, instances=self.instance_count)
 
     def release(self) -> None:
         for obj in (self.vao, self.template, self.instances):

@@ -6,8 +6,6 @@ from __future__ import annotations
 import time
 from typing import Optional
 
-import numpy as np
-
 from warp_paper.simulation import SimulationError, Simulator, StepRecord
 from warp_paper.solver import SingularSystemError
 
@@ -16,15 +14,14 @@ from .snapshot import SceneSnapshot, SnapshotTaker
 __all__ = ["SimSession", "default_drag_stiffness", "describe_step"]
 
 
-def default_drag_stiffness(sim: Simulator) -> float:
+def default_drag_stiffness(sim: Simulator, edge_length: float) -> float:
     """Spring stiffness of a mouse drag [N/m]: a fifth of one bar's E A / h (E t for CST), so a
-    dragged node closes a good part of its distance to the cursor per step without overshooting."""
+    dragged node closes a good part of its distance to the cursor per step without overshooting.
+    edge_length: h, the median rest edge length [m] (SceneSnapshot.edge_length of the sheet now)."""
     material = sim.model.material
     if sim.config.element == "cst":
         return 0.2 * material.E * material.t
-    e = sim.model.edges()
-    h = float(np.median(np.linalg.norm(np.diff(sim.model.node_rest_position[e], axis=1)[:, 0], axis=1)))
-    return 0.2 * material.E * material.A / h
+    return 0.2 * material.E * material.A / edge_length
 
 
 def describe_step(record: StepRecord) -> str:

@@ -14,15 +14,17 @@ void main() {
 }
 """
 
-SHEET_VERTEX = """
+# The sheet and the torn-edge strips: world positions plus one per-vertex 2D attribute passed on
+# to the fragment shader (the sheet: rest position, for the grain; the strips: mask coordinates).
+WORLD_UV_VERTEX = """
 #version 330
 uniform mat3 u_view;
 in vec2 in_position;
-in vec2 in_rest;
-out vec2 v_rest;
+in vec2 in_uv;
+out vec2 v_uv;
 void main() {
     gl_Position = vec4((u_view * vec3(in_position, 1.0)).xy, 0.0, 1.0);
-    v_rest = in_rest;
+    v_uv = in_uv;
 }
 """
 
@@ -38,10 +40,10 @@ uniform bool u_stress;
 uniform sampler2D u_tri_value;   // R32F, row-major by triangle index
 uniform sampler2D u_colormap;    // 256 x 1, value -1 .. 1 left to right
 uniform float u_value_range;
-in vec2 v_rest;
+in vec2 v_uv;                    // rest position [m]
 out vec4 f_color;
 void main() {
-    float grain = texture(u_grain, v_rest / u_grain_tile).r - 0.5;
+    float grain = texture(u_grain, v_uv / u_grain_tile).r - 0.5;
     vec3 base = u_paper;
     if (u_stress) {
         int width = textureSize(u_tri_value, 0).x;
@@ -54,18 +56,6 @@ void main() {
 }
 """
 
-TORN_VERTEX = """
-#version 330
-uniform mat3 u_view;
-in vec2 in_position;
-in vec2 in_texcoord;
-out vec2 v_texcoord;
-void main() {
-    gl_Position = vec4((u_view * vec3(in_position, 1.0)).xy, 0.0, 1.0);
-    v_texcoord = in_texcoord;
-}
-"""
-
 # Erase pass (blend dst *= src): the inner halves scale the paper under them by the mask. Add pass
 # (blend dst += src): the outer halves add premultiplied paper where fibres reach into the gap.
 TORN_FRAGMENT = """
@@ -73,10 +63,10 @@ TORN_FRAGMENT = """
 uniform sampler2D u_mask;
 uniform vec3 u_paper;
 uniform bool u_erase;
-in vec2 v_texcoord;
+in vec2 v_uv;                    // mask coordinates
 out vec4 f_color;
 void main() {
-    float keep = texture(u_mask, v_texcoord).r;
+    float keep = texture(u_mask, v_uv).r;
     f_color = u_erase ? vec4(keep) : vec4(u_paper * keep, keep);
 }
 """
@@ -90,15 +80,7 @@ void main() {
 }
 """
 
-UNDER_FRAGMENT = """
-#version 330
-uniform vec3 u_background;
-out vec4 f_color;
-void main() {
-    f_color = vec4(u_background, 1.0);
-}
-"""
-
+# The wireframe, and the background under the sheet (u_color = (background, 1)).
 UNIFORM_FRAGMENT = """
 #version 330
 uniform vec4 u_color;

@@ -105,5 +105,5 @@ class TornEdgeBuilder:
             self._chained = cracks
         half = self.style.half_width
         strips = strip_mesh(self._polylines.at(snap.node_position), half, half)
-        return TornEdges(strips.vertex_position.astype(np.float32), self.atlas.texcoord(strips),
-                         strips.tri_vertices, strips.erase_tri_count, self.atlas.mask, self._version)
+        return TornEdges(strips.vertex_position.astype(np.float32),
+                         self.atlas.texcoord(strips).astype(np.float32), strips.tri_vertices, strips.erase_tri_count, self.atlas.mask, self._version)

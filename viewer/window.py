@@ -65,7 +65,7 @@ class ViewerWindow:
         self.torn = TornEdgeBuilder(self.camera.pixel_size(), seed=seed)
         self._min_texel = float(np.ptp(self.session.snapshot.bounds(), axis=0).max()) / MAX_MASK_COLUMNS
         self.options = RenderOptions()
-        self.drag_stiffness = drag_stiffness or default_drag_stiffness(sim)
+        self.drag_stiffness = drag_stiffness or default_drag_stiffness(sim, self.session.snapshot.edge_length)
         self.screenshot_dir = Path(screenshot_dir)
         self.screenshots: list = []
         self._script = script(self) if script else None
