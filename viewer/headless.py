@@ -94,7 +94,7 @@ def write_video(frames: list, stem: Path) -> Optional[Path]:
     except ImportError:
         return None
     if find_spec("imageio_ffmpeg") is None:
-        path, options = stem.with_suffix(".gif"), dict(mode="I", duration=1.0 / VIDEO_FPS)
+        path, options = stem.with_suffix(".gif"), dict(mode="I", duration=1000.0 / VIDEO_FPS)  # ms per frame
     else:
         path, options = stem.with_suffix(".mp4"), dict(fps=VIDEO_FPS, codec="libx264", quality=7, macro_block_size=8)
     with imageio.get_writer(path, **options) as writer:
