@@ -53,6 +53,7 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
             phases.setdefault(f"solve_{k}", []).append(v)
         for k, v in rec.timings.items():
             phases.setdefault(k, []).append(v)
+        del rec  # as the runner does: an unread record copies nothing to the host
     row = {"grid": grid, "nodes": first.node_count, "triangles": first.tri_count, "steps": steps, "events": events,
            "step_ms": 1e3 * statistics.median(times), "first_step_s": first_s,
            **{f"{k}_ms": 1e3 * statistics.median(v) for k, v in phases.items()},

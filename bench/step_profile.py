@@ -45,6 +45,7 @@ def profile(grid: int, steps: int, device: str, solver: str | None, top: int) ->
             phases.setdefault(k, []).append(v)
         for k, v in (getattr(sim.solver.stats, "last_phases", None) or {}).items():
             phases.setdefault(f"solve_{k}", []).append(v)
+        del rec  # as the runner does: an unread record copies nothing to the host
     stats = pstats.Stats(prof)
     rows = []
     for (file, line, name), (cc, nc, tt, ct, _) in stats.stats.items():

@@ -70,7 +70,10 @@ def test_pieces_followed_through_rebuilds_until_the_sheet_separates(monkeypatch)
     for _ in range(60):
         sim.step()
         labels = sim._piece_labels()
-        assert _same_partition(labels, sim.model.pieces())
+        fresh = sim.model.pieces()
+        assert _same_partition(labels, fresh)
+        held = np.bincount(fresh, weights=sim.control.node_fixed) >= 2  # the solved flags, followed too
+        np.testing.assert_array_equal(sim._solved_nodes()[0], held[fresh])
         if sim.piece_count() > 1:
             break
     assert sim.piece_count() == 2  # the split was found ...

@@ -90,6 +90,46 @@ def test_fixed_order_force_sums_match_the_atomic_ones(device, element, rng):
             np.testing.assert_allclose(getattr(a, key), getattr(b, key), rtol=1e-12, atol=1e-12 * np.abs(getattr(a, key)).max())
 
 
+def test_results_are_fetched_lazily_and_kept_when_referenced(device, rng):
+    """A result read after the next evaluation still holds its own values (fetched before the
+    buffers were overwritten); a field read once is the same host array on every read."""
+    mesh = ref.random_mesh(rng, "polygon", 6)
+    pos, tri = mesh.node_position, mesh.tri_nodes
+    u1, u2 = rng.normal(size=pos.shape) * 1e-2, rng.normal(size=pos.shape) * 1e-2
+    an = FractureAnalysis(device)
+    first = an.evaluate(pos, tri, u1, MATERIAL, "cst")
+    early = first.node_separation_value  # read before the next evaluation
+    assert set(first.on_device) == set(first.FIELDS) - {"node_separation_value"}
+    second = an.evaluate(pos, tri, u2, MATERIAL, "cst")
+    assert first.on_device == ()  # the second evaluation fetched the rest of the first
+    assert first.node_separation_value is early
+    for u, result in ((u1, first), (u2, second)):
+        expected = ref.analysis(pos, tri, u, MATERIAL.E, MATERIAL.A, MATERIAL.t, MATERIAL.nu, "cst")
+        for key in ("tri_stress", "node_force_tensile", "node_separation", "node_separation_value"):
+            _close(getattr(result, key), expected[key], "float64", key)
+    # A dropped result costs nothing, and the next one is still right.
+    del first, second
+    third = an.evaluate(pos, tri, u1, MATERIAL, "cst")
+    expected = ref.analysis(pos, tri, u1, MATERIAL.E, MATERIAL.A, MATERIAL.t, MATERIAL.nu, "cst")
+    _close(third.tri_stress, expected["tri_stress"], "float64", "tri_stress")
+    with pytest.raises(ValueError, match="node_separation"):
+        type(third)({"tri_stress": third.tri_stress})
+
+
+def test_score_of_a_device_result_equals_the_host_score(device, rng):
+    mesh = ref.random_mesh(rng, "grid", 6)
+    u = rng.normal(size=mesh.node_position.shape) * 1e-2
+    an = FractureAnalysis(device)
+    result = an.evaluate(mesh.node_position, mesh.tri_nodes, u, MATERIAL, "truss")
+    n = mesh.node_position.shape[0]
+    tau, eligible = rng.uniform(0.5, 2.0, n), rng.random(n) > 0.3
+    on_device = an.score(result.device_array("node_separation_value"), tau, eligible)
+    np.testing.assert_array_equal(on_device, an.score(result.node_separation_value, tau, eligible))
+    assert result.device_array("node_separation_value") is None  # fetched now
+    with pytest.raises(ValueError, match="toughnesses"):
+        an.score(result.node_separation_value, tau[:-1], eligible)
+
+
 @pytest.mark.parametrize("dtype", ["float64", "float32"])
 def test_score_kernel(device, dtype, rng):
     n = 200

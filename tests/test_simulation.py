@@ -27,6 +27,25 @@ def test_tearing_run_matches_cpu(device):
     np.testing.assert_array_equal(sim.model.tri_nodes, ref.model.tri_nodes)
 
 
+def test_kept_records_hold_their_own_analysis(device):
+    """Records kept over later steps (whose analyses reuse the device buffers) still give their
+    own step's stresses and separation: those of a fresh analysis of the recorded configuration."""
+    from warp_paper.analysis import FractureAnalysis
+
+    sim = _sim("pull-apart", device, "mesh.grid=8")
+    records = [sim.step(keep_model=True) for _ in range(6)]
+    assert sum(len(r.events) for r in records) > 0  # it tore, so the meshes differ between records
+    fresh = FractureAnalysis("cpu")
+    for rec in records:
+        s = rec.state
+        expected = fresh.evaluate(s.node_position, rec.model.tri_nodes, s.node_displacement, rec.model.material,
+                                  sim.config.element)
+        for key in ("tri_stress", "tri_stress_tensile", "node_force_compressive", "node_separation"):
+            want = getattr(expected, key)
+            np.testing.assert_allclose(getattr(s, key), want, rtol=1e-9, atol=1e-9 * np.abs(want).max(), err_msg=key)
+    assert sim.state.tri_stress is None  # the advanced state has no analysis yet
+
+
 def test_elastic_mode_ramps_the_load():
     sim = _sim("edge-notch", "cpu", "mesh.edge_length=0.02", "material.tau=1e30")
     r1, r2 = sim.step(), sim.step()

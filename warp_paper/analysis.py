@@ -8,7 +8,8 @@ wrapped without copies.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import threading
+import weakref
 
 import numpy as np
 import warp as wp
@@ -36,9 +37,8 @@ def default_device() -> str:
     return "cuda" if wp.is_cuda_available() else "cpu"
 
 
-@dataclass
 class AnalysisResult:
-    """Host copies of one analysis (dtype of the analysis).
+    """One analysis, in the analysis dtype, fetched from the device field by field on first access.
 
     tri_stress, tri_stress_tensile, tri_stress_compressive: (M, 2, 2) [Pa].
     node_force_tensile, node_force_compressive: (N, 2) [N], sums over each node's triangles.
@@ -46,17 +46,58 @@ class AnalysisResult:
     node_separation_normal: (N, 2) the unit eigenvector (the crack normal).
     first_inverted: the lowest triangle whose signed area at position + displacement is not
     positive, -1 when none is (the nodes moved by the solved u in paper mode).
+
+    A step needs only the separation values and normals on the host; the stresses and forces
+    (about 140 MB at 1e6 triangles) are copied only when read. The arrays read are host copies the
+    caller may keep. The device buffers belong to the :class:`FractureAnalysis`, which fetches
+    every field not read yet (:meth:`materialize`) before its next evaluation overwrites them, if
+    this result is still referenced then; a result dropped before that costs no copy at all.
     """
 
-    tri_stress: np.ndarray
-    tri_stress_tensile: np.ndarray
-    tri_stress_compressive: np.ndarray
-    node_force_tensile: np.ndarray
-    node_force_compressive: np.ndarray
-    node_separation: np.ndarray
-    node_separation_value: np.ndarray
-    node_separation_normal: np.ndarray
-    first_inverted: int = -1
+    FIELDS = ("tri_stress", "tri_stress_tensile", "tri_stress_compressive", "node_force_tensile",
+              "node_force_compressive", "node_separation", "node_separation_value", "node_separation_normal")
+
+    def __init__(self, arrays: dict, first_inverted: int = -1, copy: bool = True):
+        missing = set(self.FIELDS) - set(arrays)
+        if missing:
+            raise ValueError(f"AnalysisResult needs {', '.join(sorted(missing))}")
+        self.first_inverted = int(first_inverted)
+        self._device = dict(arrays)  # name -> wp.array not fetched yet (or a host array)
+        self._host: dict = {}
+        self._copy = copy  # the CPU device's numpy() is a view of a reused buffer: copy it
+        self._lock = threading.Lock()  # the viewer reads records on its simulation thread
+
+    def _get(self, name: str) -> np.ndarray:
+        with self._lock:
+            held = self._host.get(name)
+            if held is None:
+                array = self._device.pop(name)
+                held = array.numpy() if isinstance(array, wp.array) else np.asarray(array)
+                if self._copy and isinstance(array, wp.array):
+                    held = held.copy()
+                self._host[name] = held
+            return held
+
+    def device_array(self, name: str):
+        """The device array of ``name`` while it has not been fetched, else None."""
+        array = self._device.get(name)
+        return array if isinstance(array, wp.array) else None
+
+    def materialize(self) -> "AnalysisResult":
+        """Fetch every field not read yet, so the result no longer depends on device buffers."""
+        for name in self.FIELDS:
+            self._get(name)
+        return self
+
+    @property
+    def on_device(self) -> tuple:
+        """The fields not fetched yet."""
+        return tuple(n for n in self.FIELDS if n in self._device)
+
+
+for _name in AnalysisResult.FIELDS:
+    setattr(AnalysisResult, _name, property(lambda self, _n=_name: self._get(_n), doc=f"(see the class) {_name}"))
+del _name
 
 
 class FractureAnalysis:
@@ -72,6 +113,7 @@ class FractureAnalysis:
         la = linalg(self.scalar)
         self.vec2, self.mat22 = la.vec2, la.mat22
         self._buffers: dict = {}
+        self._pending = None  # weakref to the last AnalysisResult, whose fields live in our buffers
 
     # -- buffers ---------------------------------------------------------------------------
     def _buffer(self, name: str, count: int, dtype) -> wp.array:
@@ -96,6 +138,24 @@ class FractureAnalysis:
         it is a view of a buffer the next call reuses."""
         host = array.numpy()
         return host.copy() if self.device == "cpu" else host
+
+    def _cached_values(self, name: str, source: np.ndarray, dtype) -> wp.array:
+        """``source`` (floats) on the device, uploaded again only when the host array object changes."""
+        held = self._buffers.get(name)
+        if held is not None and held[0] is source and held[1] == source.shape:
+            return held[2]
+        dev = self._upload(name + "_data", source, dtype)
+        self._buffers[name] = (source, source.shape, dev)
+        return dev
+
+    def _upload_ints(self, name: str, flags: np.ndarray) -> wp.array:
+        """An int32 copy of ``flags`` (bools or integers) on the device, in a reused buffer."""
+        host = np.ascontiguousarray(flags, dtype=np.int32)
+        if self.device == "cpu":
+            return wp.array(host, dtype=wp.int32, device="cpu", copy=False)  # the array keeps host alive
+        buf = self._buffer(name, host.shape[0], wp.int32)
+        wp.copy(buf, wp.array(host, dtype=wp.int32, device="cpu", copy=False))
+        return buf
 
     def _cached(self, name: str, source: np.ndarray, dtype) -> wp.array:
         """Device copy of a topology array, refreshed only when the host array object changes."""
@@ -197,6 +257,9 @@ class FractureAnalysis:
         deterministic: sum each node's forces in a fixed order (bitwise reproducible on a GPU)
         instead of with atomics."""
         n, m = len(node_position), len(tri_nodes)
+        previous = self._pending() if self._pending is not None else None
+        if previous is not None:  # still referenced: fetch it before its buffers are overwritten
+            previous.materialize()
         x = self._upload("x", node_position, self.vec2)
         u = self._upload("u", node_displacement, self.vec2)
         tri = self._tri_nodes(tri_nodes)
@@ -225,17 +288,26 @@ class FractureAnalysis:
         first.fill_(m)
         stress.first_inverted_triangle(x, tri, u, first)
         inverted = int(first.numpy()[0])
-        h = self._host
-        return AnalysisResult(h(s), h(sp), h(sm), h(fp), h(fm), h(zeta), h(value), h(normal),
-                              inverted if inverted < m else -1)
+        arrays = dict(zip(AnalysisResult.FIELDS, (s, sp, sm, fp, fm, zeta, value, normal)))
+        result = AnalysisResult(arrays, inverted if inverted < m else -1, copy=self.device == "cpu")
+        self._pending = weakref.ref(result)
+        return result
 
-    def score(self, node_separation_value: np.ndarray, node_toughness: np.ndarray,
-              node_eligible: np.ndarray) -> np.ndarray:
-        """v / tau per node where eligible, else 0 (the fracture criterion's score), (N,)."""
-        n = len(node_separation_value)
-        value = self._upload("score_value", node_separation_value, self.scalar)
-        tau = self._upload("score_tau", node_toughness, self.scalar)
-        eligible = wp.array(node_eligible.astype(np.int32), dtype=wp.int32, device=self.device)
+    def score(self, node_separation_value, node_toughness: np.ndarray, node_eligible: np.ndarray) -> np.ndarray:
+        """v / tau per node where eligible, else 0 (the fracture criterion's score), (N,).
+
+        node_separation_value: (N,) host array, or a device array of this analysis (an
+        :meth:`AnalysisResult.device_array`, used in place). node_toughness is uploaded only
+        when its array object changes."""
+        if isinstance(node_separation_value, wp.array):
+            value = node_separation_value
+        else:
+            value = self._upload("score_value", node_separation_value, self.scalar)
+        n = value.shape[0]
+        if len(node_toughness) != n or len(node_eligible) != n:
+            raise ValueError(f"score: {n} values, {len(node_toughness)} toughnesses, {len(node_eligible)} flags")
+        tau = self._cached_values("score_tau", node_toughness, self.scalar)
+        eligible = self._upload_ints("score_eligible", node_eligible)
         out = self._buffer("node_score", n, self.scalar)
         selection.score_fracture_nodes(value, tau, eligible, out)
         return self._host(out)

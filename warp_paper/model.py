@@ -184,20 +184,26 @@ class Control:
         displacement); a node inserted on an edge between two fixed nodes is fixed; a loaded node's
         load is divided equally among its copies so that the total load is unchanged."""
         s, w = node_map.node_source, node_map.node_weight
+        n_old, k = node_map.old_node_count, int(s.shape[0])
         is_copy = (s[:, 0] == s[:, 1]) | (w == 0.0)
         src = np.where(w == 0.0, s[:, 0], s[:, 1])
-        fixed_new = np.where(is_copy, self.node_fixed[s[:, 0]], self.node_fixed[s[:, 0]] & self.node_fixed[s[:, 1]])
-        disp_new = node_map.interpolate(self.node_fixed_displacement)[node_map.old_node_count:]
-        copies = np.ones(node_map.old_node_count, dtype=np.int64)
-        np.add.at(copies, src[is_copy], 1)
-        load = self.node_load / copies[:, None]
-        load_new = np.where(is_copy[:, None], load[src], 0.0)
-        return Control(
-            node_fixed=np.concatenate([self.node_fixed, fixed_new]),
-            node_load=np.concatenate([load, load_new]),
-            node_fixed_displacement=np.concatenate([self.node_fixed_displacement, disp_new]),
-            load_rate=self.load_rate,
-        )
+        fixed = np.empty(n_old + k, dtype=bool)
+        fixed[:n_old] = self.node_fixed
+        fixed[n_old:] = np.where(is_copy, self.node_fixed[s[:, 0]], self.node_fixed[s[:, 0]] & self.node_fixed[s[:, 1]])
+        # Each copy takes an equal share of its source's load: only the sources' rows change.
+        load = np.empty((n_old + k, 2))
+        load[:n_old] = self.node_load
+        shared, copies = np.unique(src[is_copy], return_counts=True)
+        load[shared] /= (1.0 + copies)[:, None]
+        load[n_old:] = np.where(is_copy[:, None], load[src], 0.0)
+        disp = np.empty((n_old + k, 2))
+        disp[:n_old] = self.node_fixed_displacement
+        d = self.node_fixed_displacement
+        disp[n_old:] = (1.0 - w)[:, None] * d[s[:, 0]] + w[:, None] * d[s[:, 1]]
+        # Built from a validated control by finite operations: the O(N) checks of __init__ are skipped.
+        out = object.__new__(Control)
+        out.node_fixed, out.node_load, out.node_fixed_displacement, out.load_rate = fixed, load, disp, self.load_rate
+        return out
 
 
 @dataclass
@@ -242,31 +248,37 @@ class State:
     time: simulated time [s]; step: step counter.
     node_position: (N, 2) float64, the configuration K is assembled on [m].
     node_displacement: (N, 2) float64, the last solve's displacement [m].
-    The analysis fills tri_stress, tri_stress_tensile, tri_stress_compressive ((M, 2, 2) [Pa]),
-    node_force_tensile, node_force_compressive ((N, 2) [N]) and node_separation ((N, 2, 2) [N]).
+    analysis: the step's analysis (an :class:`~warp_paper.analysis.AnalysisResult`, or anything
+    with its fields), None before one ran. It gives tri_stress, tri_stress_tensile,
+    tri_stress_compressive ((M, 2, 2) [Pa]), node_force_tensile, node_force_compressive
+    ((N, 2) [N]) and node_separation ((N, 2, 2) [N]), read from the device on first access.
     """
 
     node_position: np.ndarray
     node_displacement: np.ndarray
     time: float = 0.0
     step: int = 0
-    tri_stress: Optional[np.ndarray] = None
-    tri_stress_tensile: Optional[np.ndarray] = None
-    tri_stress_compressive: Optional[np.ndarray] = None
-    node_force_tensile: Optional[np.ndarray] = None
-    node_force_compressive: Optional[np.ndarray] = None
-    node_separation: Optional[np.ndarray] = None
+    analysis: Optional[object] = None
+
+    ANALYSIS_FIELDS = ("tri_stress", "tri_stress_tensile", "tri_stress_compressive", "node_force_tensile",
+                       "node_force_compressive", "node_separation")
+
+    def __getattr__(self, name: str):
+        # Only called for names not found otherwise: the analysis fields, None without an analysis.
+        if name in State.ANALYSIS_FIELDS:
+            analysis = self.__dict__.get("analysis")
+            return None if analysis is None else getattr(analysis, name)
+        raise AttributeError(f"State has no attribute {name!r}")
 
     @classmethod
     def at_rest(cls, model: Model) -> "State":
         return cls(model.node_rest_position.copy(), np.zeros_like(model.node_rest_position))
 
     def remapped(self, node_map: NodeMap) -> "State":
-        """Positions and displacements on the rebuilt numbering; analysis outputs are dropped."""
+        """Positions and displacements on the rebuilt numbering; the analysis is dropped."""
         return replace(
             self,
             node_position=node_map.interpolate(self.node_position),
             node_displacement=node_map.interpolate(self.node_displacement),
-            tri_stress=None, tri_stress_tensile=None, tri_stress_compressive=None,
-            node_force_tensile=None, node_force_compressive=None, node_separation=None,
+            analysis=None,
         )

@@ -127,6 +127,7 @@ class Run:
             if rec.model is not None:
                 self._write_step(rec)
             self.stopped = self._stop(rec)
+            del rec  # a record dropped before the next step never copies its stresses to the host
             if opt.checkpoint_every and sim.state.step % opt.checkpoint_every == 0:
                 sim.drop_solver_cache()
                 self.write_checkpoint()

@@ -215,7 +215,7 @@ class Simulator:
         sim_time = self.state.time + cfg.dt
         lam = self.load_factor(sim_time)
         x = self.state.node_position if cfg.mode == "paper" else model.node_rest_position
-        load = control.node_load * lam + self._drag_load()
+        load = self._load(lam)
         prescribed = np.where(control.node_fixed[:, None], control.node_fixed_displacement * lam, 0.0)
         timings["prepare"] = time.perf_counter() - t0
 
@@ -254,7 +254,9 @@ class Simulator:
                          else cfg.deterministic)
         result = self.analysis.evaluate(x, model.tri_nodes, u, model.material, cfg.element, deterministic)
         eligible = node_solved & ~control.node_fixed
-        score = self.analysis.score(result.node_separation_value, self._node_toughness(), eligible)
+        value = result.device_array("node_separation_value")
+        score = self.analysis.score(result.node_separation_value if value is None else value,
+                                    self._node_toughness(), eligible)
         events = select_events(score, result.node_separation_value, result.node_separation_normal,
                                model.tri_nodes, cfg.events_per_step)
         timings["kernels"] = time.perf_counter() - t0
@@ -274,20 +276,17 @@ class Simulator:
         self.events.extend((record.step, e) for e in events)
         return record
 
-    def _drag_load(self) -> np.ndarray:
-        load = np.zeros((self.model.node_count, 2))
+    def _load(self, lam: float) -> np.ndarray:
+        """The step's nodal load: the control's scaled by lam, plus the drag spring's."""
+        load = self.control.node_load * lam
         if self.drag is not None and self.drag[0] < self.model.node_count:
             node, target, k = self.drag
-            load[node] = k * (target - self.state.node_position[node])
+            load[node] += k * (target - self.state.node_position[node])
         return load
 
     def _record(self, x, u, result: AnalysisResult, events, lam, load, timings, detached) -> StepRecord:
         state = State(node_position=x.copy(), node_displacement=u, time=self.state.time, step=self.state.step,
-                      tri_stress=result.tri_stress, tri_stress_tensile=result.tri_stress_tensile,
-                      tri_stress_compressive=result.tri_stress_compressive,
-                      node_force_tensile=result.node_force_tensile,
-                      node_force_compressive=result.node_force_compressive,
-                      node_separation=result.node_separation)
+                      analysis=result)
         return StepRecord(self.state.step, self.state.time, lam, self.model.node_count, self.model.tri_count,
                           state, events, load, self.control.node_fixed.copy(), list(detached), timings)
 
@@ -328,6 +327,12 @@ class Simulator:
             labels = follow_rebuild(self._pieces[1], node_map.node_source, touched, self.model.tri_nodes,
                                     table.count[:n], table.table[:n])
             self._pieces = None if labels is None else (self._topology_version, labels)
+            if labels is not None and self._solved is not None and self._solved[0] == version:
+                # No piece split, and the cut was in a held piece (only solved nodes fracture), whose
+                # fixed nodes only grew in number: every node keeps its flag, new ones their source's.
+                solved = self._solved[1]
+                self._solved = (self._topology_version,
+                                np.concatenate([solved, solved[node_map.node_source[:, 0]]]))
         return node_map
 
     def drop_solver_cache(self) -> None:
