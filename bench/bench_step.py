@@ -30,11 +30,14 @@ PAPER_SECONDS = {8: 0.7, 12: 1.8, 16: 4.9, 20: 12.2, 24: 22.2}  # PAPER.md secti
 LOOP_PEER_MAX, VECTOR_PEER_MAX = 24, 317
 
 
-def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None = None) -> dict:
+def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None = None,
+           sweeps: int | None = None) -> dict:
     from bench.peers import loop_analysis, vectorised_analysis
     from bench.bench_analysis import simulator
 
     sim = simulator(grid, "paper", device, solver)
+    if sweeps is not None:
+        sim.solver.sweeps = sweeps  # before the first solve: nothing is captured yet
     t0 = time.perf_counter()
     first = sim.step()
     first_s = time.perf_counter() - t0
@@ -88,11 +91,15 @@ def main(argv=None) -> None:
     ap.add_argument("--grids")
     ap.add_argument("--no-peers", action="store_true")
     ap.add_argument("--solver", choices=["cholmod", "scipy", "warp-cg", "warp-amg"], help="default: cholmod")
+    ap.add_argument("--sweeps", type=int, help="warp-amg: fine-level Jacobi sweeps per side of the V-cycle")
     ap.add_argument("--worker", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--steps", type=int, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.sweeps is not None and (args.solver != "warp-amg" or args.sweeps < 1):
+        ap.error("--sweeps needs --solver warp-amg and a count >= 1")
     if args.worker:
-        print("RESULT " + json.dumps(worker(args.worker, args.steps, args.device, not args.no_peers, args.solver)))
+        print("RESULT " + json.dumps(worker(args.worker, args.steps, args.device, not args.no_peers, args.solver,
+                                            args.sweeps)))
         return
     grids = [int(g) for g in args.grids.split(",")] if args.grids else [g for g in GRIDS if not args.quick or g <= 100]
     rows = []
@@ -103,6 +110,8 @@ def main(argv=None) -> None:
             cmd.append("--no-peers")
         if args.solver:
             cmd += ["--solver", args.solver]
+        if args.sweeps is not None:
+            cmd += ["--sweeps", str(args.sweeps)]
         out = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
         lines = [l for l in out.stdout.splitlines() if l.startswith("RESULT ")]
         if not lines:
@@ -120,8 +129,10 @@ def main(argv=None) -> None:
         ("vs_scipy", "x scipy", ".1f"), ("peak_rss_mb", "peak MiB", ".0f"), ("bytes_per_triangle", "B/tri", ".0f")])
     agree = all(r.get(f"{p}_same_node", True) and r.get(f"{p}_value_rel_err", 0) < 1e-6 for r in rows for p in ("loop", "scipy"))
     print(f"peers agree (same fracture node, eigenvalue to 1e-6): {agree}")
-    name = f"step_{args.device.split(':')[0]}" + (f"_{args.solver}" if args.solver else "")
-    write_results(name, {"machine": machine(args.device), "solver": args.solver, "rows": rows, "peers_agree": agree},
+    name = (f"step_{args.device.split(':')[0]}" + (f"_{args.solver}" if args.solver else "")
+            + (f"_sweeps{args.sweeps}" if args.sweeps is not None else ""))
+    write_results(name, {"machine": machine(args.device), "solver": args.solver, "sweeps": args.sweeps, "rows": rows,
+                         "peers_agree": agree},
                   table)
 
 

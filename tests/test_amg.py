@@ -107,9 +107,10 @@ def test_solve_matches_cholmod(device, element, n, rng):
     assert solver.stats.setups == 1 and (again < first or again <= solver.check_every)
 
 
-def test_vcycle_is_a_symmetric_positive_preconditioner(rng):
+@pytest.mark.parametrize("sweeps", [1, 3])
+def test_vcycle_is_a_symmetric_positive_preconditioner(rng, sweeps):
     mesh, pattern, analysis, values = _system(rng, "cpu", n=24)
-    solver = WarpAMGSolver(analysis)
+    solver = WarpAMGSolver(analysis, sweeps=sweeps)
     op = (mesh.node_position, mesh.tri_nodes, MATERIAL, "truss")
     solver.solve(pattern, values, rng.normal(size=pattern.free_count), operator=op)
     mask = (pattern.dof_free >= 0).astype(np.int32)
@@ -124,6 +125,22 @@ def test_vcycle_is_a_symmetric_positive_preconditioner(rng):
     a, b = rng.normal(size=n), rng.normal(size=n)
     np.testing.assert_allclose(M(a) @ b, a @ M(b), rtol=1e-9)
     assert M(a) @ a > 0 and M(b) @ b > 0
+
+
+def test_more_sweeps_converge_in_fewer_iterations_to_the_same_solution(rng):
+    mesh, pattern, analysis, values = _system(rng, "cpu", n=24)
+    op = (mesh.node_position, mesh.tri_nodes, MATERIAL, "truss")
+    rhs = rng.normal(size=pattern.free_count)
+    expected = CholmodSolver().solve(pattern, values, rhs)
+    iterations = []
+    for sweeps in (1, 2, 3):
+        solver = WarpAMGSolver(analysis, rtol=1e-11, sweeps=sweeps)
+        x = solver.solve(pattern, values, rhs, operator=op)
+        np.testing.assert_allclose(x, expected, rtol=1e-8, atol=1e-8 * np.abs(expected).max())
+        iterations.append(solver.stats.last_iterations)
+    assert iterations[2] < iterations[0], iterations
+    with pytest.raises(ValueError, match="sweeps"):
+        WarpAMGSolver(analysis, sweeps=0)
 
 
 def test_that_does_not_converge_raises(rng):

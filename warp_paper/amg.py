@@ -77,6 +77,8 @@ class WarpAMGSolver:
     a dense inverse). omega: Jacobi damping, divided by each level's spectral radius of D^-1 A.
     resetup_growth: rebuild the hierarchy once a solve takes this many times the iterations of the
     first solve after the set-up (plus 4). check_every: iterations between residual checks on a GPU.
+    sweeps: damped Jacobi sweeps on the fine level before and after the coarse correction (the
+    same number both sides keeps the V-cycle symmetric, as CG needs); each costs one fine product.
     """
 
     name = "warp-amg"
@@ -84,7 +86,10 @@ class WarpAMGSolver:
 
     def __init__(self, analysis, rtol: float = 1e-9, max_iterations: int = 400, max_coarse: int = 300,
                  omega: float = 4.0 / 3.0, resetup_growth: float = 2.0, check_every: int = 4,
-                 use_graph: bool | None = None):
+                 use_graph: bool | None = None, sweeps: int = 1):
+        if isinstance(sweeps, bool) or not isinstance(sweeps, int) or sweeps < 1:
+            raise ValueError(f"warp-amg: sweeps must be an integer >= 1, got {sweeps!r}")
+        self.sweeps = sweeps
         self.analysis = analysis
         self.device = wp.get_device(analysis.device)
         self.rtol, self.max_iterations, self.max_coarse = rtol, max_iterations, max_coarse
@@ -356,7 +361,10 @@ class WarpAMGSolver:
         n_full = b0.shape[0]
         top = levels[0]
         x0, r0 = self._vector("v_x0", n_full), self._vector("v_r0", n_full)
-        krylov.scale(w0, b0, x0)
+        krylov.scale(w0, b0, x0)  # the first sweep, from 0
+        for _ in range(self.sweeps - 1):  # x0 <- x0 + w (b0 - K x0), through r0 as scratch
+            self._apply_fine(fine, x0, b0, w0, 2, r0)
+            wp.copy(x0, r0)
         self._apply_fine(fine, x0, b0, w0, 1, r0)
         n_base = self._P0.shape[0]
         krylov.csr_apply(*top.R, r0, r0, r0, 0, levels[1].b)
@@ -379,6 +387,9 @@ class WarpAMGSolver:
         if ext is not None:
             tail = x0[n_base:]
             krylov.csr_apply(*ext[0], levels[1].x2, tail, tail, 3, tail)
+        for _ in range(self.sweeps - 1):
+            self._apply_fine(fine, x0, b0, w0, 2, r0)
+            wp.copy(x0, r0)
         self._apply_fine(fine, x0, b0, w0, 2, z)
 
     def _iteration(self, fine, x, r, z, p, ap, s, ext) -> None:

@@ -23,6 +23,7 @@ for b in ${BENCHES:-kernels step}; do
     step-amg) timeout 400 python3 bench/bench_step.py --device cuda --solver warp-amg --grids ${GRIDS:-24,317,708} --no-peers 2>&1 | tail -8 ;;
     step-cpu) timeout 400 python3 bench/bench_step.py --device cpu --solver cholmod --grids ${GRIDS:-24,317,708} --no-peers 2>&1 | tail -8 ;;
     profile) timeout 300 python3 bench/step_profile.py --device cuda --solver warp-amg --grid ${PROFILE_GRID:-708} --steps 4 2>&1 | head -12 ;;
+    sweeps) for n in 1 2 3; do timeout 300 python3 bench/bench_step.py --device cuda --solver warp-amg --sweeps $n --grids ${GRIDS:-708} --no-peers 2>&1 | tail -3; done ;;
     step-cholmod) timeout 280 python3 bench/bench_step.py --device cuda --solver cholmod --grids ${GRIDS:-24,317,708} --no-peers 2>&1 | tail -8 ;;
   esac
 done
