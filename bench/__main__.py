@@ -8,7 +8,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-NAMES = ["kernels", "solve", "analysis", "step", "rebuild", "noise", "viewer", "scaling"]
+NAMES = ["kernels", "solve", "amg", "analysis", "step", "rebuild", "noise", "viewer", "scaling"]
 
 
 def main(argv=None) -> None:

@@ -143,6 +143,23 @@ def test_more_sweeps_converge_in_fewer_iterations_to_the_same_solution(rng):
         WarpAMGSolver(analysis, sweeps=0)
 
 
+def test_strength_threshold_keeps_weak_connections_out_of_the_aggregates(rng):
+    mesh, pattern, analysis, values = _system(rng, "cpu", n=24)
+    rhs = rng.normal(size=pattern.free_count)
+    expected = CholmodSolver().solve(pattern, values, rhs)
+    runs = {}
+    for theta in (0.0, 0.1):
+        solver = WarpAMGSolver(analysis, rtol=1e-11, theta=theta, max_coarse=50)
+        x = solver.solve(pattern, values, rhs, operator=(mesh.node_position, mesh.tri_nodes, MATERIAL, "truss"))
+        np.testing.assert_allclose(x, expected, rtol=1e-8, atol=1e-8 * np.abs(expected).max())
+        runs[theta] = (solver.stats.level_sizes, solver.stats.last_iterations)
+    # smaller aggregates (a larger first coarse level), and a better preconditioner
+    assert runs[0.1][0][1] > runs[0.0][0][1] and runs[0.1][1] < runs[0.0][1], runs
+    for bad in (-0.1, 1.0, "0.1", True):
+        with pytest.raises(ValueError, match="theta"):
+            WarpAMGSolver(analysis, theta=bad)
+
+
 def test_that_does_not_converge_raises(rng):
     mesh, pattern, analysis, values = _system(rng, "cpu", n=24)
     solver = WarpAMGSolver(analysis, rtol=1e-14, max_iterations=2)

@@ -79,6 +79,11 @@ class WarpAMGSolver:
     first solve after the set-up (plus 4). check_every: iterations between residual checks on a GPU.
     sweeps: damped Jacobi sweeps on the fine level before and after the coarse correction (the
     same number both sides keeps the V-cycle symmetric, as CG needs); each costs one fine product.
+    theta: the strength-of-connection threshold of the aggregation (PyAMG's 'symmetric' measure).
+    At 0 every connection is strong and the aggregates are large; 0.1 leaves out the weak
+    connections: larger and denser coarse levels (operator complexity 2.44 against 1.43 at 1e6
+    triangles), but 21 cold CG iterations to 1e-9 against 58 there (bench/bench_amg.py). Larger thresholds coarsen too slowly for these meshes (0.25: no
+    convergence in 300 iterations at 2e5 triangles).
     """
 
     name = "warp-amg"
@@ -86,10 +91,12 @@ class WarpAMGSolver:
 
     def __init__(self, analysis, rtol: float = 1e-9, max_iterations: int = 400, max_coarse: int = 300,
                  omega: float = 4.0 / 3.0, resetup_growth: float = 2.0, check_every: int = 4,
-                 use_graph: bool | None = None, sweeps: int = 1):
+                 use_graph: bool | None = None, sweeps: int = 1, theta: float = 0.1):
         if isinstance(sweeps, bool) or not isinstance(sweeps, int) or sweeps < 1:
             raise ValueError(f"warp-amg: sweeps must be an integer >= 1, got {sweeps!r}")
-        self.sweeps = sweeps
+        if isinstance(theta, bool) or not isinstance(theta, (int, float)) or not 0.0 <= theta < 1.0:
+            raise ValueError(f"warp-amg: theta must be a number in [0, 1), got {theta!r}")
+        self.sweeps, self.theta = sweeps, float(theta)
         self.analysis = analysis
         self.device = wp.get_device(analysis.device)
         self.rtol, self.max_iterations, self.max_coarse = rtol, max_iterations, max_coarse
@@ -126,7 +133,8 @@ class WarpAMGSolver:
         B = np.zeros((n_full, 3))
         B[0::2, 0], B[1::2, 1] = 1.0, 1.0
         B[0::2, 2], B[1::2, 2] = -x[:, 1], x[:, 0]
-        ml = pyamg.smoothed_aggregation_solver(K, B=B[solved], max_coarse=self.max_coarse, max_levels=12, keep=False)
+        ml = pyamg.smoothed_aggregation_solver(K, B=B[solved], max_coarse=self.max_coarse, max_levels=12, keep=False,
+                                               strength=("symmetric", {"theta": self.theta}))
         dev = self.device
 
         def weight(A):
