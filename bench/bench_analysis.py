@@ -20,12 +20,14 @@ GRIDS = [8, 12, 16, 20, 24, 100, 317]
 GOALS_MS = {24: 1.0, 317: 250.0}
 
 
-def simulator(grid: int, mode: str, device: str, solver: str | None = None):
+def simulator(grid: int, mode: str, device: str, solver: str | None = None, dtype: str = "float64"):
+    """The paper's scene (paper-fig1b) on a grid x grid mesh, toughness out of reach."""
     from warp_paper.config import apply_overrides, build, load_config
     from warp_paper.simulation import Simulator
 
     name, cfg = load_config("paper-fig1b")
-    sets = [f"mesh.grid={grid}", "material.tau=1e30", f'run.mode="{mode}"', f'run.device="{device}"']
+    sets = [f"mesh.grid={grid}", "material.tau=1e30", f'run.mode="{mode}"', f'run.device="{device}"',
+            f'run.dtype="{dtype}"']
     if solver:
         sets.append(f'run.solver="{solver}"')
     sc = build(name, apply_overrides(cfg, sets))

@@ -31,11 +31,11 @@ LOOP_PEER_MAX, VECTOR_PEER_MAX = 24, 317
 
 
 def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None = None,
-           sweeps: int | None = None) -> dict:
+           sweeps: int | None = None, dtype: str = "float64") -> dict:
     from bench.peers import loop_analysis, vectorised_analysis
     from bench.bench_analysis import simulator
 
-    sim = simulator(grid, "paper", device, solver)
+    sim = simulator(grid, "paper", device, solver, dtype)
     if sweeps is not None:
         sim.solver.sweeps = sweeps  # before the first solve: nothing is captured yet
     t0 = time.perf_counter()
@@ -92,6 +92,8 @@ def main(argv=None) -> None:
     ap.add_argument("--no-peers", action="store_true")
     ap.add_argument("--solver", choices=["cholmod", "scipy", "warp-cg", "warp-amg"], help="default: cholmod")
     ap.add_argument("--sweeps", type=int, help="warp-amg: fine-level Jacobi sweeps per side of the V-cycle")
+    ap.add_argument("--dtype", choices=["float64", "float32"], default="float64",
+                    help="the analysis kernels' precision (the solve is float64 either way)")
     ap.add_argument("--worker", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--steps", type=int, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -99,7 +101,7 @@ def main(argv=None) -> None:
         ap.error("--sweeps needs --solver warp-amg and a count >= 1")
     if args.worker:
         print("RESULT " + json.dumps(worker(args.worker, args.steps, args.device, not args.no_peers, args.solver,
-                                            args.sweeps)))
+                                            args.sweeps, args.dtype)))
         return
     grids = [int(g) for g in args.grids.split(",")] if args.grids else [g for g in GRIDS if not args.quick or g <= 100]
     rows = []
@@ -112,6 +114,7 @@ def main(argv=None) -> None:
             cmd += ["--solver", args.solver]
         if args.sweeps is not None:
             cmd += ["--sweeps", str(args.sweeps)]
+        cmd += ["--dtype", args.dtype]
         out = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
         lines = [l for l in out.stdout.splitlines() if l.startswith("RESULT ")]
         if not lines:
@@ -130,8 +133,10 @@ def main(argv=None) -> None:
     agree = all(r.get(f"{p}_same_node", True) and r.get(f"{p}_value_rel_err", 0) < 1e-6 for r in rows for p in ("loop", "scipy"))
     print(f"peers agree (same fracture node, eigenvalue to 1e-6): {agree}")
     name = (f"step_{args.device.split(':')[0]}" + (f"_{args.solver}" if args.solver else "")
-            + (f"_sweeps{args.sweeps}" if args.sweeps is not None else ""))
-    write_results(name, {"machine": machine(args.device), "solver": args.solver, "sweeps": args.sweeps, "rows": rows,
+            + (f"_sweeps{args.sweeps}" if args.sweeps is not None else "")
+            + ("_float32" if args.dtype == "float32" else ""))
+    write_results(name, {"machine": machine(args.device), "solver": args.solver, "sweeps": args.sweeps,
+                         "dtype": args.dtype, "rows": rows,
                          "peers_agree": agree},
                   table)
 

@@ -66,21 +66,6 @@ def _kernels(scalar):
     blocks = tri_stiffness_func(scalar)
 
     @wp.func
-    def entry(dof_free: wp.array(dtype=wp.int32), ia: int, ib: int, r: int, c: int, k: mat22) -> scalar:
-        # Entry (r, c) of block (ia, ib): 0 where a DOF is eliminated or above a diagonal block's diagonal.
-        v = scalar(0.0)
-        if dof_free[2 * ia + r] >= 0 and dof_free[2 * ib + c] >= 0 and not (ia == ib and r < c):
-            v = k[r, c]
-        return v
-
-    @wp.func
-    def emit(vals: wp.array(dtype=scalar), dof_free: wp.array(dtype=wp.int32), t: int, b: int,
-             ia: int, ib: int, k: mat22):
-        for r in range(2):
-            for c in range(2):
-                vals[24 * t + 4 * b + 2 * r + c] = entry(dof_free, ia, ib, r, c, k)
-
-    @wp.func
     def triangle_blocks(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32), params: Params,
                         t: int):
         i0 = tri_nodes[t, 0]
@@ -89,18 +74,43 @@ def _kernels(scalar):
         k00, k11, k22, k01, k12, k20 = blocks(node_position[i0], node_position[i1], node_position[i2], params)
         return i0, i1, i2, k00, k11, k22, k01, k12, k20
 
+    @wp.func
+    def masked_block(k: mat22, row0: int, row1: int, col0: int, col1: int, diagonal: int) -> mat22:
+        # The block's four entries in layout order (row-major), 0 where a row or column DOF is
+        # eliminated (its flag 0) or above the diagonal of a diagonal block (stored once).
+        zero = scalar(0.0)
+        return mat22(wp.where(row0 != 0 and col0 != 0, k[0, 0], zero),
+                     wp.where(row0 != 0 and col1 != 0 and diagonal == 0, k[0, 1], zero),
+                     wp.where(row1 != 0 and col0 != 0, k[1, 0], zero),
+                     wp.where(row1 != 0 and col1 != 0, k[1, 1], zero))
+
+    @wp.func
+    def free_flags(dof_free: wp.array(dtype=wp.int32), i: int):
+        # 1 where the node's x / y DOF is solved for, 0 where it is eliminated
+        return wp.where(dof_free[2 * i] >= 0, 1, 0), wp.where(dof_free[2 * i + 1] >= 0, 1, 0)
+
+    @wp.func
+    def emit(vals: wp.array(dtype=scalar), t: int, b: int, k: mat22):
+        for r in range(2):
+            for c in range(2):
+                vals[24 * t + 4 * b + 2 * r + c] = k[r, c]
+
     @wp.kernel(module="unique")
     def eval_tri_stiffness_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
                                   params: Params, dof_free: wp.array(dtype=wp.int32),
                                   values: wp.array(dtype=scalar)):
+        # One thread per triangle writing its 24 entries as scalar stores.
         t = wp.tid()
         i0, i1, i2, k00, k11, k22, k01, k12, k20 = triangle_blocks(node_position, tri_nodes, params, t)
-        emit(values, dof_free, t, 0, i0, i0, k00)
-        emit(values, dof_free, t, 1, i1, i1, k11)
-        emit(values, dof_free, t, 2, i2, i2, k22)
-        emit(values, dof_free, t, 3, i0, i1, k01)
-        emit(values, dof_free, t, 4, i1, i2, k12)
-        emit(values, dof_free, t, 5, i2, i0, k20)
+        a0, a1 = free_flags(dof_free, i0)
+        b0, b1 = free_flags(dof_free, i1)
+        c0, c1 = free_flags(dof_free, i2)
+        emit(values, t, 0, masked_block(k00, a0, a1, a0, a1, 1))
+        emit(values, t, 1, masked_block(k11, b0, b1, b0, b1, 1))
+        emit(values, t, 2, masked_block(k22, c0, c1, c0, c1, 1))
+        emit(values, t, 3, masked_block(k01, a0, a1, b0, b1, 0))
+        emit(values, t, 4, masked_block(k12, b0, b1, c0, c1, 0))
+        emit(values, t, 5, masked_block(k20, c0, c1, a0, a1, 0))
 
     @wp.kernel(module="unique")
     def apply_stiffness_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
@@ -114,26 +124,24 @@ def _kernels(scalar):
         wp.atomic_add(out, i1, wp.transpose(k01) * u0 + k11 * u1 + k12 * u2)
         wp.atomic_add(out, i2, k20 * u0 + wp.transpose(k12) * u1 + k22 * u2)
 
-    @wp.func
-    def masked_block(dof_free: wp.array(dtype=wp.int32), ia: int, ib: int, k: mat22) -> mat22:
-        # The block's four entries in layout order (row-major), 0 where entry() gives 0.
-        return mat22(entry(dof_free, ia, ib, 0, 0, k), entry(dof_free, ia, ib, 0, 1, k),
-                     entry(dof_free, ia, ib, 1, 0, k), entry(dof_free, ia, ib, 1, 1, k))
-
     @wp.kernel(module="unique")
     def eval_tri_stiffness_blocks_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
                                          params: Params, dof_free: wp.array(dtype=wp.int32),
                                          blocks_out: wp.array(dtype=mat22)):
         # One thread per triangle writing its six 2x2 blocks as six whole-matrix stores (the values
-        # array seen as mat22: entry 4 b + 2 r + c is element [r, c] of block b).
+        # array seen as mat22: entry 4 b + 2 r + c is element [r, c] of block b). Both variants
+        # read the six DOF flags once per triangle, not twice per entry.
         t = wp.tid()
         i0, i1, i2, k00, k11, k22, k01, k12, k20 = triangle_blocks(node_position, tri_nodes, params, t)
-        blocks_out[6 * t + 0] = masked_block(dof_free, i0, i0, k00)
-        blocks_out[6 * t + 1] = masked_block(dof_free, i1, i1, k11)
-        blocks_out[6 * t + 2] = masked_block(dof_free, i2, i2, k22)
-        blocks_out[6 * t + 3] = masked_block(dof_free, i0, i1, k01)
-        blocks_out[6 * t + 4] = masked_block(dof_free, i1, i2, k12)
-        blocks_out[6 * t + 5] = masked_block(dof_free, i2, i0, k20)
+        a0, a1 = free_flags(dof_free, i0)
+        b0, b1 = free_flags(dof_free, i1)
+        c0, c1 = free_flags(dof_free, i2)
+        blocks_out[6 * t + 0] = masked_block(k00, a0, a1, a0, a1, 1)
+        blocks_out[6 * t + 1] = masked_block(k11, b0, b1, b0, b1, 1)
+        blocks_out[6 * t + 2] = masked_block(k22, c0, c1, c0, c1, 1)
+        blocks_out[6 * t + 3] = masked_block(k01, a0, a1, b0, b1, 0)
+        blocks_out[6 * t + 4] = masked_block(k12, b0, b1, c0, c1, 0)
+        blocks_out[6 * t + 5] = masked_block(k20, c0, c1, a0, a1, 0)
 
     return eval_tri_stiffness_kernel, apply_stiffness_kernel, eval_tri_stiffness_blocks_kernel
 

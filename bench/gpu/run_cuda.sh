@@ -21,6 +21,7 @@ for b in ${BENCHES:-kernels step}; do
     copy) timeout 120 python3 bench/gpu/copy_bandwidth.py 2>&1 | tail -3 ;;
     determinism) timeout 120 python3 bench/gpu/determinism.py 2>&1 | tail -20 ;;
     step-amg) timeout 400 python3 bench/bench_step.py --device cuda --solver warp-amg --grids ${GRIDS:-24,317,708} --no-peers 2>&1 | tail -8 ;;
+    step-amg32) timeout 400 python3 bench/bench_step.py --device cuda --solver warp-amg --dtype float32 --grids ${GRIDS:-24,317,708} --no-peers 2>&1 | tail -8 ;;
     step-cpu) timeout 400 python3 bench/bench_step.py --device cpu --solver cholmod --grids ${GRIDS:-24,317,708} --no-peers 2>&1 | tail -8 ;;
     profile) timeout 300 python3 bench/step_profile.py --device cuda --solver warp-amg --grid ${PROFILE_GRID:-708} --steps 4 2>&1 | head -12 ;;
     sweeps) for n in 1 2 3; do timeout 300 python3 bench/bench_step.py --device cuda --solver warp-amg --sweeps $n --grids ${GRIDS:-708} --no-peers 2>&1 | tail -3; done ;;
