@@ -23,7 +23,6 @@ GOALS_MS = {24: 1.0, 317: 250.0}
 def simulator(grid: int, mode: str, device: str, solver: str | None = None, dtype: str = "float64"):
     """The paper's scene (paper-fig1b) on a grid x grid mesh, toughness out of reach."""
     from warp_paper.config import apply_overrides, build, load_config
-    from warp_paper.simulation import Simulator
 
     name, cfg = load_config("paper-fig1b")
     sets = [f"mesh.grid={grid}", "material.tau=1e30", f'run.mode="{mode}"', f'run.device="{device}"',
@@ -31,7 +30,7 @@ def simulator(grid: int, mode: str, device: str, solver: str | None = None, dtyp
     if solver:
         sets.append(f'run.solver="{solver}"')
     sc = build(name, apply_overrides(cfg, sets))
-    return Simulator(sc.model, sc.control, sc.sim_config)
+    return sc.simulator()
 
 
 def measure(grid: int, mode: str, device: str, steps: int) -> dict:

@@ -69,7 +69,7 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
     if row["paper_s"]:
         row["vs_paper"] = row["paper_s"] / (row["step_ms"] / 1e3)
     if peers:
-        m, c, model = sim.model.material, first, sim._initial[0]
+        m, model = sim.model.material, sim._initial[0]
         args = (model.node_rest_position, model.tri_nodes, sim._initial[1].node_fixed, sim._initial[1].node_load,
                 m.E, m.A, m.t)
         for name, fn, limit in (("loop", loop_analysis, LOOP_PEER_MAX), ("scipy", vectorised_analysis, VECTOR_PEER_MAX)):

@@ -3,7 +3,6 @@
 import numpy as np
 
 from warp_paper.corners import NodeCorners
-from warp_paper.simulation import Simulator
 
 
 def _fresh_lists(tri_nodes, node_count):
@@ -19,7 +18,7 @@ def test_table_follows_rebuilds_incrementally(device):
 
     name, cfg = load_config("pull-apart")
     sc = build(name, apply_overrides(cfg, ["mesh.grid=14", f'run.device="{device}"', "run.deterministic=true"]))
-    sim = Simulator(sc.model, sc.control, sc.sim_config)
+    sim = sc.simulator()
     events, first = 0, None
     for _ in range(8):
         events += len(sim.step().events)
@@ -57,7 +56,7 @@ def test_pieces_followed_through_rebuilds_until_the_sheet_separates(monkeypatch)
 
     name, cfg = load_config("pull-apart")
     sc = build(name, apply_overrides(cfg, ["mesh.grid=10", 'run.device="cpu"']))
-    sim = Simulator(sc.model, sc.control, sc.sim_config)
+    sim = sc.simulator()
     calls = {"followed": 0, "global": 0}
     follow = pieces.follow_rebuild
 

@@ -4,9 +4,8 @@ import numpy as np
 import pytest
 
 import reference as ref
-from warp_paper import Control, Material, Model, grid_mesh, equilateral_mesh, polygon_mesh
+from warp_paper import Control, Material, Model, polygon_mesh
 from warp_paper.analysis import FractureAnalysis
-from warp_paper.mesh import Mesh
 from warp_paper.simulation import SimConfig, Simulator
 
 MATERIAL = Material(E=3.0e9, A=1.0e-6, t=1.0e-4, nu=0.3, tau=1e30)

@@ -5,13 +5,13 @@ import pytest
 
 from warp_paper.config import apply_overrides, build, load_config
 from warp_paper.fracture import select_events
-from warp_paper.simulation import SimConfig, Simulator
+from warp_paper.simulation import SimConfig
 
 
 def _sim(preset, device, *sets):
     name, cfg = load_config(preset)
     sc = build(name, apply_overrides(cfg, [f'run.device="{device}"', *sets]))
-    return Simulator(sc.model, sc.control, sc.sim_config)
+    return sc.simulator()
 
 
 def test_tearing_run_matches_cpu(device):

@@ -104,7 +104,7 @@ def test_low_rank_correction_after_rebuilds_matches_a_fresh_solve(mode):
     name, cfg = load_config("pull-apart" if mode == "paper" else "edge-notch")
     sets = ["mesh.grid=12"] if mode == "paper" else ["mesh.edge_length=0.02", "run.dt=0.3"]
     sc = build(name, apply_overrides(cfg, sets))
-    sim = Simulator(sc.model, sc.control, sc.sim_config)
+    sim = sc.simulator()
     sim.solver = CholmodSolver(refactor_below=0, refactor_after_rebuild_below=0, refactor_after=1000)
     events = 0
     for _ in range(8):

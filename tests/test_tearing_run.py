@@ -7,13 +7,12 @@ from scipy.sparse.csgraph import connected_components
 
 from warp_paper.config import apply_overrides, build, load_config
 from warp_paper.rebuild import validate
-from warp_paper.simulation import Simulator
 
 
 def test_paper_scene_tears_a_connected_crack_from_the_top_edge():
     name, cfg = load_config("paper-fig1b")
     sc = build(name, apply_overrides(cfg, ["mesh.grid=24", "run.steps=200"]))
-    sim = Simulator(sc.model, sc.control, sc.sim_config)
+    sim = sc.simulator()
     area = sim.model.rest_area()
     events = 0
     for _ in range(200):

@@ -215,11 +215,10 @@ def test_camera_round_trip_and_zoom_anchor():
 
 def small_simulator(*overrides):
     from warp_paper.config import apply_overrides, build, load_config
-    from warp_paper.simulation import Simulator
 
     name, config = load_config("paper-fig1b")
     scenario = build(name, apply_overrides(config, ["mesh.grid=8", *overrides]))
-    return Simulator(scenario.model, scenario.control, scenario.sim_config)
+    return scenario.simulator()
 
 
 def test_snapshot_copies_the_state_and_pads_a_rebuilt_mesh():

@@ -152,12 +152,11 @@ def try_keys(window, report):
 def drive(out_dir: Path) -> int:
     """An unloaded 12 x 12 sheet, bottom edge fixed, in a 640 x 480 window driven by drag_script."""
     from warp_paper.config import apply_overrides, build, load_config
-    from warp_paper.simulation import Simulator
     from warp_paper.viewer.window import ViewerWindow
 
     name, config = load_config("paper-fig1b")
     scenario = build(name, apply_overrides(config, ["mesh.grid=12", "load.loads=[]"]))
-    sim = Simulator(scenario.model, scenario.control, scenario.sim_config)
+    sim = scenario.simulator()
     report = {}
     window = ViewerWindow(sim, size=(640, 480), screenshot_dir=out_dir,
                           script=lambda w: drag_script(w, report))

@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from .mesh import MeshError
-from .model import InputError
+from .model import UNTIL, InputError
 
 __all__ = ["main", "build_parser"]
 
@@ -30,7 +30,7 @@ def _add_scenario_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", help="Warp device: cpu or cuda (default: the GPU when present)")
     p.add_argument("--dtype", choices=["float32", "float64"], help="kernel precision (run.dtype)")
     p.add_argument("--solver", choices=["cholmod", "scipy", "warp-cg", "warp-amg"], help="linear solver (run.solver)")
-    p.add_argument("--until", choices=["steps", "separated", "events"], help="stop condition (run.until)")
+    p.add_argument("--until", choices=list(UNTIL), help="stop condition (run.until)")
     p.add_argument("--seed", type=int, help="seed of the torn-edge noise (run.seed)")
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from . import mesh as meshes
-from .model import Control, InputError, Material, Model
+from .model import UNTIL, Control, InputError, Material, Model
 from .simulation import SimConfig
 
 if sys.version_info >= (3, 11):
@@ -52,6 +52,12 @@ class Scenario:
     until: str
     seed: int
     config: dict
+
+    def simulator(self):
+        """A :class:`~warp_paper.simulation.Simulator` of this scenario's model, control and config."""
+        from .simulation import Simulator
+
+        return Simulator(self.model, self.control, self.sim_config)
 
 
 def _preset_dir():
@@ -343,7 +349,7 @@ def build(name: str, config: dict) -> Scenario:
         raise InputError(f"run.steps must be >= 0, got {steps}")
     seed = _number("run", run, "seed", 0, integer=True)
     until = run.get("until", "steps")
-    if until not in ("steps", "separated", "events"):
+    if until not in UNTIL:
         raise InputError(f"run.until must be steps, separated or events; got {until!r}")
     sim_keys = {k: v for k, v in run.items() if k not in ("steps", "seed", "until")}
     sim_config = SimConfig(**sim_keys)

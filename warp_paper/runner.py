@@ -90,7 +90,7 @@ class Run:
 
     def __post_init__(self):
         if self.simulator is None:
-            self.simulator = Simulator(self.scenario.model, self.scenario.control, self.scenario.sim_config)
+            self.simulator = self.scenario.simulator()
         if "png" in self.options.export:
             _check_gl()
 
@@ -126,7 +126,7 @@ class Run:
             self._log(rec)
             if rec.model is not None:
                 self._write_step(rec)
-            self.stopped = self._stop(rec)
+            self.stopped = sim.stops(rec, sc.until)
             del rec  # a record dropped before the next step never copies its stresses to the host
             if opt.checkpoint_every and sim.state.step % opt.checkpoint_every == 0:
                 sim.drop_solver_cache()
@@ -157,10 +157,6 @@ class Run:
             self.frames = FrameWriter(Path(self.options.out_dir) / "frames", seed=self.scenario.seed)
         except Exception as exc:  # moderngl/EGL raise several types when no context can be made
             raise InputError(f"--export png: cannot create an OpenGL context ({exc})") from None
-
-    def _stop(self, rec: StepRecord) -> bool:
-        until = self.scenario.until
-        return (until == "events" and not rec.events) or (until == "separated" and self.simulator.piece_count() > 1)
 
     def _log(self, rec: StepRecord) -> None:
         # Existing nodes keep their index and rest position through a rebuild.

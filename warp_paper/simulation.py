@@ -20,7 +20,7 @@ import numpy as np
 from .analysis import AnalysisResult, FractureAnalysis
 from .assembly import StiffnessPattern
 from .fracture import make_criterion, select_events
-from .model import Control, FractureEvent, InputError, Model, NodeMap, State
+from .model import UNTIL, Control, FractureEvent, InputError, Model, NodeMap, State
 from .solver import SOLVERS, SingularSystemError, make_solver
 
 __all__ = ["SimConfig", "Simulator", "StepRecord", "SimulationError"]
@@ -342,7 +342,7 @@ class Simulator:
     def run(self, steps: int, until: str = "steps", callback=None) -> list[StepRecord]:
         """Step ``steps`` times (until='steps'), or stop early once the sheet has separated into
         pieces (until='separated') or no node fractured in a step (until='events')."""
-        if until not in ("steps", "separated", "events"):
+        if until not in UNTIL:
             raise InputError(f"run.until must be steps, separated or events; got {until!r}")
         records = []
         for _ in range(steps):
@@ -350,11 +350,14 @@ class Simulator:
             records.append(rec)
             if callback is not None:
                 callback(rec)
-            if until == "events" and not rec.events:
-                break
-            if until == "separated" and self.piece_count() > 1:
+            if self.stops(rec, until):
                 break
         return records
+
+    def stops(self, record: StepRecord, until: str) -> bool:
+        """Whether a run ``until`` 'separated' or 'events' ends after the step of ``record``
+        (the sheet is in pieces now, or no node fractured in that step); 'steps' never does."""
+        return (until == "events" and not record.events) or (until == "separated" and self.piece_count() > 1)
 
     def piece_count(self) -> int:
         return int(self._piece_labels().max()) + 1

@@ -64,16 +64,10 @@ def demo(args) -> int:
     return _render_headless(scenario, Path(args.out), args.frames, 1, getattr(args, "overwrite", False))
 
 
-def _simulator(scenario):
-    from .simulation import Simulator
-
-    return Simulator(scenario.model, scenario.control, scenario.sim_config)
-
-
 def _open_window(scenario, steps_per_frame: int) -> int:
     from warp_paper.viewer.window import ViewerWindow
 
-    return ViewerWindow(_simulator(scenario), steps_per_frame=steps_per_frame, seed=scenario.seed).run()
+    return ViewerWindow(scenario.simulator(), steps_per_frame=steps_per_frame, seed=scenario.seed).run()
 
 
 def _render_headless(scenario, out: Path, frames: int, steps_per_frame: int, overwrite: bool) -> int:
@@ -83,7 +77,7 @@ def _render_headless(scenario, out: Path, frames: int, steps_per_frame: int, ove
 
     from .runner import prepare_out_dir
 
-    session = SimSession(_simulator(scenario), steps_per_frame)
+    session = SimSession(scenario.simulator(), steps_per_frame)
     prepare_out_dir(out, overwrite)
     try:
         result = render_frames(session, frames, out, seed=scenario.seed)

@@ -4,7 +4,6 @@ from the CPU (float64), at 1e6 triangles."""
 
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
