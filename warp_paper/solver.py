@@ -67,7 +67,9 @@ class CholmodSolver:
         self._factor_key = None
         self._ref = None  # K_ref as scipy CSR
         self._touched_nodes: set = set()  # nodes whose rows changed since the factor
-        self._columns: dict = {}  # reduced DOF -> column of W_o = F^-1 e_dof
+        self._columns: dict = {}  # reduced DOF d -> its column in _W
+        self._W = None  # (factor size, capacity) Fortran-ordered columns F^-1 e_d, each solved once
+        self._W_count = 0
         self._previous = None  # the last solution: CG's starting guess
 
     @property
@@ -129,7 +131,7 @@ class CholmodSolver:
         # K_ref is only needed by the low-rank correction, used for systems that do not refactor.
         self._ref = (pattern.to_scipy(values).copy() if pattern.free_count >= self.refactor_after_rebuild_below
                      else None)
-        self._touched_nodes, self._columns = set(), {}
+        self._touched_nodes, self._columns, self._W, self._W_count = set(), {}, None, 0
         self._previous = self._apply_factor(rhs)
         return self._previous
 
@@ -148,17 +150,25 @@ class CholmodSolver:
         return np.unique(dofs[(dofs >= 0) & (dofs < n_old)])
 
     def _w_columns(self, dofs: np.ndarray) -> np.ndarray:
-        """W_o[:, k] = F^-1 e_dofs[k], computed once per DOF (one batched solve for the new ones)."""
+        """The columns of ``_W`` holding F^-1 e_d for each d of ``dofs``; the missing ones are
+        solved in one batch and appended (the set only grows until the next factorization, so
+        columns are stored once and never gathered into a copy)."""
         missing = [int(d) for d in dofs if int(d) not in self._columns]
         if missing:
-            n = self._factor_size
+            n, count = self._factor_size, self._W_count
+            if self._W is None or self._W.shape[1] < count + len(missing):
+                grown = np.empty((n, max(count + len(missing), 2 * count, 16)), order="F")
+                if count:
+                    grown[:, :count] = self._W[:, :count]
+                self._W = grown
             B = np.zeros((n, len(missing)))
             B[missing, np.arange(len(missing))] = 1.0
             X = np.empty_like(B)
             self._factor.solve(B, X)
-            for k, d in enumerate(missing):
-                self._columns[d] = X[:, k].copy()
-        return np.stack([self._columns[int(d)] for d in dofs], axis=1) if len(dofs) else np.zeros((self._factor_size, 0))
+            self._W[:, count:count + len(missing)] = X
+            self._columns.update((d, count + k) for k, d in enumerate(missing))
+            self._W_count = count + len(missing)
+        return np.array([self._columns[int(d)] for d in dofs], dtype=np.int64)
 
     def _preconditioner(self, pattern: StiffnessPattern, values: np.ndarray, tri_nodes=None):
         """M^-1 as a function, or None when the changed set is too large (refactor instead).
@@ -180,9 +190,10 @@ class CholmodSolver:
         ext[: S_o.size, : S_o.size] = self._ref[S_o][:, S_o].toarray()
         ext[S_o.size:, S_o.size:] = np.diag(diag_new)
         E = K_S - ext
-        W_o = self._w_columns(S_o)
+        cols = self._w_columns(S_o)
+        W, stored = self._W, self._W_count
         WS = np.zeros_like(ext)
-        WS[: S_o.size, : S_o.size] = W_o[S_o]
+        WS[: S_o.size, : S_o.size] = W[np.ix_(S_o, cols)] if S_o.size else 0.0
         WS[S_o.size:, S_o.size:] = np.diag(1.0 / diag_new)
         G = la.lu_factor(np.eye(S.size) + WS @ E, check_finite=False)
         base = self._apply_factor_block(diag_new)
@@ -191,7 +202,10 @@ class CholmodSolver:
         def precondition(r):
             y = base(r)
             c = E @ la.lu_solve(G, y[S], check_finite=False)
-            y[:n_old] -= W_o @ c[:k_o]
+            if k_o:
+                coef = np.zeros(stored)
+                coef[cols] = c[:k_o]
+                y[:n_old] -= W[:, :stored] @ coef
             y[n_old:] -= c[k_o:] / diag_new
             return y
 
