@@ -107,6 +107,16 @@ def test_results_are_fetched_lazily_and_kept_when_referenced(device, rng):
         expected = ref.analysis(pos, tri, u, MATERIAL.E, MATERIAL.A, MATERIAL.t, MATERIAL.nu, "cst")
         for key in ("tri_stress", "node_force_tensile", "node_separation", "node_separation_value"):
             _close(getattr(result, key), expected[key], "float64", key)
+    # Single rows read from the device equal the fetched arrays' rows.
+    rows = an.evaluate(pos, tri, u2, MATERIAL, "cst")
+    picked = [(rows.at("node_separation_value", i), rows.at("node_separation_normal", i)) for i in (0, len(pos) - 1)]
+    assert "node_separation_value" in rows.on_device  # reading rows fetched nothing whole
+    for (value, normal), i in zip(picked, (0, len(pos) - 1)):
+        assert value == rows.node_separation_value[i]
+        np.testing.assert_array_equal(normal, rows.node_separation_normal[i])
+    with pytest.raises(IndexError, match="row"):
+        an.evaluate(pos, tri, u2, MATERIAL, "cst").at("node_separation_value", len(pos))
+    del rows
     # A dropped result costs nothing, and the next one is still right.
     del first, second
     third = an.evaluate(pos, tri, u1, MATERIAL, "cst")

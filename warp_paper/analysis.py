@@ -78,6 +78,18 @@ class AnalysisResult:
                 self._host[name] = held
             return held
 
+    def at(self, name: str, index: int):
+        """Row ``index`` of field ``name`` (a scalar or a small array): read alone from the device
+        while the field has not been fetched, so picking a few nodes copies a few values."""
+        with self._lock:
+            held = self._host.get(name)
+            array = self._device.get(name) if held is None else None
+        if held is not None or not isinstance(array, wp.array):
+            return self._get(name)[index]
+        if not 0 <= index < array.shape[0]:
+            raise IndexError(f"{name}: row {index} of {array.shape[0]}")
+        return array[index:index + 1].numpy()[0]
+
     def device_array(self, name: str):
         """The device array of ``name`` while it has not been fetched, else None."""
         array = self._device.get(name)

@@ -103,6 +103,17 @@ class StepRecord:
     model: Optional[Model] = None
 
 
+class _Rows:
+    """``rows[i]``: row i of one field of an AnalysisResult, read alone from the device (the
+    selection reads the value and normal of the chosen nodes only)."""
+
+    def __init__(self, result: AnalysisResult, name: str):
+        self.result, self.name = result, name
+
+    def __getitem__(self, index):
+        return self.result.at(self.name, int(index))
+
+
 class Simulator:
     """Owns a Model, its Control and State, and steps them.
 
@@ -257,7 +268,7 @@ class Simulator:
         value = result.device_array("node_separation_value")
         score = self.analysis.score(result.node_separation_value if value is None else value,
                                     self._node_toughness(), eligible)
-        events = select_events(score, result.node_separation_value, result.node_separation_normal,
+        events = select_events(score, _Rows(result, "node_separation_value"), _Rows(result, "node_separation_normal"),
                                model.tri_nodes, cfg.events_per_step)
         timings["kernels"] = time.perf_counter() - t0
 
@@ -285,7 +296,10 @@ class Simulator:
         return load
 
     def _record(self, x, u, result: AnalysisResult, events, lam, load, timings, detached) -> StepRecord:
-        state = State(node_position=x.copy(), node_displacement=u, time=self.state.time, step=self.state.step,
+        # In paper mode x is the state's own position array, which the step replaces and never
+        # changes; in elastic mode it is the model's rest positions, which a rebuild may reuse.
+        position = x if self.config.mode == "paper" else x.copy()
+        state = State(node_position=position, node_displacement=u, time=self.state.time, step=self.state.step,
                       analysis=result)
         return StepRecord(self.state.step, self.state.time, lam, self.model.node_count, self.model.tri_count,
                           state, events, load, self.control.node_fixed.copy(), list(detached), timings)
