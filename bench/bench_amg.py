@@ -22,6 +22,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench.bench_analysis import simulator  # noqa: E402
 from bench.common import machine, print_table, write_results  # noqa: E402
+from warp_paper.amg import rigid_body_modes  # noqa: E402
 
 
 def jacobi(fine: int = 1, coarse: int = 1) -> dict:
@@ -51,10 +52,7 @@ def system(grid: int):
     K = pattern.to_scipy(sim.analysis.stiffness_values(x, sim.model.tri_nodes, sim.model.material,
                                                        sim.config.element, pattern)).tocsr()
     K.sum_duplicates()
-    B = np.zeros((2 * len(x), 3))
-    B[0::2, 0], B[1::2, 1] = 1.0, 1.0
-    B[0::2, 2], B[1::2, 2] = -x[:, 1], x[:, 0]
-    return K, B[pattern.dof_free >= 0]
+    return K, rigid_body_modes(x)[pattern.dof_free >= 0]
 
 
 def measure(grid: int, name: str, options: dict, K, B) -> dict:

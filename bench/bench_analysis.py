@@ -7,10 +7,13 @@ grids and at 100 x 100 and 317 x 317, in paper mode (K changes every step) and e
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import sys
 import time
 from pathlib import Path
+
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -31,6 +34,16 @@ def simulator(grid: int, mode: str, device: str, solver: str | None = None, dtyp
         sets.append(f'run.solver="{solver}"')
     sc = build(name, apply_overrides(cfg, sets))
     return sc.simulator()
+
+
+def tear_every_step(sim, first) -> tuple[int, float]:
+    """Set the toughness to 0.9 of the largest separation eigenvalue of ``first`` (the record of
+    ``sim``'s first step), so that the sheet tears every step; returns that node and eigenvalue."""
+    value = np.linalg.eigvalsh(first.state.node_separation)[:, 1]
+    node, largest = int(np.argmax(value)), float(value.max())
+    sim.model.material = dataclasses.replace(sim.model.material, tau=0.9 * largest)
+    sim._toughness = None  # the per-node toughness is cached per topology version
+    return node, largest
 
 
 def measure(grid: int, mode: str, device: str, steps: int) -> dict:

@@ -10,7 +10,6 @@ to 0.9 of the first step's largest separation eigenvalue, so that the sheet tear
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import statistics
 import subprocess
@@ -33,7 +32,7 @@ LOOP_PEER_MAX, VECTOR_PEER_MAX = 24, 317
 def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None = None,
            sweeps: int | None = None, dtype: str = "float64") -> dict:
     from bench.peers import loop_analysis, vectorised_analysis
-    from bench.bench_analysis import simulator
+    from bench.bench_analysis import simulator, tear_every_step
 
     sim = simulator(grid, "paper", device, solver, dtype)
     if sweeps is not None:
@@ -41,10 +40,7 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
     t0 = time.perf_counter()
     first = sim.step()
     first_s = time.perf_counter() - t0
-    value = np.linalg.eigvalsh(first.state.node_separation)[:, 1]
-    ours_node, ours_value = int(np.argmax(value)), float(value.max())
-    sim.model.material = dataclasses.replace(sim.model.material, tau=0.9 * ours_value)
-    sim._toughness = None
+    ours_node, ours_value = tear_every_step(sim, first)
     times, phases, events, iterations = [], {}, 0, []
     for _ in range(steps):
         t0 = time.perf_counter()

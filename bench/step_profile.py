@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import cProfile
-import dataclasses
 import io
 import pstats
 import statistics
@@ -20,19 +19,15 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from bench.bench_analysis import simulator  # noqa: E402
+from bench.bench_analysis import simulator, tear_every_step  # noqa: E402
 from bench.common import machine, write_results  # noqa: E402
 
 
 def profile(grid: int, steps: int, device: str, solver: str | None, top: int) -> tuple[dict, str]:
     sim = simulator(grid, "paper", device, solver)
-    first = sim.step()
-    value = np.linalg.eigvalsh(first.state.node_separation)[:, 1]
-    sim.model.material = dataclasses.replace(sim.model.material, tau=0.9 * float(value.max()))
-    sim._toughness = None
+    tear_every_step(sim, sim.step())
     sim.step()  # the first torn step compiles what tearing needs
     prof, times, phases = cProfile.Profile(), [], {}
     for _ in range(steps):

@@ -90,6 +90,18 @@ def _kernels(scalar):
         return wp.where(dof_free[2 * i] >= 0, 1, 0), wp.where(dof_free[2 * i + 1] >= 0, 1, 0)
 
     @wp.func
+    def masked_blocks(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32), params: Params,
+                      dof_free: wp.array(dtype=wp.int32), t: int):
+        # Triangle t's six blocks as they are stored: the six DOF flags read once, not per entry.
+        i0, i1, i2, k00, k11, k22, k01, k12, k20 = triangle_blocks(node_position, tri_nodes, params, t)
+        a0, a1 = free_flags(dof_free, i0)
+        b0, b1 = free_flags(dof_free, i1)
+        c0, c1 = free_flags(dof_free, i2)
+        return (masked_block(k00, a0, a1, a0, a1, 1), masked_block(k11, b0, b1, b0, b1, 1),
+                masked_block(k22, c0, c1, c0, c1, 1), masked_block(k01, a0, a1, b0, b1, 0),
+                masked_block(k12, b0, b1, c0, c1, 0), masked_block(k20, c0, c1, a0, a1, 0))
+
+    @wp.func
     def emit(vals: wp.array(dtype=scalar), t: int, b: int, k: mat22):
         for r in range(2):
             for c in range(2):
@@ -101,16 +113,13 @@ def _kernels(scalar):
                                   values: wp.array(dtype=scalar)):
         # One thread per triangle writing its 24 entries as scalar stores.
         t = wp.tid()
-        i0, i1, i2, k00, k11, k22, k01, k12, k20 = triangle_blocks(node_position, tri_nodes, params, t)
-        a0, a1 = free_flags(dof_free, i0)
-        b0, b1 = free_flags(dof_free, i1)
-        c0, c1 = free_flags(dof_free, i2)
-        emit(values, t, 0, masked_block(k00, a0, a1, a0, a1, 1))
-        emit(values, t, 1, masked_block(k11, b0, b1, b0, b1, 1))
-        emit(values, t, 2, masked_block(k22, c0, c1, c0, c1, 1))
-        emit(values, t, 3, masked_block(k01, a0, a1, b0, b1, 0))
-        emit(values, t, 4, masked_block(k12, b0, b1, c0, c1, 0))
-        emit(values, t, 5, masked_block(k20, c0, c1, a0, a1, 0))
+        m00, m11, m22, m01, m12, m20 = masked_blocks(node_position, tri_nodes, params, dof_free, t)
+        emit(values, t, 0, m00)
+        emit(values, t, 1, m11)
+        emit(values, t, 2, m22)
+        emit(values, t, 3, m01)
+        emit(values, t, 4, m12)
+        emit(values, t, 5, m20)
 
     @wp.kernel(module="unique")
     def apply_stiffness_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
@@ -129,19 +138,15 @@ def _kernels(scalar):
                                          params: Params, dof_free: wp.array(dtype=wp.int32),
                                          blocks_out: wp.array(dtype=mat22)):
         # One thread per triangle writing its six 2x2 blocks as six whole-matrix stores (the values
-        # array seen as mat22: entry 4 b + 2 r + c is element [r, c] of block b). Both variants
-        # read the six DOF flags once per triangle, not twice per entry.
+        # array seen as mat22: entry 4 b + 2 r + c is element [r, c] of block b).
         t = wp.tid()
-        i0, i1, i2, k00, k11, k22, k01, k12, k20 = triangle_blocks(node_position, tri_nodes, params, t)
-        a0, a1 = free_flags(dof_free, i0)
-        b0, b1 = free_flags(dof_free, i1)
-        c0, c1 = free_flags(dof_free, i2)
-        blocks_out[6 * t + 0] = masked_block(k00, a0, a1, a0, a1, 1)
-        blocks_out[6 * t + 1] = masked_block(k11, b0, b1, b0, b1, 1)
-        blocks_out[6 * t + 2] = masked_block(k22, c0, c1, c0, c1, 1)
-        blocks_out[6 * t + 3] = masked_block(k01, a0, a1, b0, b1, 0)
-        blocks_out[6 * t + 4] = masked_block(k12, b0, b1, c0, c1, 0)
-        blocks_out[6 * t + 5] = masked_block(k20, c0, c1, a0, a1, 0)
+        m00, m11, m22, m01, m12, m20 = masked_blocks(node_position, tri_nodes, params, dof_free, t)
+        blocks_out[6 * t + 0] = m00
+        blocks_out[6 * t + 1] = m11
+        blocks_out[6 * t + 2] = m22
+        blocks_out[6 * t + 3] = m01
+        blocks_out[6 * t + 4] = m12
+        blocks_out[6 * t + 5] = m20
 
     return eval_tri_stiffness_kernel, apply_stiffness_kernel, eval_tri_stiffness_blocks_kernel
 

@@ -61,6 +61,15 @@ class _Level:
     r: wp.array
 
 
+def rigid_body_modes(x: np.ndarray) -> np.ndarray:
+    """(2N, 3) the plane's rigid-body modes at positions x (N, 2): the two translations and the
+    rotation, in interleaved (x, y) DOF order; smoothed aggregation's near-null space."""
+    B = np.zeros((2 * len(x), 3))
+    B[0::2, 0], B[1::2, 1] = 1.0, 1.0
+    B[0::2, 2], B[1::2, 2] = -x[:, 1], x[:, 0]
+    return B
+
+
 def _csr_device(M, device) -> tuple:
     M = M.tocsr()
     M.sort_indices()
@@ -130,9 +139,7 @@ class WarpAMGSolver:
         solved = np.flatnonzero(mask)  # full index of each reduced DOF (ascending)
         K = pattern.to_scipy(values).copy()  # a copy: the pattern caches its CSR
         K.sum_duplicates()
-        B = np.zeros((n_full, 3))
-        B[0::2, 0], B[1::2, 1] = 1.0, 1.0
-        B[0::2, 2], B[1::2, 2] = -x[:, 1], x[:, 0]
+        B = rigid_body_modes(x)
         ml = pyamg.smoothed_aggregation_solver(K, B=B[solved], max_coarse=self.max_coarse, max_levels=12, keep=False,
                                                strength=("symmetric", {"theta": self.theta}))
         dev = self.device
@@ -359,6 +366,12 @@ class WarpAMGSolver:
         xd, tri, params, count, corners, mask, _ = fine
         krylov.fine_apply(xd, tri, params, count, corners, mask, v, b, w, mode, out)
 
+    def _extra_sweeps(self, fine, x, b, w, scratch) -> None:
+        """The fine-level sweeps beyond the first: x <- x + w (b - K x), through ``scratch``."""
+        for _ in range(self.sweeps - 1):
+            self._apply_fine(fine, x, b, w, 2, scratch)
+            wp.copy(x, scratch)
+
     def _vcycle(self, fine, b0, z, ext) -> None:
         """z = M^-1 b0: one V-cycle, one damped Jacobi sweep before and after each coarse correction."""
         levels = self._levels
@@ -370,9 +383,7 @@ class WarpAMGSolver:
         top = levels[0]
         x0, r0 = self._vector("v_x0", n_full), self._vector("v_r0", n_full)
         krylov.scale(w0, b0, x0)  # the first sweep, from 0
-        for _ in range(self.sweeps - 1):  # x0 <- x0 + w (b0 - K x0), through r0 as scratch
-            self._apply_fine(fine, x0, b0, w0, 2, r0)
-            wp.copy(x0, r0)
+        self._extra_sweeps(fine, x0, b0, w0, r0)
         self._apply_fine(fine, x0, b0, w0, 1, r0)
         n_base = self._P0.shape[0]
         krylov.csr_apply(*top.R, r0, r0, r0, 0, levels[1].b)
@@ -395,9 +406,7 @@ class WarpAMGSolver:
         if ext is not None:
             tail = x0[n_base:]
             krylov.csr_apply(*ext[0], levels[1].x2, tail, tail, 3, tail)
-        for _ in range(self.sweeps - 1):
-            self._apply_fine(fine, x0, b0, w0, 2, r0)
-            wp.copy(x0, r0)
+        self._extra_sweeps(fine, x0, b0, w0, r0)
         self._apply_fine(fine, x0, b0, w0, 2, z)
 
     def _iteration(self, fine, x, r, z, p, ap, s, ext) -> None:

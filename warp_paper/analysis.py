@@ -136,11 +136,12 @@ class FractureAnalysis:
             self._buffers[name] = held
         return held
 
-    def _upload(self, name: str, array: np.ndarray, dtype) -> wp.array:
-        """``array`` on the device: wrapped without a copy on the CPU, copied into a buffer on a GPU."""
-        array = np.ascontiguousarray(array, dtype=self.dtype)
+    def _upload(self, name: str, array: np.ndarray, dtype, host_dtype=None) -> wp.array:
+        """``array`` (as ``host_dtype``, default the analysis dtype) on the device: wrapped without
+        a copy on the CPU, copied into a buffer on a GPU."""
+        array = np.ascontiguousarray(array, dtype=self.dtype if host_dtype is None else host_dtype)
         if self.device == "cpu":
-            return wp.array(array, dtype=dtype, device="cpu", copy=False)
+            return wp.array(array, dtype=dtype, device="cpu", copy=False)  # the array keeps ``array`` alive
         buf = self._buffer(name, array.shape[0], dtype)
         wp.copy(buf, wp.array(array, dtype=dtype, device="cpu", copy=False))
         return buf
@@ -151,32 +152,15 @@ class FractureAnalysis:
         host = array.numpy()
         return host.copy() if self.device == "cpu" else host
 
-    def _cached_values(self, name: str, source: np.ndarray, dtype) -> wp.array:
-        """``source`` (floats) on the device, uploaded again only when the host array object changes."""
+    def _cached(self, name: str, source: np.ndarray, dtype, host_dtype=np.int32) -> wp.array:
+        """Device copy of ``source`` (a topology array, by default), refreshed only when the host
+        array object changes."""
         held = self._buffers.get(name)
         if held is not None and held[0] is source and held[1] == source.shape:
             return held[2]
-        dev = self._upload(name + "_data", source, dtype)
-        self._buffers[name] = (source, source.shape, dev)
-        return dev
-
-    def _upload_ints(self, name: str, flags: np.ndarray) -> wp.array:
-        """An int32 copy of ``flags`` (bools or integers) on the device, in a reused buffer."""
-        host = np.ascontiguousarray(flags, dtype=np.int32)
-        if self.device == "cpu":
-            return wp.array(host, dtype=wp.int32, device="cpu", copy=False)  # the array keeps host alive
-        buf = self._buffer(name, host.shape[0], wp.int32)
-        wp.copy(buf, wp.array(host, dtype=wp.int32, device="cpu", copy=False))
-        return buf
-
-    def _cached(self, name: str, source: np.ndarray, dtype) -> wp.array:
-        """Device copy of a topology array, refreshed only when the host array object changes."""
-        held = self._buffers.get(name)
-        if held is not None and held[0] is source and held[1] == source.shape:
-            return held[2]
-        arr = np.ascontiguousarray(source, dtype=np.int32)
+        arr = np.ascontiguousarray(source, dtype=host_dtype)
         dev = wp.array(arr, dtype=dtype, device=self.device, copy=self.device != "cpu")
-        self._buffers[name] = (source, source.shape, dev, arr)  # arr kept alive: the CPU array wraps it
+        self._buffers[name] = (source, source.shape, dev)
         return dev
 
     def update_topology(self, tri_nodes: np.ndarray, changed: np.ndarray, node_count: int | None = None,
@@ -318,8 +302,8 @@ class FractureAnalysis:
         n = value.shape[0]
         if len(node_toughness) != n or len(node_eligible) != n:
             raise ValueError(f"score: {n} values, {len(node_toughness)} toughnesses, {len(node_eligible)} flags")
-        tau = self._cached_values("score_tau", node_toughness, self.scalar)
-        eligible = self._upload_ints("score_eligible", node_eligible)
+        tau = self._cached("score_tau", node_toughness, self.scalar, self.dtype)
+        eligible = self._upload("score_eligible", node_eligible, wp.int32, np.int32)
         out = self._buffer("node_score", n, self.scalar)
         selection.score_fracture_nodes(value, tau, eligible, out)
         return self._host(out)

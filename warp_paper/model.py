@@ -201,8 +201,7 @@ class Control:
         load[n_old:] = np.where(is_copy[:, None], load[src], 0.0)
         disp = np.empty((n_old + k, 2))
         disp[:n_old] = self.node_fixed_displacement
-        d = self.node_fixed_displacement
-        disp[n_old:] = (1.0 - w)[:, None] * d[s[:, 0]] + w[:, None] * d[s[:, 1]]
+        disp[n_old:] = node_map.appended(self.node_fixed_displacement)
         # Built from a validated control by finite operations: the O(N) checks of __init__ are skipped.
         out = object.__new__(Control)
         out.node_fixed, out.node_load, out.node_fixed_displacement, out.load_rate = fixed, load, disp, self.load_rate
@@ -239,9 +238,12 @@ class NodeMap:
 
     def interpolate(self, old_values: np.ndarray) -> np.ndarray:
         """Per-node values (positions, displacements) on the new numbering."""
+        return np.concatenate([old_values, self.appended(old_values)])
+
+    def appended(self, old_values: np.ndarray) -> np.ndarray:
+        """The appended nodes' values, interpolated from their sources' ``old_values``."""
         s, w = self.node_source, self.node_weight.reshape((-1,) + (1,) * (old_values.ndim - 1))
-        new = (1.0 - w) * old_values[s[:, 0]] + w * old_values[s[:, 1]]
-        return np.concatenate([old_values, new.astype(old_values.dtype)])
+        return ((1.0 - w) * old_values[s[:, 0]] + w * old_values[s[:, 1]]).astype(old_values.dtype)
 
 
 @dataclass
