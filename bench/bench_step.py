@@ -30,13 +30,15 @@ LOOP_PEER_MAX, VECTOR_PEER_MAX = 24, 317
 
 
 def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None = None,
-           sweeps: int | None = None, dtype: str = "float64") -> dict:
+           sweeps: int | None = None, dtype: str = "float64", amg_precision: str | None = None) -> dict:
     from bench.peers import loop_analysis, vectorised_analysis
     from bench.bench_analysis import simulator, tear_every_step
 
     sim = simulator(grid, "paper", device, solver, dtype)
     if sweeps is not None:
         sim.solver.sweeps = sweeps  # before the first solve: nothing is captured yet
+    if amg_precision is not None:
+        sim.solver.precision = amg_precision  # before the first set-up
     t0 = time.perf_counter()
     first = sim.step()
     first_s = time.perf_counter() - t0
@@ -88,6 +90,8 @@ def main(argv=None) -> None:
     ap.add_argument("--no-peers", action="store_true")
     ap.add_argument("--solver", choices=["cholmod", "scipy", "warp-cg", "warp-amg"], help="default: cholmod")
     ap.add_argument("--sweeps", type=int, help="warp-amg: fine-level Jacobi sweeps per side of the V-cycle")
+    ap.add_argument("--amg-precision", choices=["float32", "float64"],
+                    help="warp-amg: the hierarchy matrices' value precision (default: the solver's, float32)")
     ap.add_argument("--dtype", choices=["float64", "float32"], default="float64",
                     help="the analysis kernels' precision (the solve is float64 either way)")
     ap.add_argument("--worker", type=int, help=argparse.SUPPRESS)
@@ -95,9 +99,11 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     if args.sweeps is not None and (args.solver != "warp-amg" or args.sweeps < 1):
         ap.error("--sweeps needs --solver warp-amg and a count >= 1")
+    if args.amg_precision is not None and args.solver != "warp-amg":
+        ap.error("--amg-precision needs --solver warp-amg")
     if args.worker:
         print("RESULT " + json.dumps(worker(args.worker, args.steps, args.device, not args.no_peers, args.solver,
-                                            args.sweeps, args.dtype)))
+                                            args.sweeps, args.dtype, args.amg_precision)))
         return
     grids = [int(g) for g in args.grids.split(",")] if args.grids else [g for g in GRIDS if not args.quick or g <= 100]
     rows = []
@@ -111,6 +117,8 @@ def main(argv=None) -> None:
         if args.sweeps is not None:
             cmd += ["--sweeps", str(args.sweeps)]
         cmd += ["--dtype", args.dtype]
+        if args.amg_precision is not None:
+            cmd += ["--amg-precision", args.amg_precision]
         out = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
         lines = [l for l in out.stdout.splitlines() if l.startswith("RESULT ")]
         if not lines:
@@ -130,8 +138,10 @@ def main(argv=None) -> None:
     print(f"peers agree (same fracture node, eigenvalue to 1e-6): {agree}")
     name = (f"step_{args.device.split(':')[0]}" + (f"_{args.solver}" if args.solver else "")
             + (f"_sweeps{args.sweeps}" if args.sweeps is not None else "")
-            + ("_float32" if args.dtype == "float32" else ""))
+            + ("_float32" if args.dtype == "float32" else "")
+            + (f"_amg{args.amg_precision}" if args.amg_precision is not None else ""))
     write_results(name, {"machine": machine(args.device), "solver": args.solver, "sweeps": args.sweeps,
+                         "amg_precision": args.amg_precision,
                          "dtype": args.dtype, "rows": rows,
                          "peers_agree": agree},
                   table)

@@ -7,7 +7,9 @@ system is blockdiag(K_ff, I) and the reduced solution is its solved rows.
 The fine-level product ``K v`` is matrix-free and gathered: one thread per node walks the node's
 triangle corners (the node-to-corner table the analysis keeps through rebuilds) and sums the rows of each element
 matrix, recomputed from the positions (no atomics, no assembled matrix to rebuild after a mesh
-change). The coarse levels are CSR matrices. Every product kernel has a ``mode``:
+change). The coarse levels are sparse matrices (:class:`DeviceMatrix`: sliced ELL, or CSR with a
+block of lanes per row on small levels) whose values may be stored in float32 while vectors and
+sums stay float64. Every product kernel has a ``mode``:
 
     0: out = A v        1: out = b - A v        2: out = v + w * (b - A v)  (a damped Jacobi sweep)
     3: out = b + A v    (prolongation added to a level's iterate, b being that iterate)
@@ -19,14 +21,15 @@ synchronisation and can be captured once as a CUDA graph and replayed.
 
 import functools
 
+import numpy as np
 import warp as wp
 
 from .material import material_struct
 from .stiffness import tri_stiffness_func
 from .types import linalg
 
-__all__ = ["CHUNK", "fine_apply", "fine_diagonal", "csr_apply", "dense_apply", "scale", "dot", "cg_step",
-           "cg_direction", "copy_scalar"]
+__all__ = ["CHUNK", "fine_apply", "fine_diagonal", "csr_apply", "sell_layout", "DeviceMatrix", "dense_apply",
+           "scale", "dot", "cg_step", "cg_direction", "copy_scalar"]
 
 CHUNK = 1024
 """Items each block of a reduction sums before one atomic add (REDUCE_LANES lanes, coalesced reads)."""
@@ -138,31 +141,50 @@ def _fine_kernels():
     return fine_apply_kernel, fine_diagonal_kernel
 
 
-@wp.kernel
-def _csr_apply_kernel(indptr: wp.array(dtype=wp.int32), indices: wp.array(dtype=wp.int32), data: wp.array(dtype=f64),
-                      v: wp.array(dtype=f64), b: wp.array(dtype=f64), w: wp.array(dtype=f64), mode: int,
-                      out: wp.array(dtype=f64)):
-    i = wp.tid()
-    av = f64(0.0)
-    for k in range(indptr[i], indptr[i + 1]):
-        av += data[k] * v[indices[k]]
-    out[i] = _row_result(mode, av, v, b, w, i)
+@functools.lru_cache(maxsize=None)
+def _matrix_kernels(scalar):
+    """The three sparse-product kernels for matrix values stored as ``scalar`` (float64, or
+    float32 for the V-cycle's coarse levels): products accumulate in float64 either way."""
 
+    @wp.kernel(module="unique")
+    def csr_apply_kernel(indptr: wp.array(dtype=wp.int32), indices: wp.array(dtype=wp.int32),
+                         data: wp.array(dtype=scalar), v: wp.array(dtype=f64), b: wp.array(dtype=f64),
+                         w: wp.array(dtype=f64), mode: int, out: wp.array(dtype=f64)):
+        i = wp.tid()
+        av = f64(0.0)
+        for k in range(indptr[i], indptr[i + 1]):
+            av += f64(data[k]) * v[indices[k]]
+        out[i] = _row_result(mode, av, v, b, w, i)
 
-@wp.kernel
-def _csr_apply_lanes_kernel(indptr: wp.array(dtype=wp.int32), indices: wp.array(dtype=wp.int32),
-                            data: wp.array(dtype=f64), v: wp.array(dtype=f64), b: wp.array(dtype=f64),
-                            w: wp.array(dtype=f64), mode: int, out: wp.array(dtype=f64)):
-    # A block of lanes per row: the lanes read the row's entries side by side (coalesced), and the
-    # block sums their partial sums. For long rows (the coarse levels, the restriction).
-    i, lane = wp.tid()
-    lanes = wp.block_dim()
-    s = f64(0.0)
-    for k in range(indptr[i] + lane, indptr[i + 1], lanes):
-        s += data[k] * v[indices[k]]
-    total = wp.tile_sum(wp.tile(s))
-    if lane == 0:
-        out[i] = _row_result(mode, total[0], v, b, w, i)
+    @wp.kernel(module="unique")
+    def csr_apply_lanes_kernel(indptr: wp.array(dtype=wp.int32), indices: wp.array(dtype=wp.int32),
+                               data: wp.array(dtype=scalar), v: wp.array(dtype=f64), b: wp.array(dtype=f64),
+                               w: wp.array(dtype=f64), mode: int, out: wp.array(dtype=f64)):
+        # A block of lanes per row: the lanes read the row's entries side by side (coalesced), and
+        # the block sums their partial sums. For long rows on small levels.
+        i, lane = wp.tid()
+        lanes = wp.block_dim()
+        s = f64(0.0)
+        for k in range(indptr[i] + lane, indptr[i + 1], lanes):
+            s += f64(data[k]) * v[indices[k]]
+        total = wp.tile_sum(wp.tile(s))
+        if lane == 0:
+            out[i] = _row_result(mode, total[0], v, b, w, i)
+
+    @wp.kernel(module="unique")
+    def sell_apply_kernel(slice_start: wp.array(dtype=wp.int32), indices: wp.array(dtype=wp.int32),
+                          data: wp.array(dtype=scalar), v: wp.array(dtype=f64), b: wp.array(dtype=f64),
+                          w: wp.array(dtype=f64), mode: int, out: wp.array(dtype=f64)):
+        # Sliced ELL (sell_layout): a thread per row; the SLICE threads of a slice read entry k of
+        # their rows side by side, so every load of the warp is one contiguous run.
+        i = wp.tid()
+        s = i // SLICE
+        av = f64(0.0)
+        for k in range(slice_start[s] + i - s * SLICE, slice_start[s + 1], SLICE):
+            av += f64(data[k]) * v[indices[k]]
+        out[i] = _row_result(mode, av, v, b, w, i)
+
+    return csr_apply_kernel, csr_apply_lanes_kernel, sell_apply_kernel
 
 
 @wp.kernel
@@ -249,21 +271,95 @@ def fine_diagonal(x, tri, params, count, corners, mask, weight: float, out) -> N
 
 
 LANES_FROM = 16
-"""Rows of this many entries on average or more get a block of :data:`LANES` lanes each on a GPU."""
+"""Rows of this many entries on average or more get a block of :data:`LANES` lanes each on a GPU
+(csr_apply's default; DeviceMatrix takes lanes only on levels below LANES_BELOW_ROWS rows)."""
 LANES = 32
+SLICE = 32
+"""Rows per slice of the sliced-ELL layout: one warp, each thread a row."""
+LANES_BELOW_ROWS = 65536
+"""DeviceMatrix on a GPU: a matrix with fewer rows than this and long rows (LANES_FROM) takes
+the CSR lanes kernel, whose short loops suit a level too small to fill the GPU with a thread per
+row; larger ones take sliced ELL."""
 
 
 def csr_apply(indptr, indices, data, v, b, w, mode: int, out, lanes: bool | None = None) -> None:
     """A CSR product (module docstring's modes): one thread per row of ``out``, or (``lanes``, by
-    default for long rows on a GPU) a block of lanes per row."""
+    default for long rows on a GPU) a block of lanes per row. ``data``: float64 or float32."""
     rows = out.shape[0]
     if lanes is None:
         lanes = out.device.is_cuda and data.shape[0] >= LANES_FROM * rows
+    kernels = _matrix_kernels(data.dtype)
     if lanes:
-        wp.launch_tiled(_csr_apply_lanes_kernel, dim=[rows], inputs=[indptr, indices, data, v, b, w, mode, out],
+        wp.launch_tiled(kernels[1], dim=[rows], inputs=[indptr, indices, data, v, b, w, mode, out],
                         block_dim=LANES, device=out.device)
     else:
-        wp.launch(_csr_apply_kernel, dim=rows, inputs=[indptr, indices, data, v, b, w, mode, out], device=out.device)
+        wp.launch(kernels[0], dim=rows, inputs=[indptr, indices, data, v, b, w, mode, out], device=out.device)
+
+
+def sell_layout(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, dtype=np.float64):
+    """CSR -> sliced ELL with SLICE rows a slice: (slice_start (S + 1,), indices, data).
+
+    Slice s holds rows [s SLICE, (s + 1) SLICE), each padded to the slice's longest row, column-
+    major: entry k of row r sits at slice_start[s] + k SLICE + r mod SLICE. Padding entries have
+    the value 0 and column 0. The AMG levels of the paper's scene pad by 1 to 30%.
+    """
+    n = len(indptr) - 1
+    length = np.diff(indptr).astype(np.int64)
+    slices = -(-n // SLICE)
+    padded = np.zeros(slices * SLICE, dtype=np.int64)
+    padded[:n] = length
+    width = padded.reshape(slices, SLICE).max(axis=1, initial=0)
+    start = np.zeros(slices + 1, dtype=np.int64)
+    np.cumsum(width * SLICE, out=start[1:])
+    if start[-1] >= 2**31:
+        raise ValueError(f"sell_layout: {start[-1]} padded entries do not fit 32-bit offsets")
+    row = np.repeat(np.arange(n, dtype=np.int64), length)
+    k = np.arange(row.shape[0], dtype=np.int64) - indptr[row]
+    dest = start[row // SLICE] + k * SLICE + row % SLICE
+    out_indices = np.zeros(start[-1], dtype=np.int32)
+    out_indices[dest] = indices
+    out_data = np.zeros(start[-1], dtype=dtype)
+    out_data[dest] = data
+    return start.astype(np.int32), out_indices, out_data
+
+
+class DeviceMatrix:
+    """A sparse matrix on the device for the V-cycle: sliced ELL (a thread per row, coalesced),
+    or on a GPU CSR with a block of lanes per row for a small level of long rows
+    (LANES_BELOW_ROWS). ``dtype``: the stored values, float64 or float32 (products accumulate in
+    float64). ``apply`` takes the module docstring's modes."""
+
+    def __init__(self, M, device, dtype=np.float64, layout: str | None = None):
+        M = M.tocsr()
+        M.sort_indices()
+        device = wp.get_device(device)
+        self.shape, self.nnz = M.shape, int(M.nnz)
+        rows = M.shape[0]
+        if layout is None:
+            long_rows = M.nnz >= LANES_FROM * rows
+            layout = "lanes" if device.is_cuda and long_rows and rows < LANES_BELOW_ROWS else "sell"
+        if layout not in ("sell", "lanes", "csr"):
+            raise ValueError(f"DeviceMatrix layout must be sell, lanes or csr, got {layout!r}")
+        self.layout = layout
+        wdtype = wp.float32 if np.dtype(dtype) == np.float32 else wp.float64
+        if layout == "sell":
+            ptr, indices, data = sell_layout(M.indptr, M.indices, M.data, dtype)
+        else:
+            ptr, indices, data = M.indptr.astype(np.int32), M.indices.astype(np.int32), M.data.astype(dtype)
+        self.ptr = wp.array(ptr, dtype=wp.int32, device=device)
+        self.indices = wp.array(indices, dtype=wp.int32, device=device)
+        self.data = wp.array(data, dtype=wdtype, device=device)
+        self.stored = int(data.shape[0])  # entries held, padding included
+
+    def apply(self, v, b, w, mode: int, out) -> None:
+        rows = out.shape[0]
+        if rows == 0:
+            return
+        if self.layout == "sell":
+            wp.launch(_matrix_kernels(self.data.dtype)[2], dim=rows,
+                      inputs=[self.ptr, self.indices, self.data, v, b, w, mode, out], device=out.device)
+        else:
+            csr_apply(self.ptr, self.indices, self.data, v, b, w, mode, out, lanes=self.layout == "lanes")
 
 
 def dense_apply(a, v, out) -> None:

@@ -89,6 +89,58 @@ def test_csr_dot_and_cg_kernels_match_numpy(device, rng):
     np.testing.assert_allclose(rr.numpy()[0], r_want @ r_want, rtol=1e-12)
 
 
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+@pytest.mark.parametrize("layout", ["sell", "lanes", "csr"])
+def test_device_matrix_products_match_numpy(device, layout, dtype, rng):
+    import scipy.sparse as sp
+
+    # Row lengths from 0 to ~60 (empty rows, a last slice partly filled): 203 rows, 150 columns.
+    lengths = rng.integers(0, 60, size=203)
+    lengths[[0, 40, 202]] = 0
+    rows = np.repeat(np.arange(203), lengths)
+    cols = np.concatenate([rng.choice(150, size=k, replace=False) for k in lengths])
+    A = sp.csr_matrix((rng.normal(size=rows.shape[0]), (rows, cols)), shape=(203, 150))
+    stored = A.copy()
+    stored.data = stored.data.astype(dtype).astype(np.float64)  # the values as the device holds them
+    dev = lambda a: wp.array(a, dtype=wp.float64, device=device)  # noqa: E731
+    M = krylov.DeviceMatrix(A, device, dtype=dtype, layout=layout)
+    assert M.layout == layout and M.nnz == A.nnz and M.stored >= A.nnz
+    v, b, w = rng.normal(size=150), rng.normal(size=203), rng.normal(size=203)
+    Av = stored @ v
+    for mode, want in ((0, Av), (1, b - Av), (3, b + Av)):
+        out = wp.zeros(203, dtype=wp.float64, device=device)
+        M.apply(dev(v), dev(b), dev(w), mode, out)
+        np.testing.assert_allclose(out.numpy(), want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
+    S = (A[:, :150].T @ A[:, :150]).tocsr()  # square: the Jacobi-sweep mode
+    square = krylov.DeviceMatrix(S, device, dtype=dtype, layout=layout)
+    S.data = S.data.astype(dtype).astype(np.float64)
+    x, b, w = rng.normal(size=150), rng.normal(size=150), rng.normal(size=150)
+    out = wp.zeros(150, dtype=wp.float64, device=device)
+    square.apply(dev(x), dev(b), dev(w), 2, out)
+    want = x + w * (b - S @ x)
+    np.testing.assert_allclose(out.numpy(), want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
+
+
+def test_sell_layout_places_each_entry_column_major_in_its_slice(rng):
+    import scipy.sparse as sp
+
+    A = sp.random(70, 40, density=0.2, random_state=np.random.RandomState(3), format="csr")
+    start, indices, data = krylov.sell_layout(A.indptr, A.indices, A.data)
+    C = krylov.SLICE
+    width = [max(np.diff(A.indptr)[s * C:(s + 1) * C]) for s in range(3)]
+    np.testing.assert_array_equal(start, np.concatenate([[0], np.cumsum(np.array(width) * C)]))
+    for r in (0, 33, 69):
+        s = r // C
+        for k in range(A.indptr[r + 1] - A.indptr[r]):
+            at = start[s] + k * C + r % C
+            assert indices[at] == A.indices[A.indptr[r] + k] and data[at] == A.data[A.indptr[r] + k]
+    assert np.count_nonzero(data) == A.nnz and data.sum() == pytest.approx(A.data.sum())
+    empty = krylov.sell_layout(np.zeros(1, np.int64), np.zeros(0, np.int32), np.zeros(0))
+    assert [a.shape[0] for a in empty] == [1, 0, 0]
+    with pytest.raises(ValueError, match="layout"):
+        krylov.DeviceMatrix(A, "cpu", layout="dense")
+
+
 @pytest.mark.parametrize("element", ["truss", "cst"])
 @pytest.mark.parametrize("n", [4, 24])
 def test_solve_matches_cholmod(device, element, n, rng):
@@ -107,10 +159,10 @@ def test_solve_matches_cholmod(device, element, n, rng):
     assert solver.stats.setups == 1 and (again < first or again <= solver.check_every)
 
 
-@pytest.mark.parametrize("sweeps", [1, 3])
-def test_vcycle_is_a_symmetric_positive_preconditioner(rng, sweeps):
+@pytest.mark.parametrize("sweeps,precision", [(1, "float32"), (3, "float32"), (1, "float64")])
+def test_vcycle_is_a_symmetric_positive_preconditioner(rng, sweeps, precision):
     mesh, pattern, analysis, values = _system(rng, "cpu", n=24)
-    solver = WarpAMGSolver(analysis, sweeps=sweeps)
+    solver = WarpAMGSolver(analysis, sweeps=sweeps, precision=precision)
     op = (mesh.node_position, mesh.tri_nodes, MATERIAL, "truss")
     solver.solve(pattern, values, rng.normal(size=pattern.free_count), operator=op)
     mask = (pattern.dof_free >= 0).astype(np.int32)
@@ -158,6 +210,26 @@ def test_strength_threshold_keeps_weak_connections_out_of_the_aggregates(rng):
     for bad in (-0.1, 1.0, "0.1", True):
         with pytest.raises(ValueError, match="theta"):
             WarpAMGSolver(analysis, theta=bad)
+
+
+def test_float32_hierarchy_reaches_the_float64_solution(device, rng):
+    mesh, pattern, analysis, values = _system(rng, device, n=24)
+    op = (mesh.node_position, mesh.tri_nodes, MATERIAL, "truss")
+    rhs = rng.normal(size=pattern.free_count)
+    expected = CholmodSolver().solve(pattern, values, rhs)
+    iterations = {}
+    for precision in ("float64", "float32"):
+        solver = WarpAMGSolver(analysis, rtol=1e-11, precision=precision, max_coarse=50)
+        x = solver.solve(pattern, values, rhs, operator=op)
+        np.testing.assert_allclose(x, expected, rtol=1e-8, atol=1e-8 * np.abs(expected).max())
+        assert solver.stats.last_residual <= 1e-11 and len(solver.stats.level_sizes) > 2
+        assert solver._levels[1].A.data.dtype == (wp.float32 if precision == "float32" else wp.float64)
+        iterations[precision] = solver.stats.last_iterations
+    # rounding the hierarchy's values to float32 leaves the preconditioner as good
+    assert iterations["float32"] <= iterations["float64"] + (solver.check_every if device != "cpu" else 1)
+    for bad in ("float16", "half", None):
+        with pytest.raises(ValueError, match="precision"):
+            WarpAMGSolver(analysis, precision=bad)
 
 
 def test_that_does_not_converge_raises(rng):

@@ -48,12 +48,12 @@ class AMGStats:
 
 @dataclass
 class _Level:
-    """A coarse level on the device: its CSR matrix, the prolongation from the next level and the
-    restriction to it, the damped Jacobi scaling, and its work vectors."""
+    """A coarse level on the device: its matrix, the prolongation from the next level and the
+    restriction to it (krylov.DeviceMatrix), the damped Jacobi scaling, and its work vectors."""
 
-    A: tuple
-    P: tuple | None
-    R: tuple | None
+    A: krylov.DeviceMatrix | None
+    P: krylov.DeviceMatrix | None
+    R: krylov.DeviceMatrix | None
     w: wp.array
     b: wp.array
     x: wp.array
@@ -68,14 +68,6 @@ def rigid_body_modes(x: np.ndarray) -> np.ndarray:
     B[0::2, 0], B[1::2, 1] = 1.0, 1.0
     B[0::2, 2], B[1::2, 2] = -x[:, 1], x[:, 0]
     return B
-
-
-def _csr_device(M, device) -> tuple:
-    M = M.tocsr()
-    M.sort_indices()
-    return (wp.array(M.indptr.astype(np.int32), dtype=wp.int32, device=device),
-            wp.array(M.indices.astype(np.int32), dtype=wp.int32, device=device),
-            wp.array(M.data.astype(np.float64), dtype=wp.float64, device=device))
 
 
 class WarpAMGSolver:
@@ -93,6 +85,11 @@ class WarpAMGSolver:
     connections: larger and denser coarse levels (operator complexity 2.44 against 1.43 at 1e6
     triangles), but 21 cold CG iterations to 1e-9 against 58 there (bench/bench_amg.py). Larger thresholds coarsen too slowly for these meshes (0.25: no
     convergence in 300 iterations at 2e5 triangles).
+    precision: how the hierarchy's matrices (coarse levels, prolongations, restrictions) store
+    their values: 'float32' (the default: a third less memory traffic per V-cycle) or 'float64'.
+    Vectors, sums and the fine level stay float64. The rounded matrices are a fixed symmetric
+    operator (each restriction is its prolongation's transpose, rounded alike), so the V-cycle
+    stays a symmetric preconditioner and CG converges to the same rtol in the float64 system.
     """
 
     name = "warp-amg"
@@ -100,12 +97,15 @@ class WarpAMGSolver:
 
     def __init__(self, analysis, rtol: float = 1e-9, max_iterations: int = 400, max_coarse: int = 300,
                  omega: float = 4.0 / 3.0, resetup_growth: float = 2.0, check_every: int = 4,
-                 use_graph: bool | None = None, sweeps: int = 1, theta: float = 0.1):
+                 use_graph: bool | None = None, sweeps: int = 1, theta: float = 0.1,
+                 precision: str = "float32"):
         if isinstance(sweeps, bool) or not isinstance(sweeps, int) or sweeps < 1:
             raise ValueError(f"warp-amg: sweeps must be an integer >= 1, got {sweeps!r}")
         if isinstance(theta, bool) or not isinstance(theta, (int, float)) or not 0.0 <= theta < 1.0:
             raise ValueError(f"warp-amg: theta must be a number in [0, 1), got {theta!r}")
-        self.sweeps, self.theta = sweeps, float(theta)
+        if precision not in ("float32", "float64"):
+            raise ValueError(f"warp-amg: precision must be float32 or float64, got {precision!r}")
+        self.sweeps, self.theta, self.precision = sweeps, float(theta), precision
         self.analysis = analysis
         self.device = wp.get_device(analysis.device)
         self.rtol, self.max_iterations, self.max_coarse = rtol, max_iterations, max_coarse
@@ -143,7 +143,7 @@ class WarpAMGSolver:
         ml = pyamg.smoothed_aggregation_solver(K, B=B[solved], max_coarse=self.max_coarse, max_levels=12, keep=False,
                                                strength=("symmetric", {"theta": self.theta}))
         dev = self.device
-
+        matrix = self._matrix
         def weight(A):
             # rho(D^-1 A) through the symmetric D^-1/2 A D^-1/2 (same spectrum): dense when small.
             d = A.diagonal()
@@ -163,7 +163,7 @@ class WarpAMGSolver:
             P0 = sp.csr_matrix((P0.data, (solved[P0.row], P0.col)), shape=(n_full, P0.shape[1]))
             P0.sort_indices()
             self._P0 = P0
-            self._P0_device = _csr_device(P0, dev)
+            self._P0_device = matrix(P0)
         self._P0_ext, self._ext_device = None, None
         levels = []
         for k, lvl in enumerate(ml.levels):
@@ -171,9 +171,9 @@ class WarpAMGSolver:
             w, d = weight(lvl.A) if k > 0 else (None, None)
             size = lvl.A.shape[0]
             vec = [wp.zeros(size, dtype=wp.float64, device=dev) for _ in range(4)]
-            levels.append(_Level(A=_csr_device(lvl.A, dev) if k > 0 else None,
-                                 P=None if last else (_csr_device(lvl.P, dev) if k > 0 else None),
-                                 R=None if last else _csr_device((P0 if k == 0 else lvl.P).T, dev),
+            levels.append(_Level(A=matrix(lvl.A) if k > 0 else None,
+                                 P=None if last else (matrix(lvl.P) if k > 0 else None),
+                                 R=None if last else matrix((P0 if k == 0 else lvl.P).T),
                                  w=wp.array(w / d, dtype=wp.float64, device=dev) if k > 0 else None,
                                  b=vec[0], x=vec[1], x2=vec[2], r=vec[3]))
         coarse = ml.levels[-1].A.toarray()
@@ -234,9 +234,13 @@ class WarpAMGSolver:
             if ext.shape[0] < tail.shape[0]:  # appended without a remap: those DOFs get no coarse row
                 ext = sp.vstack([ext, sp.csr_matrix((tail.shape[0] - ext.shape[0], ext.shape[1]))]).tocsr()
             ext = (sp.diags(tail.astype(np.float64)) @ ext).tocsr()
-            held = self._ext_device = (tail.copy(), _csr_device(ext, self.device), _csr_device(ext.T, self.device))
+            held = self._ext_device = (tail.copy(), self._matrix(ext), self._matrix(ext.T))
             self._graph = None
         return held[1], held[2]
+
+    def _matrix(self, M) -> krylov.DeviceMatrix:
+        """A hierarchy matrix (scipy sparse) on the device, its values in ``precision``."""
+        return krylov.DeviceMatrix(M, self.device, dtype=np.dtype(self.precision))
 
     def _compatible(self, mask: np.ndarray) -> bool:
         old = self._mask_host
@@ -386,26 +390,26 @@ class WarpAMGSolver:
         self._extra_sweeps(fine, x0, b0, w0, r0)
         self._apply_fine(fine, x0, b0, w0, 1, r0)
         n_base = self._P0.shape[0]
-        krylov.csr_apply(*top.R, r0, r0, r0, 0, levels[1].b)
+        top.R.apply(r0, r0, r0, 0, levels[1].b)
         if ext is not None:  # the appended DOFs' share of the restriction
             tail = r0[n_base:]
-            krylov.csr_apply(*ext[1], tail, levels[1].b, tail, 3, levels[1].b)
+            ext[1].apply(tail, levels[1].b, tail, 3, levels[1].b)
         for k in range(1, len(levels) - 1):
             lv, nxt = levels[k], levels[k + 1]
             krylov.scale(lv.w, lv.b, lv.x)
-            krylov.csr_apply(*lv.A, lv.x, lv.b, lv.w, 1, lv.r)
-            krylov.csr_apply(*lv.R, lv.r, lv.r, lv.r, 0, nxt.b)
+            lv.A.apply(lv.x, lv.b, lv.w, 1, lv.r)
+            lv.R.apply(lv.r, lv.r, lv.r, 0, nxt.b)
         last = levels[-1]
         krylov.dense_apply(self._coarse_inverse, last.b, last.x2)
         for k in range(len(levels) - 2, 0, -1):
             lv, nxt = levels[k], levels[k + 1]
-            krylov.csr_apply(*lv.P, nxt.x2, lv.x, lv.x, 3, lv.x)
-            krylov.csr_apply(*lv.A, lv.x, lv.b, lv.w, 2, lv.x2)
+            lv.P.apply(nxt.x2, lv.x, lv.x, 3, lv.x)
+            lv.A.apply(lv.x, lv.b, lv.w, 2, lv.x2)
         head = x0[:n_base] if n_full > n_base else x0
-        krylov.csr_apply(*self._P0_device, levels[1].x2, head, head, 3, head)
+        self._P0_device.apply(levels[1].x2, head, head, 3, head)
         if ext is not None:
             tail = x0[n_base:]
-            krylov.csr_apply(*ext[0], levels[1].x2, tail, tail, 3, tail)
+            ext[0].apply(levels[1].x2, tail, tail, 3, tail)
         self._extra_sweeps(fine, x0, b0, w0, r0)
         self._apply_fine(fine, x0, b0, w0, 2, z)
 

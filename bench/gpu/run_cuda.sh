@@ -25,6 +25,8 @@ for b in ${BENCHES:-kernels step}; do
     step-cpu) timeout 400 python3 bench/bench_step.py --device cpu --solver cholmod --grids ${GRIDS:-24,317,708} --no-peers 2>&1 | tail -8 ;;
     profile) timeout 300 python3 bench/step_profile.py --device cuda --solver warp-amg --grid ${PROFILE_GRID:-708} --steps 4 2>&1 | head -12 ;;
     sweeps) for n in 1 2 3; do timeout 300 python3 bench/bench_step.py --device cuda --solver warp-amg --sweeps $n --grids ${GRIDS:-708} --no-peers 2>&1 | tail -3; done ;;
+    step-amg64) timeout 400 python3 bench/bench_step.py --device cuda --solver warp-amg --amg-precision float64 --grids ${GRIDS:-24,317,708} --no-peers 2>&1 | tail -8 ;;
+    solve-profile) timeout 400 python3 bench/gpu/solve_profile.py --grids ${PROFILE_GRID:-708} 2>&1 | grep -v '^ ' | tail -30 ;;
     step-cholmod) timeout 280 python3 bench/bench_step.py --device cuda --solver cholmod --grids ${GRIDS:-24,317,708} --no-peers 2>&1 | tail -8 ;;
   esac
 done

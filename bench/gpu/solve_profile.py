@@ -31,6 +31,39 @@ def main(argv=None):
     (RESULTS / f"solve_profile_{args.device.split(':')[0]}.json").write_text(json.dumps(results, indent=1))
 
 
+LAYOUTS = ("sell", "lanes", "csr")
+
+
+def hierarchy_products(solver, sim, pattern, device, t) -> list:
+    """Each hierarchy matrix's product (mode 0) in every layout and value precision: the solver
+    sets its hierarchy up once more while its host matrices are recorded."""
+    host = []
+    keep = solver._matrix
+    solver._matrix = lambda M: host.append(M.tocsr()) or keep(M)
+    solver._stale = True
+    solver.solve(pattern, sim.analysis.stiffness_values(sim.state.node_position, sim.model.tri_nodes,
+                                                        sim.model.material, sim.config.element, pattern),
+                 pattern.reduce(sim.control.node_load),
+                 operator=(sim.state.node_position, sim.model.tri_nodes, sim.model.material, sim.config.element))
+    del solver._matrix
+    rows = []
+    for i, M in enumerate(host):
+        entry = {"matrix": i, "shape": list(M.shape), "nnz": int(M.nnz), "nnz_per_row": M.nnz / max(M.shape[0], 1)}
+        vin = wp.array(np.ones(M.shape[1]), dtype=wp.float64, device=device)
+        vout = wp.zeros(M.shape[0], dtype=wp.float64, device=device)
+        for layout in LAYOUTS:
+            for dtype in (np.float64, np.float32):
+                dm = krylov.DeviceMatrix(M, device, dtype=dtype, layout=layout)
+                ms = t(lambda: dm.apply(vin, vout, vout, 0, vout))
+                moved = dm.stored * (4 + np.dtype(dtype).itemsize) + 4 * len(dm.ptr) + 8 * (M.shape[1] + M.shape[0])
+                entry[f"{layout}_{np.dtype(dtype).name}_ms"] = ms
+                entry[f"{layout}_{np.dtype(dtype).name}_GB_per_s"] = moved / (ms * 1e-3) / 1e9
+        entry["default_layout"] = krylov.DeviceMatrix(M, device, dtype=np.float32).layout
+        rows.append(entry)
+        print(json.dumps(entry))
+    return rows
+
+
 def profile(grid: int, args) -> dict:
     sim = simulator(grid, "paper", args.device, "warp-amg")
     for _ in range(2):
@@ -49,25 +82,7 @@ def profile(grid: int, args) -> dict:
     rows = {"fine_apply": t(lambda: solver._apply_fine(fine, v, v, v, 0, out)),
             "fine_diagonal": t(lambda: krylov.fine_diagonal(*fine[:6], 1.0, out)),
             "dot": t(lambda: krylov.dot(v, v, solver._vector("rr", 1)))}
-    levels = []
-    for k, lv in enumerate(solver._levels if len(solver._levels) > 1 else []):
-        entry = {"level": k, "size": int(lv.b.shape[0])}
-        mats = {"R": lv.R, "A": lv.A, "P": lv.P if k > 0 else solver._P0_device}
-        for name, csr in mats.items():
-            if csr is None:
-                continue
-            rows_n = csr[0].shape[0] - 1
-            if name == "R":
-                vin, vout = (v if k == 0 else lv.r), solver._levels[k + 1].b
-            elif name == "A":
-                vin, vout = lv.x, lv.r
-            else:
-                vin, vout = solver._levels[k + 1].x2, (out[:rows_n] if k == 0 else lv.x)
-            entry[f"{name}_nnz_per_row"] = csr[2].shape[0] / max(rows_n, 1)
-            for lanes in (False, True):
-                entry[f"{name}_{'lanes' if lanes else 'thread'}_ms"] = t(
-                    lambda: krylov.csr_apply(*csr, vin, vout, vout, 0, vout, lanes=lanes))
-        levels.append(entry)
+    levels = hierarchy_products(solver, sim, pattern, args.device, t)
     r, z = solver._vector("r", n), solver._vector("z", n)
     wp.copy(r, v)
     rows["vcycle"] = t(lambda: solver._vcycle(fine, r, z, ext))
