@@ -62,6 +62,31 @@ def test_paper_mode_accumulates_deformation():
     np.testing.assert_array_equal(r2.state.node_position, r1.state.node_position + r1.state.node_displacement)
 
 
+def test_prescribed_displacements_are_met_with_equilibrium_inside():
+    """Fixed nodes with a prescribed displacement: the solve gives them exactly that (scaled by
+    the load factor), and every free DOF is in equilibrium under K u (no load is applied)."""
+    import reference as ref
+    from warp_paper import Control, Material, Model, grid_mesh
+    from warp_paper.simulation import Simulator
+
+    model = Model.from_mesh(grid_mesh(1.0, 1.0, 6, 6), Material(E=3.0e9, A=1.0e-6, t=1.0e-4, nu=0.3, tau=1e30))
+    y = model.node_rest_position[:, 1]
+    fixed = (y <= 1e-9) | (y >= 1.0 - 1e-9)
+    disp = np.zeros((model.node_count, 2))
+    disp[y >= 1.0 - 1e-9] = [2e-5, 1e-4]  # the top row pulled up and sideways; the bottom held
+    control = Control(node_fixed=fixed, node_load=np.zeros((model.node_count, 2)), node_fixed_displacement=disp)
+    sim = Simulator(model, control, SimConfig(mode="elastic", dt=0.5, device="cpu"))
+    rec = sim.step()
+    u = rec.state.node_displacement
+    np.testing.assert_allclose(u[fixed], disp[fixed] * rec.load_factor, rtol=1e-12)
+    m = model.material
+    K = ref.global_stiffness(model.node_rest_position, model.tri_nodes, m.E, m.A, m.t, m.nu, sim.config.element)
+    force = (K @ u.reshape(-1)).reshape(-1, 2)
+    assert np.abs(u[~fixed]).max() > 1e-6  # the inside moved
+    np.testing.assert_allclose(force[~fixed], 0.0, atol=1e-9 * np.abs(force[fixed]).max())
+    np.testing.assert_allclose(force[fixed].sum(axis=0), 0.0, atol=1e-9 * np.abs(force[fixed]).max())
+
+
 def test_select_events_best_first_and_independent():
     tri = np.array([[0, 1, 2], [1, 3, 2], [3, 4, 2], [4, 5, 6]])
     score = np.array([0.5, 3.0, 2.5, 1.5, 0.1, 1.2, 0.0])

@@ -227,7 +227,7 @@ class Simulator:
         lam = self.load_factor(sim_time)
         x = self.state.node_position if cfg.mode == "paper" else model.node_rest_position
         load = self._load(lam)
-        prescribed = np.where(control.node_fixed[:, None], control.node_fixed_displacement * lam, 0.0)
+        prescribed = self._prescribed(lam)
         timings["prepare"] = time.perf_counter() - t0
 
         t0 = time.perf_counter()
@@ -238,7 +238,7 @@ class Simulator:
 
         values = assemble if matrix_free else assemble()  # a matrix-free solver assembles only to set up
         rhs = pattern.reduce(load)
-        if np.any(prescribed):
+        if prescribed is not None:
             rhs -= pattern.reduce(self.analysis.apply_stiffness(x, model.tri_nodes, model.material, cfg.element,
                                                                 prescribed))
         timings["assemble"] = time.perf_counter() - t0
@@ -255,7 +255,8 @@ class Simulator:
         operator = (x, model.tri_nodes, model.material, cfg.element)
         u = pattern.expand(self.solver.solve(pattern, values, rhs, key=key, touched_nodes=touched, matvec=product,
                                              operator=operator), fill=prescribed)
-        u[~node_solved] = 0.0
+        if not node_solved.all():
+            u[~node_solved] = 0.0
         if not np.all(np.isfinite(u)):
             raise SimulationError(f"step {self.state.step}: the solve produced non-finite displacements")
         timings["solve"] = time.perf_counter() - t0
@@ -289,11 +290,25 @@ class Simulator:
 
     def _load(self, lam: float) -> np.ndarray:
         """The step's nodal load: the control's scaled by lam, plus the drag spring's."""
+        dragged = self.drag is not None and self.drag[0] < self.model.node_count
+        if lam == 1.0 and not dragged:
+            return self.control.node_load  # never changed in place: a rebuild makes new arrays
         load = self.control.node_load * lam
-        if self.drag is not None and self.drag[0] < self.model.node_count:
+        if dragged:
             node, target, k = self.drag
             load[node] += k * (target - self.state.node_position[node])
         return load
+
+    def _prescribed(self, lam: float):
+        """(N, 2) the fixed nodes' prescribed displacements scaled by lam, or None when all are 0
+        (the usual case: then the step skips the K u_p product)."""
+        fixed = np.flatnonzero(self.control.node_fixed)
+        given = self.control.node_fixed_displacement[fixed] * lam
+        if not np.any(given):
+            return None
+        prescribed = np.zeros_like(self.control.node_fixed_displacement)
+        prescribed[fixed] = given
+        return prescribed
 
     def _record(self, x, u, result: AnalysisResult, events, lam, load, timings, detached) -> StepRecord:
         # In paper mode x is the state's own position array, which the step replaces and never
