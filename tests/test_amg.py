@@ -271,13 +271,22 @@ def test_tearing_run_matches_cholmod_and_keeps_its_hierarchy(device, mode):
     for solver in ("cholmod", "warp-amg"):
         sim = Simulator(sc.model, sc.control, SimConfig(**{**sc.sim_config.__dict__, "solver": solver,
                                                           "device": device}))
-        runs[solver] = (sim, [sim.step() for _ in range(8)])
+        inputs, evaluate = [], sim.analysis.evaluate
+        sim.analysis.evaluate = lambda x, *a, **k: inputs.append(type(x)) or evaluate(x, *a, **k)
+        runs[solver] = (sim, [sim.step(keep_model=True) for _ in range(8)])
+        # warp-amg hands the analysis its device positions and solution; CHOLMOD's are uploaded
+        assert set(inputs) == ({wp.array} if solver == "warp-amg" else {np.ndarray}), inputs
     (_, ref_recs), (sim, recs) = runs["cholmod"], runs["warp-amg"]
     assert sum(len(r.events) for r in recs) >= 3
+    fresh = FractureAnalysis("cpu")
     for a, b in zip(ref_recs, recs):
         assert [e.node for e in a.events] == [e.node for e in b.events]
         ua, ub = a.state.node_displacement, b.state.node_displacement
         np.testing.assert_allclose(ub, ua, rtol=1e-6, atol=1e-7 * np.abs(ua).max())
+        # The analysis read the solver's device x and u in place: it is that of the host arrays.
+        want = fresh.evaluate(b.state.node_position, b.model.tri_nodes, ub, sim.model.material,
+                              sim.config.element).node_separation
+        np.testing.assert_allclose(b.state.node_separation, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
     assert len(sim.solver.stats.level_sizes) > 1
     assert sim.solver.stats.setups == 1  # the first hierarchy served every rebuild
 
@@ -294,3 +303,15 @@ def test_default_solver_is_warp_amg_for_large_sheets_on_a_gpu():
     assert sim._default_solver(large) == "cholmod"  # the CPU: CHOLMOD at every size
     sim.analysis.device = "cuda"  # the choice on a GPU (no GPU needed to check it)
     assert sim._default_solver(small) == "cholmod" and sim._default_solver(large) == "warp-amg"
+
+
+def test_analysis_reads_device_inputs_in_place_and_names_a_mismatch(rng):
+    mesh = ref.random_mesh(rng, "grid", 5)
+    x, tri = mesh.node_position, mesh.tri_nodes
+    u = rng.normal(size=x.shape) * 1e-4
+    host = FractureAnalysis("cpu").evaluate(x, tri, u, MATERIAL, "truss")
+    xd, ud = (wp.array(a, dtype=krylov.vec2d, device="cpu") for a in (x, u))
+    on_device = FractureAnalysis("cpu").evaluate(xd, tri, ud, MATERIAL, "truss")
+    np.testing.assert_array_equal(on_device.node_separation, host.node_separation)
+    with pytest.raises(ValueError, match=r"expected float32 \(2,\)"):
+        FractureAnalysis("cpu", dtype="float32").evaluate(xd, tri, ud, MATERIAL, "truss")

@@ -127,6 +127,7 @@ class WarpAMGSolver:
         self._graph = None
         self._graph_key = None
         self._version = 0
+        self._solved_for = None  # (host positions, their device copy, the solution) of the last solve
 
     # -- set-up ------------------------------------------------------------------------------
     def _setup(self, pattern: StiffnessPattern, values: np.ndarray, x: np.ndarray, mask: np.ndarray) -> None:
@@ -265,6 +266,7 @@ class WarpAMGSolver:
 
         if operator is None:
             raise ValueError("warp-amg needs the operator (node_position, tri_nodes, material, element)")
+        self._solved_for = None
         if pattern.free_count == 0 or not np.any(rhs):
             return np.zeros(pattern.free_count)
         x_host, tri_nodes, material, element = operator
@@ -305,8 +307,23 @@ class WarpAMGSolver:
             self._stale = True  # the next solve sets up a fresh hierarchy
         full = self._download(x, "x_cg")
         self._previous = full
+        self._solved_for = (x_host, fine[0], x)
         phases.update(cg=t3 - t2 - phases["capture"], download=time.perf_counter() - t3)
         return full[solved]
+
+    def device_state(self, node_position: np.ndarray):
+        """(positions, displacements) as (N,) float64 vec2 device arrays, straight from the last
+        solve, when it was for ``node_position`` (the same host array): the analysis can read
+        them in place instead of uploading both again. The displacements are the solve's full
+        vector (0 at every unsolved DOF), so they equal the step's host displacements wherever
+        no prescribed displacement fills the fixed DOFs (the caller checks that). Valid until the
+        next solve; None otherwise."""
+        held = getattr(self, "_solved_for", None)
+        if held is None or held[0] is not node_position:
+            return None
+        _, xd, u = held
+        view = wp.array(ptr=u.ptr, dtype=krylov.vec2d, shape=(xd.shape[0],), device=u.device, copy=False)
+        return xd, view
 
     @staticmethod
     def _values(values) -> np.ndarray:

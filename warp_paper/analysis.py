@@ -112,6 +112,14 @@ for _name in AnalysisResult.FIELDS:
 del _name
 
 
+def _describe(dtype) -> str:
+    """'float64 (2,)' for a Warp vector type, 'float64 (2, 2)' for a matrix, 'float64' for a scalar."""
+    scalar = getattr(dtype, "_wp_scalar_type_", None)
+    if scalar is None:
+        return dtype.__name__
+    return f"{scalar.__name__} {tuple(getattr(dtype, '_shape_', ()))}"
+
+
 class FractureAnalysis:
     """Launches the analysis kernels on ``device`` in precision ``dtype`` ('float32'/'float64')."""
 
@@ -139,6 +147,11 @@ class FractureAnalysis:
     def _upload(self, name: str, array: np.ndarray, dtype, host_dtype=None) -> wp.array:
         """``array`` (as ``host_dtype``, default the analysis dtype) on the device: wrapped without
         a copy on the CPU, copied into a buffer on a GPU."""
+        if isinstance(array, wp.array):  # already on the device (a solver's vectors): used in place
+            if array.dtype != dtype or str(array.device) != str(wp.get_device(self.device)):
+                raise ValueError(f"{name}: a device array of {_describe(array.dtype)} on {array.device}, "
+                                 f"expected {_describe(dtype)} on {self.device}")
+            return array
         array = np.ascontiguousarray(array, dtype=self.dtype if host_dtype is None else host_dtype)
         if self.device == "cpu":
             return wp.array(array, dtype=dtype, device="cpu", copy=False)  # the array keeps ``array`` alive
@@ -251,8 +264,9 @@ class FractureAnalysis:
         """Stress, split, nodal forces and separation tensor for one solved configuration.
 
         deterministic: sum each node's forces in a fixed order (bitwise reproducible on a GPU)
-        instead of with atomics."""
-        n, m = len(node_position), len(tri_nodes)
+        instead of with atomics. node_position and node_displacement: (N, 2) host arrays, or
+        (N,) vec2 arrays of this analysis' dtype already on its device (read in place)."""
+        n, m = node_position.shape[0], len(tri_nodes)
         previous = self._pending() if self._pending is not None else None
         if previous is not None:  # still referenced: fetch it before its buffers are overwritten
             previous.materialize()

@@ -264,7 +264,12 @@ class Simulator:
         t0 = time.perf_counter()
         deterministic = (self.analysis.device.startswith("cuda") if cfg.deterministic is None
                          else cfg.deterministic)
-        result = self.analysis.evaluate(x, model.tri_nodes, u, model.material, cfg.element, deterministic)
+        # The solver's device copies of x and u when it has them (warp-amg): no second upload.
+        held = None
+        if prescribed is None and hasattr(self.solver, "device_state") and self.analysis.dtype == np.float64:
+            held = self.solver.device_state(x)
+        xa, ua = held if held is not None else (x, u)
+        result = self.analysis.evaluate(xa, model.tri_nodes, ua, model.material, cfg.element, deterministic)
         eligible = node_solved & ~control.node_fixed
         value = result.device_array("node_separation_value")
         score = self.analysis.score(result.node_separation_value if value is None else value,
