@@ -29,7 +29,7 @@ from .stiffness import tri_stiffness_func
 from .types import linalg
 
 __all__ = ["CHUNK", "fine_apply", "fine_diagonal", "csr_apply", "sell_layout", "DeviceMatrix", "dense_apply",
-           "scale", "dot", "cg_step", "cg_direction", "copy_scalar"]
+           "scale", "dot", "cg_step", "cg_direction", "zero_unmasked", "copy_scalar"]
 
 CHUNK = 1024
 """Items each block of a reduction sums before one atomic add (REDUCE_LANES lanes, coalesced reads)."""
@@ -252,6 +252,13 @@ def _cg_direction_kernel(p: wp.array(dtype=f64), z: wp.array(dtype=f64), rz_new:
 
 
 @wp.kernel
+def _zero_unmasked_kernel(v: wp.array(dtype=f64), mask: wp.array(dtype=wp.int32)):
+    i = wp.tid()
+    if mask[i] == 0:
+        v[i] = f64(0.0)
+
+
+@wp.kernel
 def _copy_scalar_kernel(src: wp.array(dtype=f64), dst: wp.array(dtype=f64)):
     dst[0] = src[0]
 
@@ -394,6 +401,11 @@ def cg_step(x, r, p, ap, rz, pap, rr) -> None:
 def cg_direction(p, z, rz_new, rz_old) -> None:
     """p = z + (rz_new / rz_old) p."""
     wp.launch(_cg_direction_kernel, dim=p.shape[0], inputs=[p, z, rz_new, rz_old], device=p.device)
+
+
+def zero_unmasked(v, mask) -> None:
+    """v[i] = 0 where mask[i] == 0 (the DOFs not solved for), in place."""
+    wp.launch(_zero_unmasked_kernel, dim=v.shape[0], inputs=[v, mask], device=v.device)
 
 
 def copy_scalar(src, dst) -> None:

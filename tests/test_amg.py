@@ -315,3 +315,25 @@ def test_analysis_reads_device_inputs_in_place_and_names_a_mismatch(rng):
     np.testing.assert_array_equal(on_device.node_separation, host.node_separation)
     with pytest.raises(ValueError, match=r"expected float32 \(2,\)"):
         FractureAnalysis("cpu", dtype="float32").evaluate(xd, tri, ud, MATERIAL, "truss")
+
+
+def test_start_is_the_last_solution_grown_by_the_remapped_dofs(device, rng):
+    from warp_paper.model import NodeMap
+
+    mesh, pattern, analysis, values = _system(rng, device, n=8)
+    op = (mesh.node_position, mesh.tri_nodes, MATERIAL, "truss")
+    solver = WarpAMGSolver(analysis)
+    solver.solve(pattern, values, rng.normal(size=pattern.free_count), operator=op)
+    prev = solver._previous.copy()
+    n = mesh.node_count
+    # two rebuilds before the next solve: a copy of node 5 and a node between 7 and 9, then a node
+    # between node 5's copy (node n) and node 2
+    solver.remap(NodeMap(n, node_source=np.array([[5, 5], [7, 9]]), node_weight=np.array([0.0, 0.25])))
+    solver.remap(NodeMap(n + 2, node_source=np.array([[n, 2]]), node_weight=np.array([0.5])))
+    node = prev.reshape(-1, 2)
+    grown = np.concatenate([node, [node[5], 0.75 * node[7] + 0.25 * node[9]]])
+    grown = np.concatenate([grown, [0.5 * grown[n] + 0.5 * grown[2]]]).reshape(-1)
+    mask = np.ones(2 * (n + 3), dtype=np.int32)
+    mask[[1, 2 * n + 2]] = 0  # two DOFs out of the solve start at 0
+    x = solver._start(mask.shape[0], wp.array(mask, dtype=wp.int32, device=device))
+    np.testing.assert_allclose(x.numpy(), grown * mask, rtol=1e-15)

@@ -122,7 +122,8 @@ class WarpAMGSolver:
         self._ext_device = None  # (mask bytes, P_ext CSR, R_ext CSR) on the device
         self._fresh_iterations = None
         self._stale = False
-        self._previous = None  # host (2N,) last solution: CG's next starting guess
+        self._previous = None  # host (2N,) last solution; its device copy is CG's next starting guess
+        self._appended = []  # host starting values of the DOFs rebuilds appended since (remap)
         self._vectors: dict = {}
         self._graph = None
         self._graph_key = None
@@ -207,8 +208,14 @@ class WarpAMGSolver:
         cols = np.concatenate([dof[:, None, :], dof[:, None, :] + 1], axis=1).reshape(-1)
         vals = np.repeat(np.stack([1.0 - w, w], axis=1), 2, axis=0).reshape(-1)
         S = sp.csr_matrix((vals, (rows, cols)), shape=(2 * k, n_old))
-        if self._previous is not None and self._previous.shape[0] == n_old:
-            self._previous = np.concatenate([self._previous, S @ self._previous])
+        prev, known = self._previous, self._known_dofs()
+        if prev is not None and known == n_old:
+            start = S[:, : prev.shape[0]] @ prev
+            if known > prev.shape[0]:
+                start += S[:, prev.shape[0]:] @ np.concatenate(self._appended)
+            self._appended.append(start)
+        else:
+            self._previous, self._appended = None, []  # lost track: the next solve starts from 0
         if self._P0 is not None and self._mask_host is not None:
             n_base = self._P0.shape[0]
             if n_old < n_base:
@@ -284,7 +291,7 @@ class WarpAMGSolver:
         staged[:] = 0.0
         staged[solved] = rhs
         self._upload(b, "b")
-        x = self._start(mask.shape[0])
+        x = self._start(mask.shape[0], fine[5])
         t2 = time.perf_counter()
         phases.update(operator=t1 - t0, upload=t2 - t1)
         iters, residual = self._pcg(fine, b, x, ext)
@@ -296,6 +303,8 @@ class WarpAMGSolver:
             more, residual = self._pcg(fine, b, x, None)
             iters += more
         self.stats.last_iterations, self.stats.last_residual = iters, residual
+        if not residual <= self.rtol:
+            self._previous, self._appended = None, []  # x holds no solution: the next solve starts from 0
         if not np.isfinite(residual):
             raise SingularSystemError("warp-amg: CG diverged (the stiffness matrix is singular or indefinite)")
         if not residual <= self.rtol:
@@ -369,18 +378,32 @@ class WarpAMGSolver:
         wp.synchronize_device(self.device)
         return host.copy()
 
-    def _start(self, n_full: int) -> wp.array:
-        """CG's first iterate: the previous solution (remapped through rebuilds), else 0."""
-        x = self._vector("x_cg", n_full)
-        prev = self._previous
-        if prev is None:
+    def _known_dofs(self) -> int:
+        """DOFs with a starting value: the last solution's and those appended since."""
+        if self._previous is None:
+            return 0
+        return self._previous.shape[0] + sum(a.shape[0] for a in self._appended)
+
+    def _start(self, n_full: int, mask: wp.array) -> wp.array:
+        """CG's first iterate: the previous solution, still on the device in the last solve's
+        vector, grown by the values remap gave the appended DOFs (only those are uploaded), else
+        0; zero at the unsolved DOFs, so that CG leaves them exactly 0."""
+        held = self._vectors.get("x_cg")
+        if self._previous is None or held is None:
+            x = self._vector("x_cg", n_full)
             x.zero_()
+        elif held.shape[0] == n_full:
+            x = held  # it holds the last solution
         else:
-            start = self._staging("x_cg", n_full)
-            k = min(prev.shape[0], n_full)
-            start[:k] = prev[:k]
-            start[k:] = 0.0
-            self._upload(x, "x_cg")
+            x = wp.zeros(n_full, dtype=wp.float64, device=self.device)
+            k = min(held.shape[0], n_full)
+            wp.copy(x, held, count=k)
+            if self._appended and n_full > k:
+                tail = np.concatenate(self._appended)[: n_full - k]
+                wp.copy(x, wp.array(tail, dtype=wp.float64, device="cpu"), dest_offset=k, count=tail.shape[0])
+            self._vectors["x_cg"], self._graph = x, None
+        self._appended = []
+        krylov.zero_unmasked(x, mask)
         return x
 
     def _apply_fine(self, fine, v, b, w, mode, out):
