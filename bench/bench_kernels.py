@@ -30,6 +30,7 @@ def bytes_moved(kernel: str, tris: int, nodes: int, s: int) -> int:
     table = {
         "eval_tri_stiffness": tri + v2 * nodes + 4 * 2 * nodes + 24 * s * tris,
         "eval_tri_stiffness_blocks": tri + v2 * nodes + 4 * 2 * nodes + 24 * s * tris,
+        "eval_tri_stiffness_coalesced": tri + v2 * nodes + 4 * 2 * nodes + 24 * s * tris,
         "eval_tri_stress": tri + 2 * v2 * nodes + m22 * tris,
         "split_tri_stress": 3 * m22 * tris,
         "accumulate_node_forces": tri + v2 * nodes + 2 * m22 * tris + 2 * (2 * v2 + 2 * m22) * nodes,
@@ -80,6 +81,8 @@ def setup(tris: int, device: str, dtype: str):
                                                                    variant="triangle"),
         "eval_tri_stiffness_blocks": lambda: stiffness.eval_tri_stiffness(x, tri, params, dof_free, values,
                                                                           variant="block"),
+        "eval_tri_stiffness_coalesced": lambda: stiffness.eval_tri_stiffness(x, tri, params, dof_free, values,
+                                                                             variant="coalesced"),
         "eval_tri_stress": lambda: stress.eval_tri_stress(x, tri, u, params, s),
         "split_tri_stress": lambda: split.split_tri_stress(s, sp, sm),
         "accumulate_node_forces": lambda: forces.accumulate_node_forces(x, tri, params, sp, sm, fp, fm, op, om),

@@ -59,6 +59,50 @@ def tri_stiffness_func(scalar):
 
 
 @functools.lru_cache(maxsize=None)
+def tri_block_func(scalar):
+    """``wp.func`` (x0, x1, x2, params, b) -> block b of the triangle (BLOCK_PAIRS order), alone:
+    the same values as the b-th block of :func:`tri_stiffness_func`."""
+    la = linalg(scalar)
+    vec2, mat22 = la.vec2, la.mat22
+    Params = material_struct(scalar)
+    lame = lame_func(scalar)
+
+    @wp.func
+    def corner(x0: vec2, x1: vec2, x2: vec2, k: int) -> vec2:
+        return wp.where(k == 0, x0, wp.where(k == 1, x1, x2))
+
+    @wp.func
+    def bar(xa: vec2, xb: vec2, p: Params) -> mat22:
+        d = xb - xa
+        length = wp.length(d)
+        n = d / length
+        return wp.outer(n, n) * (p.E * p.A / length)
+
+    @wp.func
+    def block(x0: vec2, x1: vec2, x2: vec2, p: Params, b: int) -> mat22:
+        # Diagonal blocks b = 0, 1, 2 (i = j = b); off-diagonal b = 3, 4, 5: (i, j) = (b - 3, b - 2 mod 3).
+        i = wp.where(b < 3, b, b - 3)
+        j = wp.where(b < 3, b, (b - 2) % 3)
+        out = mat22()
+        if p.model == TRUSS:
+            xi = corner(x0, x1, x2, i)
+            if b < 3:  # the two bars at node i
+                out = bar(xi, corner(x0, x1, x2, (i + 1) % 3), p) + bar(xi, corner(x0, x1, x2, (i + 2) % 3), p)
+            else:
+                out = -bar(xi, corner(x0, x1, x2, j), p)
+        else:
+            g0, g1, g2, area = la.shape_gradients(x0, x1, x2)
+            lam, mu = lame(p)
+            gi = corner(g0, g1, g2, i)
+            gj = corner(g0, g1, g2, j)
+            eye = wp.identity(n=2, dtype=scalar)
+            out = (wp.outer(gi, gj) * lam + wp.outer(gj, gi) * mu + eye * (mu * wp.dot(gi, gj))) * (area * p.t)
+        return out
+
+    return block
+
+
+@functools.lru_cache(maxsize=None)
 def _kernels(scalar):
     la = linalg(scalar)
     vec2, mat22 = la.vec2, la.mat22
@@ -148,10 +192,34 @@ def _kernels(scalar):
         blocks_out[6 * t + 4] = m12
         blocks_out[6 * t + 5] = m20
 
-    return eval_tri_stiffness_kernel, apply_stiffness_kernel, eval_tri_stiffness_blocks_kernel
+    one_block = tri_block_func(scalar)
+
+    @wp.kernel(module="unique")
+    def eval_tri_stiffness_coalesced_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
+                                            params: Params, dof_free: wp.array(dtype=wp.int32),
+                                            blocks_out: wp.array(dtype=mat22)):
+        # One thread per (triangle, block): consecutive threads write consecutive 2x2 blocks, so a
+        # warp's stores are one contiguous run; the triangle's nodes are read by its six threads.
+        k = wp.tid()
+        t = k // 6
+        b = k - 6 * t
+        i0 = tri_nodes[t, 0]
+        i1 = tri_nodes[t, 1]
+        i2 = tri_nodes[t, 2]
+        m = one_block(node_position[i0], node_position[i1], node_position[i2], params, b)
+        i = wp.where(b < 3, b, b - 3)
+        j = wp.where(b < 3, b, (b - 2) % 3)
+        ni = wp.where(i == 0, i0, wp.where(i == 1, i1, i2))
+        nj = wp.where(j == 0, i0, wp.where(j == 1, i1, i2))
+        r0, r1 = free_flags(dof_free, ni)
+        c0, c1 = free_flags(dof_free, nj)
+        blocks_out[k] = masked_block(m, r0, r1, c0, c1, wp.where(b < 3, 1, 0))
+
+    return (eval_tri_stiffness_kernel, apply_stiffness_kernel, eval_tri_stiffness_blocks_kernel,
+            eval_tri_stiffness_coalesced_kernel)
 
 
-VARIANTS = ("triangle", "block")
+VARIANTS = ("triangle", "block", "coalesced")
 
 
 def eval_tri_stiffness(node_position: wp.array, tri_nodes: wp.array, params, dof_free: wp.array,
@@ -160,19 +228,22 @@ def eval_tri_stiffness(node_position: wp.array, tri_nodes: wp.array, params, dof
 
     node_position: (N,) vec2 configuration K is assembled on [m]. tri_nodes: (M, 3) int32.
     dof_free: (2N,) int32 reduced index of each DOF, -1 when eliminated (its entries are 0).
-    variant: how a thread writes its triangle's entries, with the same result: 'triangle' (24
-    scalar stores; the default on the CPU) or 'block' (six 2x2 stores; the default on a GPU,
-    1.6x faster there at 1e7 triangles, bench/results/kernels_cuda_float64.md).
+    variant: how threads write the entries, with the same result: 'triangle' (a thread per
+    triangle, 24 scalar stores; the default on the CPU), 'block' (a thread per triangle, six 2x2
+    stores; the default on a GPU, 1.6x faster there at 1e7 triangles,
+    bench/results/kernels_cuda_float64.md) or 'coalesced' (a thread per block, consecutive
+    threads writing consecutive blocks).
     """
     variant = variant or ("block" if values.device.is_cuda else "triangle")
     if variant not in VARIANTS:
         raise ValueError(f"variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
     kernels = _kernels(values.dtype)
     m = tri_nodes.shape[0]
-    if variant == "block":
+    if variant in ("block", "coalesced"):
         mat22 = linalg(values.dtype).mat22
         view = wp.array(ptr=values.ptr, dtype=mat22, shape=(6 * m,), device=values.device, copy=False)
-        wp.launch(kernels[2], dim=m, inputs=[node_position, tri_nodes, params, dof_free, view], device=values.device)
+        kernel, dim = (kernels[2], m) if variant == "block" else (kernels[3], 6 * m)
+        wp.launch(kernel, dim=dim, inputs=[node_position, tri_nodes, params, dof_free, view], device=values.device)
     else:
         wp.launch(kernels[0], dim=m, inputs=[node_position, tri_nodes, params, dof_free, values], device=values.device)
 

@@ -66,10 +66,12 @@ def test_stiffness_kernel_variants_write_the_same_entries(device, element, rng):
     x = wp.array(mesh.node_position, dtype=an.vec2, device=device)
     tri = wp.array(mesh.tri_nodes, dtype=wp.int32, device=device)
     free = wp.array(pattern.dof_free, dtype=wp.int32, device=device)
-    out = [wp.full(pattern.nnz, 7.0, dtype=wp.float64, device=device) for _ in range(2)]
-    for values, variant in zip(out, ("triangle", "block")):
+    out = [wp.full(pattern.nnz, 7.0, dtype=wp.float64, device=device) for _ in range(3)]
+    for values, variant in zip(out, ("triangle", "block", "coalesced")):
         eval_tri_stiffness(x, tri, an.params(MATERIAL, element), free, values, variant=variant)
     np.testing.assert_array_equal(out[0].numpy(), out[1].numpy())
+    want = out[0].numpy()  # the coalesced variant computes each block on its own: same formulas
+    np.testing.assert_allclose(out[2].numpy(), want, rtol=1e-14, atol=1e-14 * np.abs(want).max())
     with pytest.raises(ValueError, match="variant"):
         eval_tri_stiffness(x, tri, an.params(MATERIAL, element), free, out[0], variant="row")
 
