@@ -279,14 +279,14 @@ class WarpAMGSolver:
         x_host, tri_nodes, material, element = operator
         phases = self.stats.last_phases = {"capture": 0.0}
         t0 = time.perf_counter()
-        mask = (pattern.dof_free >= 0).astype(np.int32)
+        solved = pattern.solved  # cached per pattern (reduce and expand use it too)
+        mask = solved.astype(np.int32)
         if self._stale or not self._compatible(mask):
             self._setup(pattern, self._values(values), x_host, mask)
         fine = self._fine(x_host, tri_nodes, material, element, mask)
         ext = self._prolongation_ext(mask) if len(self._levels) > 1 else None
         t1 = time.perf_counter()
         b = self._vector("b", mask.shape[0])
-        solved = mask.astype(bool)
         staged = self._staging("b", mask.shape[0])
         staged[:] = 0.0
         staged[solved] = rhs
