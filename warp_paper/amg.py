@@ -348,7 +348,8 @@ class WarpAMGSolver:
         if xd is None or xd.shape[0] != n:
             xd = self._vectors["x"] = wp.zeros(n, dtype=krylov.vec2d, device=self.device)
             self._graph = None
-        xd.assign(wp.array(np.ascontiguousarray(x_host, dtype=np.float64), dtype=krylov.vec2d, device="cpu"))
+        xd.assign(wp.array(np.ascontiguousarray(x_host, dtype=np.float64), dtype=krylov.vec2d,
+                           device="cpu", copy=False))
         md = self._vectors.get("mask")
         if md is None or not np.array_equal(md[0], mask):
             md = self._vectors["mask"] = (mask.copy(), wp.array(mask, dtype=wp.int32, device=self.device))
