@@ -153,8 +153,9 @@ def test_solve_matches_cholmod(device, element, n, rng):
     assert solver.stats.setups == 1 and solver.stats.last_residual <= 1e-11
     assert (len(solver.stats.level_sizes) > 1) == (n == 24)  # n = 4 is a single (dense) level
     # A second, nearby right-hand side starts from the first solution: fewer iterations.
-    first = solver.stats.last_iterations
+    first, kept = solver.stats.last_iterations, x.copy()
     solver.solve(pattern, values, rhs * 1.001, operator=(mesh.node_position, mesh.tri_nodes, MATERIAL, element))
+    np.testing.assert_array_equal(x, kept)  # a returned solution is the caller's: later solves leave it
     again = solver.stats.last_iterations  # counted in steps of check_every on a GPU
     assert solver.stats.setups == 1 and (again < first or again <= solver.check_every)
 

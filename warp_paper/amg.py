@@ -374,10 +374,12 @@ class WarpAMGSolver:
         wp.copy(dev, self._vectors["host_" + name], count=dev.shape[0])
 
     def _download(self, dev: wp.array, name: str) -> np.ndarray:
+        """``dev`` on the host: a view of the staging buffer of ``name``, valid until the next
+        download of that name (the solve hands on a copy of its solved rows only)."""
         host = self._staging(name, dev.shape[0])
         wp.copy(self._vectors["host_" + name], dev, count=dev.shape[0])
         wp.synchronize_device(self.device)
-        return host.copy()
+        return host
 
     def _known_dofs(self) -> int:
         """DOFs with a starting value: the last solution's and those appended since."""
