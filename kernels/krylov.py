@@ -28,7 +28,7 @@ from .material import material_struct
 from .stiffness import tri_stiffness_func
 from .types import linalg
 
-__all__ = ["CHUNK", "fine_apply", "fine_diagonal", "csr_apply", "sell_layout", "DeviceMatrix", "dense_apply",
+__all__ = ["CHUNK", "fine_apply", "fine_diagonal", "csr_apply", "sell_layout", "default_layout", "DeviceMatrix", "dense_apply",
            "scale", "dot", "cg_step", "cg_direction", "zero_unmasked", "copy_scalar"]
 
 CHUNK = 1024
@@ -184,7 +184,19 @@ def _matrix_kernels(scalar):
             av += f64(data[k]) * v[indices[k]]
         out[i] = _row_result(mode, av, v, b, w, i)
 
-    return csr_apply_kernel, csr_apply_lanes_kernel, sell_apply_kernel
+    @wp.kernel(module="unique")
+    def rows_add_kernel(row: wp.array(dtype=wp.int32), indptr: wp.array(dtype=wp.int32),
+                        indices: wp.array(dtype=wp.int32), data: wp.array(dtype=scalar), v: wp.array(dtype=f64),
+                        out: wp.array(dtype=f64)):
+        # Compressed rows: thread i adds stored row i's product into row row[i] of out (rows unique).
+        i = wp.tid()
+        s = f64(0.0)
+        for k in range(indptr[i], indptr[i + 1]):
+            s += f64(data[k]) * v[indices[k]]
+        r = row[i]
+        out[r] = out[r] + s
+
+    return csr_apply_kernel, csr_apply_lanes_kernel, sell_apply_kernel, rows_add_kernel
 
 
 @wp.kernel
@@ -330,11 +342,26 @@ def sell_layout(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, dtype
     return start.astype(np.int32), out_indices, out_data
 
 
+def default_layout(rows: int, nnz: int, gpu: bool) -> str:
+    """DeviceMatrix's layout when none is named: on a GPU, CSR with lanes for a matrix of fewer
+    than LANES_BELOW_ROWS rows averaging LANES_FROM entries or more (too few rows to fill the GPU
+    with a thread each, rows long enough to share among lanes); sliced ELL otherwise."""
+    return "lanes" if gpu and nnz >= LANES_FROM * rows and rows < LANES_BELOW_ROWS else "sell"
+
+
+LAYOUTS = ("sell", "lanes", "csr", "rows")
+
+
 class DeviceMatrix:
     """A sparse matrix on the device for the V-cycle: sliced ELL (a thread per row, coalesced),
     or on a GPU CSR with a block of lanes per row for a small level of long rows
     (LANES_BELOW_ROWS). ``dtype``: the stored values, float64 or float32 (products accumulate in
-    float64). ``apply`` takes the module docstring's modes."""
+    float64). ``apply`` takes the module docstring's modes.
+
+    Layout 'rows' keeps only the nonempty rows (CSR plus their row numbers) of a matrix whose rows
+    are mostly empty, as the restriction of the DOFs a rebuild appended is: its set-up and its
+    product cost the entries, not the rows. It only adds into its output: mode 3 with out = b.
+    """
 
     def __init__(self, M, device, dtype=np.float64, layout: str | None = None):
         M = M.tocsr()
@@ -343,12 +370,16 @@ class DeviceMatrix:
         self.shape, self.nnz = M.shape, int(M.nnz)
         rows = M.shape[0]
         if layout is None:
-            long_rows = M.nnz >= LANES_FROM * rows
-            layout = "lanes" if device.is_cuda and long_rows and rows < LANES_BELOW_ROWS else "sell"
-        if layout not in ("sell", "lanes", "csr"):
-            raise ValueError(f"DeviceMatrix layout must be sell, lanes or csr, got {layout!r}")
+            layout = default_layout(rows, M.nnz, device.is_cuda)
+        if layout not in LAYOUTS:
+            raise ValueError(f"DeviceMatrix layout must be one of {', '.join(LAYOUTS)}, got {layout!r}")
         self.layout = layout
         wdtype = wp.float32 if np.dtype(dtype) == np.float32 else wp.float64
+        self.rows = None
+        if layout == "rows":
+            nonempty = np.flatnonzero(np.diff(M.indptr))
+            self.rows = wp.array(nonempty.astype(np.int32), dtype=wp.int32, device=device)
+            M = M[nonempty]
         if layout == "sell":
             ptr, indices, data = sell_layout(M.indptr, M.indices, M.data, dtype)
         else:
@@ -362,7 +393,13 @@ class DeviceMatrix:
         rows = out.shape[0]
         if rows == 0:
             return
-        if self.layout == "sell":
+        if self.layout == "rows":
+            if mode != 3 or out.ptr != b.ptr:
+                raise ValueError("DeviceMatrix layout 'rows' only adds into its output (mode 3, out = b)")
+            if self.rows.shape[0]:
+                wp.launch(_matrix_kernels(self.data.dtype)[3], dim=self.rows.shape[0],
+                          inputs=[self.rows, self.ptr, self.indices, self.data, v, out], device=out.device)
+        elif self.layout == "sell":
             wp.launch(_matrix_kernels(self.data.dtype)[2], dim=rows,
                       inputs=[self.ptr, self.indices, self.data, v, b, w, mode, out], device=out.device)
         else:

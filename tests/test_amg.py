@@ -121,6 +121,29 @@ def test_device_matrix_products_match_numpy(device, layout, dtype, rng):
     np.testing.assert_allclose(out.numpy(), want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
 
 
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_compressed_rows_add_the_product_into_the_output(device, dtype, rng):
+    import scipy.sparse as sp
+
+    # 5000 rows, 37 of them nonempty: the restriction of a rebuild's appended DOFs
+    rows = rng.choice(5000, size=37, replace=False)
+    P = sp.random(37, 60, density=0.3, random_state=np.random.RandomState(4), format="coo")
+    A = sp.csr_matrix((P.data, (rows[P.row], P.col)), shape=(5000, 60))
+    stored = A.copy()
+    stored.data = stored.data.astype(dtype).astype(np.float64)
+    M = krylov.DeviceMatrix(A, device, dtype=dtype, layout="rows")
+    assert M.rows.shape[0] == len(np.unique(rows[P.row])) and M.nnz == A.nnz
+    v, b = rng.normal(size=60), rng.normal(size=5000)
+    out = wp.array(b, dtype=wp.float64, device=device)
+    M.apply(wp.array(v, dtype=wp.float64, device=device), out, out, 3, out)
+    want = b + stored @ v
+    np.testing.assert_allclose(out.numpy(), want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
+    other = wp.zeros(5000, dtype=wp.float64, device=device)
+    for mode, target in ((0, out), (3, other)):
+        with pytest.raises(ValueError, match="only adds"):
+            M.apply(out, out, out, mode, target)
+
+
 def test_sell_layout_places_each_entry_column_major_in_its_slice(rng):
     import scipy.sparse as sp
 
@@ -137,8 +160,17 @@ def test_sell_layout_places_each_entry_column_major_in_its_slice(rng):
     assert np.count_nonzero(data) == A.nnz and data.sum() == pytest.approx(A.data.sum())
     empty = krylov.sell_layout(np.zeros(1, np.int64), np.zeros(0, np.int32), np.zeros(0))
     assert [a.shape[0] for a in empty] == [1, 0, 0]
-    with pytest.raises(ValueError, match="layout"):
+    with pytest.raises(ValueError, match="layout must be one of sell, lanes, csr, rows"):
         krylov.DeviceMatrix(A, "cpu", layout="dense")
+    assert krylov.DeviceMatrix(A, "cpu").layout == "sell"  # the CPU: always sliced ELL
+
+
+def test_default_layout_gives_lanes_to_small_levels_of_long_rows_on_a_gpu():
+    small, long = krylov.LANES_BELOW_ROWS // 4, krylov.LANES_FROM
+    assert krylov.default_layout(small, long * small, gpu=True) == "lanes"
+    assert krylov.default_layout(small, (long - 1) * small, gpu=True) == "sell"  # short rows
+    assert krylov.default_layout(4 * small, 100 * 4 * small, gpu=True) == "sell"  # enough rows for a thread each
+    assert krylov.default_layout(small, long * small, gpu=False) == "sell"
 
 
 @pytest.mark.parametrize("element", ["truss", "cst"])

@@ -242,13 +242,14 @@ class WarpAMGSolver:
             if ext.shape[0] < tail.shape[0]:  # appended without a remap: those DOFs get no coarse row
                 ext = sp.vstack([ext, sp.csr_matrix((tail.shape[0] - ext.shape[0], ext.shape[1]))]).tocsr()
             ext = (sp.diags(tail.astype(np.float64)) @ ext).tocsr()
-            held = self._ext_device = (tail.copy(), self._matrix(ext), self._matrix(ext.T))
+            # The restriction has a row per coarse DOF, few of them nonempty: compressed rows.
+            held = self._ext_device = (tail.copy(), self._matrix(ext), self._matrix(ext.T, layout="rows"))
             self._graph = None
         return held[1], held[2]
 
-    def _matrix(self, M) -> krylov.DeviceMatrix:
+    def _matrix(self, M, layout: str | None = None) -> krylov.DeviceMatrix:
         """A hierarchy matrix (scipy sparse) on the device, its values in ``precision``."""
-        return krylov.DeviceMatrix(M, self.device, dtype=np.dtype(self.precision))
+        return krylov.DeviceMatrix(M, self.device, dtype=np.dtype(self.precision), layout=layout)
 
     def _compatible(self, mask: np.ndarray) -> bool:
         old = self._mask_host

@@ -39,7 +39,7 @@ def hierarchy_products(solver, sim, pattern, device, t) -> list:
     sets its hierarchy up once more while its host matrices are recorded."""
     host = []
     keep = solver._matrix
-    solver._matrix = lambda M: host.append(M.tocsr()) or keep(M)
+    solver._matrix = lambda M, layout=None: host.append(M.tocsr()) or keep(M, layout)
     solver._stale = True
     solver.solve(pattern, sim.analysis.stiffness_values(sim.state.node_position, sim.model.tri_nodes,
                                                         sim.model.material, sim.config.element, pattern),
