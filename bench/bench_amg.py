@@ -8,6 +8,7 @@ stated), run on the Warp device. Symmetric Gauss-Seidel, PyAMG's default smoothe
 reference only: it is sequential, so warp-amg does not use it.
 
     python bench/bench_amg.py [--quick] [--grids 100,317,708]
+    python bench/bench_amg.py --precision [--grids 317,708] [--device cpu]
 """
 
 from __future__ import annotations
@@ -71,13 +72,57 @@ def measure(grid: int, name: str, options: dict, K, B) -> dict:
             "operator_complexity": ml.operator_complexity(), "setup_s": setup}
 
 
+def warp_amg_precision(grid: int, device: str) -> list:
+    """warp-amg's own V-cycle, its hierarchy's values in float64 and in float32: cold CG
+    iterations to 1e-9 on the paper scene after one step, and the stored bytes of its matrices."""
+    import warp as wp
+
+    from warp_paper.amg import WarpAMGSolver
+
+    sim = simulator(grid, "paper", device, "cholmod")
+    sim.step()
+    node_solved, _ = sim._solved_nodes()
+    pattern = sim._pattern(node_solved)
+    x, model = sim.state.node_position, sim.model
+    values = sim.analysis.stiffness_values(x, model.tri_nodes, model.material, sim.config.element, pattern)
+    rhs = pattern.reduce(sim.control.node_load)
+    rows, solutions = [], {}
+    for precision in ("float64", "float32"):
+        solver = WarpAMGSolver(sim.analysis, precision=precision)
+        t0 = time.perf_counter()
+        solutions[precision] = solver.solve(pattern, values, rhs, operator=(x, model.tri_nodes, model.material,
+                                                                            sim.config.element))
+        wp.synchronize_device(device)
+        mats = [m for lv in solver._levels for m in (lv.A, lv.P, lv.R) if m is not None] + [solver._P0_device]
+        stored = sum(m.data.shape[0] * (4 if precision == "float32" else 8) + 4 * m.indices.shape[0] for m in mats)
+        rows.append({"grid": grid, "dofs": pattern.free_count, "precision": precision,
+                     "iterations": solver.stats.last_iterations, "residual": solver.stats.last_residual,
+                     "hierarchy_MB": stored / 1e6, "solve_s": time.perf_counter() - t0})
+    ref = solutions["float64"]
+    rows[1]["rel_diff_to_float64"] = float(np.abs(solutions["float32"] - ref).max() / np.abs(ref).max())
+    return rows
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="grid 100 only")
     ap.add_argument("--grids", default="100,317,708")
-    ap.add_argument("--device", default="cpu", help="ignored: iteration counts are the host's (kept for python -m bench)")
+    ap.add_argument("--device", default="cpu", help="the options table runs on the host whatever this is (iteration "
+                    "counts do not depend on the device); --precision runs warp-amg on this device")
+    ap.add_argument("--precision", action="store_true",
+                    help="instead: warp-amg's V-cycle with its hierarchy in float64 against float32")
     args = ap.parse_args(argv)
     grids = [100] if args.quick else [int(g) for g in args.grids.split(",")]
+    if args.precision:
+        device = "cpu" if args.device == "cpu" else args.device
+        rows = [r for g in grids for r in warp_amg_precision(g, device)]
+        table = print_table(rows, [("grid", "grid", "d"), ("dofs", "DOFs", "d"), ("precision", "hierarchy", ""),
+                                   ("iterations", "CG its", "d"), ("residual", "rel. residual", ".2e"),
+                                   ("rel_diff_to_float64", "max diff to float64", ".1e"),
+                                   ("hierarchy_MB", "hierarchy MB", ".1f"), ("solve_s", "solve s", ".1f")])
+        write_results(f"amg_precision_{device.split(':')[0]}", {"machine": machine(device), "rtol": 1e-9,
+                                                                "rows": rows}, table)
+        return
     rows = []
     for grid in grids:
         K, B = system(grid)
