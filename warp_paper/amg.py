@@ -119,7 +119,7 @@ class WarpAMGSolver:
         self._fine_weight = 1.0
         self._P0 = None  # host CSR of the fine prolongation over the set-up's 2N DOFs
         self._P0_ext = None  # host CSR rows of the DOFs appended since (interpolated from their sources)
-        self._ext_device = None  # (mask bytes, P_ext CSR, R_ext CSR) on the device
+        self._ext_device = None  # (mask tail, P_ext, R_ext): the appended DOFs' DeviceMatrix pair
         self._fresh_iterations = None
         self._stale = False
         self._previous = None  # host (2N,) last solution; its device copy is CG's next starting guess
@@ -146,6 +146,7 @@ class WarpAMGSolver:
                                                strength=("symmetric", {"theta": self.theta}))
         dev = self.device
         matrix = self._matrix
+
         def weight(A):
             # rho(D^-1 A) through the symmetric D^-1/2 A D^-1/2 (same spectrum): dense when small.
             d = A.diagonal()
@@ -328,7 +329,7 @@ class WarpAMGSolver:
         vector (0 at every unsolved DOF), so they equal the step's host displacements wherever
         no prescribed displacement fills the fixed DOFs (the caller checks that). Valid until the
         next solve; None otherwise."""
-        held = getattr(self, "_solved_for", None)
+        held = self._solved_for
         if held is None or held[0] is not node_position:
             return None
         _, xd, u = held
