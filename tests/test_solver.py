@@ -133,3 +133,25 @@ def test_submatrix_from_incident_triangles_equals_the_full_pass(rng):
     np.testing.assert_array_equal(pattern.submatrix(values, dofs, tris), pattern.submatrix(values, dofs))
     dense = pattern.to_scipy(values).toarray()
     np.testing.assert_allclose(pattern.submatrix(values, dofs), dense[np.ix_(dofs, dofs)], rtol=1e-12)
+
+
+def test_pattern_followed_through_rebuilds_equals_a_fresh_build():
+    """The stiffness pattern the simulator updates incrementally after each rebuild is the one a
+    fresh build of the rebuilt mesh gives: the same reduced numbering and the same entries."""
+    from warp_paper.config import apply_overrides, build, load_config
+
+    name, cfg = load_config("pull-apart")
+    sim = build(name, apply_overrides(cfg, ["mesh.grid=12", 'run.device="cpu"'])).simulator()
+    incremental, first = 0, sim.model.tri_count
+    for _ in range(10):
+        sim.step()
+        node_solved, _ = sim._solved_nodes()
+        incremental += sim._changed_tris is not None
+        pattern = sim._pattern(node_solved)
+        fresh = StiffnessPattern.build(sim.model.tri_nodes, node_solved & ~sim.control.node_fixed)
+        assert pattern.free_count == fresh.free_count and pattern.node_count == fresh.node_count
+        np.testing.assert_array_equal(pattern.dof_free, fresh.dof_free)
+        np.testing.assert_array_equal(pattern.solved, fresh.solved)
+        np.testing.assert_array_equal(pattern.rows, fresh.rows)
+        np.testing.assert_array_equal(pattern.cols, fresh.cols)
+    assert incremental >= 5 and sim.model.tri_count > first  # it tore, and followed the rebuilds
