@@ -281,7 +281,7 @@ class WarpAMGSolver:
         x_host, tri_nodes, material, element = operator
         phases = self.stats.last_phases = {"capture": 0.0}
         t0 = time.perf_counter()
-        solved = pattern.solved  # cached per pattern (reduce and expand use it too)
+        solved = pattern.solved  # the pattern's own flags (reduce and expand read them too)
         mask = solved.astype(np.int32)
         if self._stale or not self._compatible(mask):
             self._setup(pattern, self._values(values), x_host, mask)

@@ -11,7 +11,6 @@ numbering of the old DOFs updates just the triangles it changed or appended (:me
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,8 +31,10 @@ class StiffnessPattern:
 
     node_count: N. dof_free: (2N,) int32, the reduced index of each DOF or -1 when eliminated
     (fixed, or a node of a piece removed from the solve). free_count: reduced system size.
-    rows, cols: (24 M,) int32 reduced indices, rows >= cols ((0, 0) for dropped entries); views
-    of buffers with spare capacity, so :meth:`updated` appends without copying.
+    rows, cols: (24 M,) int32 reduced indices, rows >= cols ((0, 0) for dropped entries).
+    solved: (2N,) bool, dof_free >= 0; the reduced indices ascend with the full ones, so the
+    reduced vector is the full one at these DOFs, in order. All four are views of buffers with
+    spare capacity, so :meth:`updated` appends without copying.
     """
 
     node_count: int
@@ -41,42 +42,63 @@ class StiffnessPattern:
     free_count: int
     rows: np.ndarray
     cols: np.ndarray
-    buffers: tuple = field(default=None, repr=False)  # (rows, cols) with capacity
+    buffers: tuple = field(default=None, repr=False)  # (rows, cols, dof_free, solved) with capacity
+    solved: np.ndarray = field(default=None, repr=False)
+
+    def __post_init__(self):
+        if self.solved is None:
+            self.solved = self.dof_free >= 0
 
     @staticmethod
-    def _dofs(node_solved: np.ndarray):
-        dof_solved = np.repeat(node_solved, 2)
-        dof_free = np.full(dof_solved.shape[0], -1, dtype=np.int32)
-        dof_free[dof_solved] = np.arange(int(dof_solved.sum()), dtype=np.int32)
-        return dof_free, int(dof_solved.sum())
+    def _dofs(node_solved: np.ndarray, capacity: int):
+        """(dof_free, solved) buffers of ``capacity`` DOFs with the first 2N filled, and the free count."""
+        n = 2 * node_solved.shape[0]
+        solved = np.zeros(capacity, dtype=bool)
+        solved[:n] = np.repeat(node_solved, 2)
+        free = int(np.count_nonzero(solved[:n]))
+        dof_free = np.full(capacity, -1, dtype=np.int32)
+        dof_free[:n][solved[:n]] = np.arange(free, dtype=np.int32)
+        return dof_free, solved, free
 
     @classmethod
     def build(cls, tri_nodes: np.ndarray, node_solved: np.ndarray) -> "StiffnessPattern":
         """Pattern for triangles (M, 3) and the (N,) bool mask of nodes whose DOFs are solved for."""
-        dof_free, free = cls._dofs(node_solved)
+        n_dofs = 2 * len(node_solved)
+        dof_free, solved, free = cls._dofs(node_solved, max(16, n_dofs * 5 // 4))
         capacity = max(16, len(tri_nodes) * 5 // 4) * ENTRIES_PER_TRI
         rows, cols = np.zeros(capacity, np.int32), np.zeros(capacity, np.int32)
         n = len(tri_nodes) * ENTRIES_PER_TRI
-        pattern = cls(len(node_solved), dof_free, free, rows[:n], cols[:n], (rows, cols))
+        pattern = cls(len(node_solved), dof_free[:n_dofs], free, rows[:n], cols[:n], (rows, cols, dof_free, solved),
+                      solved[:n_dofs])
         pattern._fill(tri_nodes, np.arange(len(tri_nodes)))
         return pattern
 
     def updated(self, tri_nodes: np.ndarray, node_solved: np.ndarray, changed: np.ndarray) -> "StiffnessPattern":
         """The pattern after a rebuild that changed or appended the triangles ``changed``.
 
-        Incremental (the cost of the change) when every old DOF keeps its reduced index, as when a
-        rebuild only appends nodes; a full build otherwise. This pattern's buffers are reused.
+        Incremental (the cost of the change) when every old node keeps its solved flag, as when a
+        rebuild only appends nodes: the old DOFs keep their reduced indices and the appended ones
+        number on from free_count. A full build otherwise. This pattern's buffers are reused (a
+        pattern has one successor).
         """
-        dof_free, free = self._dofs(node_solved)
-        old = self.dof_free
-        if not np.array_equal(dof_free[: old.shape[0]], old):
+        n_old, n_new = self.node_count, len(node_solved)
+        if n_new < n_old or not np.array_equal(node_solved[:n_old], self.solved[0: 2 * n_old: 2]):
             return self.build(tri_nodes, node_solved)
+        rows, cols, dof_buf, solved_buf = self.buffers
+        if dof_buf.shape[0] < 2 * n_new:
+            grow = max(2 * n_new, dof_buf.shape[0] * 3 // 2)
+            dof_buf, solved_buf = np.resize(dof_buf, grow), np.resize(solved_buf, grow)
+        tail = np.repeat(node_solved[n_old:], 2)
+        k = int(np.count_nonzero(tail))
+        solved_buf[2 * n_old: 2 * n_new] = tail
+        dof_buf[2 * n_old: 2 * n_new] = -1
+        dof_buf[2 * n_old: 2 * n_new][tail] = np.arange(self.free_count, self.free_count + k, dtype=np.int32)
         n = len(tri_nodes) * ENTRIES_PER_TRI
-        rows, cols = self.buffers
         if rows.shape[0] < n:
             grow = max(n, rows.shape[0] * 3 // 2)
             rows, cols = np.resize(rows, grow), np.resize(cols, grow)
-        pattern = StiffnessPattern(len(node_solved), dof_free, free, rows[:n], cols[:n], (rows, cols))
+        pattern = StiffnessPattern(n_new, dof_buf[: 2 * n_new], self.free_count + k, rows[:n], cols[:n],
+                                   (rows, cols, dof_buf, solved_buf), solved_buf[: 2 * n_new])
         pattern._fill(tri_nodes, np.asarray(changed, dtype=np.int64))
         return pattern
 
@@ -95,12 +117,6 @@ class StiffnessPattern:
     @property
     def nnz(self) -> int:
         return int(self.rows.shape[0])
-
-    @functools.cached_property
-    def solved(self) -> np.ndarray:
-        """(2N,) bool, the DOFs solved for; their reduced indices ascend with the full ones, so
-        the reduced vector is the full one at these DOFs, in order."""
-        return self.dof_free >= 0
 
     def reduce(self, node_vector: np.ndarray) -> np.ndarray:
         """(N, 2) per-node vector -> (free_count,) reduced vector (a copy)."""
