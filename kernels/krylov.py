@@ -391,6 +391,8 @@ class DeviceMatrix:
 
     def apply(self, v, b, w, mode: int, out) -> None:
         rows = out.shape[0]
+        if rows != self.shape[0] or v.shape[0] < self.shape[1]:
+            raise ValueError(f"DeviceMatrix {self.shape}: output of {rows} rows, input of {v.shape[0]} items")
         if rows == 0:
             return
         if self.layout == "rows":

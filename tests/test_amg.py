@@ -346,7 +346,7 @@ def test_analysis_reads_device_inputs_in_place_and_names_a_mismatch(rng):
     xd, ud = (wp.array(a, dtype=krylov.vec2d, device="cpu") for a in (x, u))
     on_device = FractureAnalysis("cpu").evaluate(xd, tri, ud, MATERIAL, "truss")
     np.testing.assert_array_equal(on_device.node_separation, host.node_separation)
-    with pytest.raises(ValueError, match=r"expected float32 \(2,\)"):
+    with pytest.raises(ValueError, match=r"expected a 1-d one of float32 \(2,\)"):
         FractureAnalysis("cpu", dtype="float32").evaluate(xd, tri, ud, MATERIAL, "truss")
 
 
@@ -370,3 +370,38 @@ def test_start_is_the_last_solution_grown_by_the_remapped_dofs(device, rng):
     mask[[1, 2 * n + 2]] = 0  # two DOFs out of the solve start at 0
     x = solver._start(mask.shape[0], wp.array(mask, dtype=wp.int32, device=device))
     np.testing.assert_allclose(x.numpy(), grown * mask, rtol=1e-15)
+
+
+def test_a_solve_that_raises_midway_leaves_no_stale_start(rng):
+    mesh, pattern, analysis, values = _system(rng, "cpu", n=8)
+    op = (mesh.node_position, mesh.tri_nodes, MATERIAL, "truss")
+    rhs = rng.normal(size=pattern.free_count)
+    solver = WarpAMGSolver(analysis)
+    solver.solve(pattern, values, rhs, operator=op)
+    pcg = solver._pcg
+
+    def broken(fine, b, x, ext):
+        x.fill_(float("nan"))  # CG's iterate is garbage when the failure comes
+        raise RuntimeError("interrupted")
+
+    solver._pcg = broken
+    with pytest.raises(RuntimeError, match="interrupted"):
+        solver.solve(pattern, values, rhs, operator=op)
+    assert solver._previous is None  # the next solve starts from 0, not from the garbage
+    solver._pcg = pcg
+    x = solver.solve(pattern, values, rhs, operator=op)
+    np.testing.assert_allclose(x, CholmodSolver().solve(pattern, values, rhs), rtol=1e-7, atol=1e-9 * np.abs(x).max())
+
+
+def test_shapes_are_checked_before_a_launch(rng):
+    import scipy.sparse as sp
+
+    M = krylov.DeviceMatrix(sp.random(20, 10, density=0.3, format="csr", random_state=np.random.RandomState(5)), "cpu")
+    vec = lambda n: wp.zeros(n, dtype=wp.float64, device="cpu")  # noqa: E731
+    M.apply(vec(12), vec(20), vec(20), 0, vec(20))  # a longer input is read in its first 10 items
+    for v, out in ((vec(9), vec(20)), (vec(10), vec(19))):
+        with pytest.raises(ValueError, match=r"DeviceMatrix \(20, 10\)"):
+            M.apply(v, out, out, 0, out)
+    mesh = ref.random_mesh(rng, "grid", 5)
+    with pytest.raises(ValueError, match=r"\d+ node positions but 3 displacements"):
+        FractureAnalysis("cpu").evaluate(mesh.node_position, mesh.tri_nodes, np.zeros((3, 2)), MATERIAL, "truss")

@@ -114,3 +114,19 @@ def test_config_validation_names_the_field():
         SimConfig(events_per_step=0)
     with pytest.raises(InputError, match="run.device"):
         SimConfig(device="tpu")
+
+
+def test_records_keep_their_load_whatever_the_caller_does_with_theirs():
+    name, cfg = load_config("pull-apart")
+    sc = build(name, apply_overrides(cfg, ["mesh.grid=8", 'run.device="cpu"']))
+    sim = sc.simulator()
+    rec = sim.step()
+    want = rec.node_load.copy()
+    sc.control.node_load *= 0.0  # the caller's own control array
+    np.testing.assert_array_equal(rec.node_load, want)
+    with pytest.raises(ValueError, match="read-only"):
+        rec.node_load[0] = 1.0  # a record cannot change the simulation's load either
+    # the simulation kept its own copy: the next step's total load is the first one's (a rebuild
+    # shares a cut node's load among its copies)
+    np.testing.assert_allclose(sim.step().node_load.sum(axis=0), want.sum(axis=0), rtol=1e-12,
+                               atol=1e-12 * np.abs(want).sum())

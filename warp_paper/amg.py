@@ -294,6 +294,7 @@ class WarpAMGSolver:
         staged[solved] = rhs
         self._upload(b, "b")
         x = self._start(mask.shape[0], fine[5])
+        self._previous = None  # x is CG's iterate now: the previous solution is back only on success
         t2 = time.perf_counter()
         phases.update(operator=t1 - t0, upload=t2 - t1)
         iters, residual = self._pcg(fine, b, x, ext)
@@ -305,8 +306,6 @@ class WarpAMGSolver:
             more, residual = self._pcg(fine, b, x, None)
             iters += more
         self.stats.last_iterations, self.stats.last_residual = iters, residual
-        if not residual <= self.rtol:
-            self._previous, self._appended = None, []  # x holds no solution: the next solve starts from 0
         if not np.isfinite(residual):
             raise SingularSystemError("warp-amg: CG diverged (the stiffness matrix is singular or indefinite)")
         if not residual <= self.rtol:

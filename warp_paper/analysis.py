@@ -148,9 +148,9 @@ class FractureAnalysis:
         """``array`` (as ``host_dtype``, default the analysis dtype) on the device: wrapped without
         a copy on the CPU, copied into a buffer on a GPU."""
         if isinstance(array, wp.array):  # already on the device (a solver's vectors): used in place
-            if array.dtype != dtype or str(array.device) != str(wp.get_device(self.device)):
-                raise ValueError(f"{name}: a device array of {_describe(array.dtype)} on {array.device}, "
-                                 f"expected {_describe(dtype)} on {self.device}")
+            if array.ndim != 1 or array.dtype != dtype or str(array.device) != str(wp.get_device(self.device)):
+                raise ValueError(f"{name}: a {array.ndim}-d device array of {_describe(array.dtype)} on "
+                                 f"{array.device}, expected a 1-d one of {_describe(dtype)} on {self.device}")
             return array
         array = np.ascontiguousarray(array, dtype=self.dtype if host_dtype is None else host_dtype)
         if self.device == "cpu":
@@ -267,6 +267,8 @@ class FractureAnalysis:
         instead of with atomics. node_position and node_displacement: (N, 2) host arrays, or
         (N,) vec2 arrays of this analysis' dtype already on its device (read in place)."""
         n, m = node_position.shape[0], len(tri_nodes)
+        if node_displacement.shape[0] != n:
+            raise ValueError(f"evaluate: {n} node positions but {node_displacement.shape[0]} displacements")
         previous = self._pending() if self._pending is not None else None
         if previous is not None:  # still referenced: fetch it before its buffers are overwritten
             previous.materialize()

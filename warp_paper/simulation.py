@@ -145,7 +145,7 @@ class Simulator:
         """Back to the initial model, control and rest state."""
         model, control = self._initial
         self.model = model.copy()
-        self.control = replace(control)
+        self.control = replace(control, node_load=control.node_load.copy())  # the caller's array stays theirs
         self.state = State.at_rest(self.model)
         self.events: list = []
         self.detached: list = []
@@ -297,7 +297,10 @@ class Simulator:
         """The step's nodal load: the control's scaled by lam, plus the drag spring's."""
         dragged = self.drag is not None and self.drag[0] < self.model.node_count
         if lam == 1.0 and not dragged:
-            return self.control.node_load  # never changed in place: a rebuild makes new arrays
+            # The control's own array (a rebuild makes a new one), read-only as the record keeps it.
+            load = self.control.node_load.view()
+            load.flags.writeable = False
+            return load
         load = self.control.node_load * lam
         if dragged:
             node, target, k = self.drag
