@@ -28,8 +28,8 @@ from .material import material_struct
 from .stiffness import tri_stiffness_func
 from .types import linalg
 
-__all__ = ["CHUNK", "fine_apply", "fine_diagonal", "csr_apply", "sell_layout", "default_layout", "DeviceMatrix", "dense_apply",
-           "scale", "dot", "cg_step", "cg_direction", "zero_unmasked", "copy_scalar"]
+__all__ = ["CHUNK", "fine_apply", "fine_diagonal", "csr_apply", "sell_layout", "default_layout", "DeviceMatrix",
+           "dense_apply", "scale", "dot", "cg_step", "cg_direction", "zero_unmasked", "copy_scalar"]
 
 CHUNK = 1024
 """Items each block of a reduction sums before one atomic add (REDUCE_LANES lanes, coalesced reads)."""
@@ -290,8 +290,8 @@ def fine_diagonal(x, tri, params, count, corners, mask, weight: float, out) -> N
 
 
 LANES_FROM = 16
-"""Rows of this many entries on average or more get a block of :data:`LANES` lanes each on a GPU
-(csr_apply's default; DeviceMatrix takes lanes only on levels below LANES_BELOW_ROWS rows)."""
+"""Rows of this many entries on average or more may get a block of :data:`LANES` lanes each on a
+GPU (:func:`default_layout`)."""
 LANES = 32
 SLICE = 32
 """Rows per slice of the sliced-ELL layout: one warp, each thread a row."""
@@ -301,12 +301,10 @@ the CSR lanes kernel, whose short loops suit a level too small to fill the GPU w
 row; larger ones take sliced ELL."""
 
 
-def csr_apply(indptr, indices, data, v, b, w, mode: int, out, lanes: bool | None = None) -> None:
-    """A CSR product (module docstring's modes): one thread per row of ``out``, or (``lanes``, by
-    default for long rows on a GPU) a block of lanes per row. ``data``: float64 or float32."""
+def csr_apply(indptr, indices, data, v, b, w, mode: int, out, lanes: bool = False) -> None:
+    """A CSR product (module docstring's modes): one thread per row of ``out``, or with ``lanes``
+    a block of :data:`LANES` lanes per row. ``data``: float64 or float32."""
     rows = out.shape[0]
-    if lanes is None:
-        lanes = out.device.is_cuda and data.shape[0] >= LANES_FROM * rows
     kernels = _matrix_kernels(data.dtype)
     if lanes:
         wp.launch_tiled(kernels[1], dim=[rows], inputs=[indptr, indices, data, v, b, w, mode, out],

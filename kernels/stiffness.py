@@ -22,12 +22,12 @@ BLOCK_PAIRS = np.array([[0, 0], [1, 1], [2, 2], [0, 1], [1, 2], [2, 0]], dtype=n
 
 
 @functools.lru_cache(maxsize=None)
-def tri_stiffness_func(scalar):
-    """``wp.func`` (x0, x1, x2, params) -> (K00, K11, K22, K01, K12, K20) at positions x."""
+def _element_funcs(scalar):
+    """The ``wp.func`` pieces both block functions are made of: a bar's 2x2 block, a CST block,
+    the node pair of block b, and the pick of one of three values by index."""
     la = linalg(scalar)
     vec2, mat22 = la.vec2, la.mat22
     Params = material_struct(scalar)
-    lame = lame_func(scalar)
 
     @wp.func
     def bar(xa: vec2, xb: vec2, p: Params) -> mat22:
@@ -41,6 +41,27 @@ def tri_stiffness_func(scalar):
         # K_ij = s t [lam g_i g_j^T + mu g_j g_i^T + mu (g_i . g_j) I], plane-stress Lame constants.
         eye = wp.identity(n=2, dtype=scalar)
         return (wp.outer(gi, gj) * lam + wp.outer(gj, gi) * mu + eye * (mu * wp.dot(gi, gj))) * st
+
+    @wp.func
+    def block_pair(b: int):
+        # BLOCK_PAIRS[b]: diagonal b = 0, 1, 2 (i = j = b); off-diagonal b = 3, 4, 5: (b - 3, b - 2 mod 3).
+        return wp.where(b < 3, b, b - 3), wp.where(b < 3, b, (b - 2) % 3)
+
+    @wp.func
+    def pick(k: int, a: vec2, b: vec2, c: vec2) -> vec2:
+        return wp.where(k == 0, a, wp.where(k == 1, b, c))
+
+    return bar, cst_block, block_pair, pick
+
+
+@functools.lru_cache(maxsize=None)
+def tri_stiffness_func(scalar):
+    """``wp.func`` (x0, x1, x2, params) -> (K00, K11, K22, K01, K12, K20) at positions x."""
+    la = linalg(scalar)
+    vec2 = la.vec2
+    Params = material_struct(scalar)
+    lame = lame_func(scalar)
+    bar, cst_block, _, _ = _element_funcs(scalar)
 
     @wp.func
     def blocks(x0: vec2, x1: vec2, x2: vec2, p: Params):
@@ -66,37 +87,22 @@ def tri_block_func(scalar):
     vec2, mat22 = la.vec2, la.mat22
     Params = material_struct(scalar)
     lame = lame_func(scalar)
-
-    @wp.func
-    def corner(x0: vec2, x1: vec2, x2: vec2, k: int) -> vec2:
-        return wp.where(k == 0, x0, wp.where(k == 1, x1, x2))
-
-    @wp.func
-    def bar(xa: vec2, xb: vec2, p: Params) -> mat22:
-        d = xb - xa
-        length = wp.length(d)
-        n = d / length
-        return wp.outer(n, n) * (p.E * p.A / length)
+    bar, cst_block, block_pair, pick = _element_funcs(scalar)
 
     @wp.func
     def block(x0: vec2, x1: vec2, x2: vec2, p: Params, b: int) -> mat22:
-        # Diagonal blocks b = 0, 1, 2 (i = j = b); off-diagonal b = 3, 4, 5: (i, j) = (b - 3, b - 2 mod 3).
-        i = wp.where(b < 3, b, b - 3)
-        j = wp.where(b < 3, b, (b - 2) % 3)
+        i, j = block_pair(b)
         out = mat22()
         if p.model == TRUSS:
-            xi = corner(x0, x1, x2, i)
+            xi = pick(i, x0, x1, x2)
             if b < 3:  # the two bars at node i
-                out = bar(xi, corner(x0, x1, x2, (i + 1) % 3), p) + bar(xi, corner(x0, x1, x2, (i + 2) % 3), p)
+                out = bar(xi, pick((i + 1) % 3, x0, x1, x2), p) + bar(xi, pick((i + 2) % 3, x0, x1, x2), p)
             else:
-                out = -bar(xi, corner(x0, x1, x2, j), p)
+                out = -bar(xi, pick(j, x0, x1, x2), p)
         else:
             g0, g1, g2, area = la.shape_gradients(x0, x1, x2)
             lam, mu = lame(p)
-            gi = corner(g0, g1, g2, i)
-            gj = corner(g0, g1, g2, j)
-            eye = wp.identity(n=2, dtype=scalar)
-            out = (wp.outer(gi, gj) * lam + wp.outer(gj, gi) * mu + eye * (mu * wp.dot(gi, gj))) * (area * p.t)
+            out = cst_block(pick(i, g0, g1, g2), pick(j, g0, g1, g2), lam, mu, area * p.t)
         return out
 
     return block
@@ -193,6 +199,7 @@ def _kernels(scalar):
         blocks_out[6 * t + 5] = m20
 
     one_block = tri_block_func(scalar)
+    block_pair = _element_funcs(scalar)[2]
 
     @wp.kernel(module="unique")
     def eval_tri_stiffness_coalesced_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
@@ -207,8 +214,7 @@ def _kernels(scalar):
         i1 = tri_nodes[t, 1]
         i2 = tri_nodes[t, 2]
         m = one_block(node_position[i0], node_position[i1], node_position[i2], params, b)
-        i = wp.where(b < 3, b, b - 3)
-        j = wp.where(b < 3, b, (b - 2) % 3)
+        i, j = block_pair(b)
         ni = wp.where(i == 0, i0, wp.where(i == 1, i1, i2))
         nj = wp.where(j == 0, i0, wp.where(j == 1, i1, i2))
         r0, r1 = free_flags(dof_free, ni)

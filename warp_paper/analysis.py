@@ -311,10 +311,7 @@ class FractureAnalysis:
         node_separation_value: (N,) host array, or a device array of this analysis (an
         :meth:`AnalysisResult.device_array`, used in place). node_toughness is uploaded only
         when its array object changes."""
-        if isinstance(node_separation_value, wp.array):
-            value = node_separation_value
-        else:
-            value = self._upload("score_value", node_separation_value, self.scalar)
+        value = self._upload("score_value", node_separation_value, self.scalar)
         n = value.shape[0]
         if len(node_toughness) != n or len(node_eligible) != n:
             raise ValueError(f"score: {n} values, {len(node_toughness)} toughnesses, {len(node_eligible)} flags")

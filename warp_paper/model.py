@@ -20,6 +20,7 @@ __all__ = ["Material", "CrackEdges", "Model", "Control", "State", "NodeMap", "Fr
 UNTIL = ("steps", "separated", "events")
 """When a run stops: after its step count, once the sheet is in pieces, or after a step without a fracture."""
 
+
 class InputError(ValueError):
     """Bad user input (an option, a load, a material value): the message names the field and value."""
 
