@@ -222,10 +222,51 @@ def _kernels(scalar):
         blocks_out[k] = masked_block(m, r0, r1, c0, c1, wp.where(b < 3, 1, 0))
 
     return (eval_tri_stiffness_kernel, apply_stiffness_kernel, eval_tri_stiffness_blocks_kernel,
-            eval_tri_stiffness_coalesced_kernel)
+            eval_tri_stiffness_coalesced_kernel, masked_blocks)
 
 
-VARIANTS = ("triangle", "block", "coalesced")
+TILE_BLOCK = 128
+"""Threads (triangles) per block of the 'tiled' variant on a GPU: its (block, 24) staging tile of
+float64 values takes 24 KiB of shared memory."""
+
+
+@functools.lru_cache(maxsize=None)
+def _tiled_kernel(scalar, block: int):
+    """The 'tiled' variant for ``block`` triangles per block: each thread computes its triangle's
+    24 entries, the block gathers them in a (block, 24) tile and stores it as one contiguous run,
+    which the block's threads write side by side (a thread per triangle alone writes 8-byte
+    pieces 192 bytes apart across a warp)."""
+    la = linalg(scalar)
+    vec2 = la.vec2
+    Params = material_struct(scalar)
+    masked_blocks = _kernels(scalar)[4]
+    vec24 = wp.types.vector(24, dtype=scalar)
+
+    @wp.func
+    def put(v: vec24, b: int, k: la.mat22) -> vec24:
+        out = v
+        out[4 * b + 0] = k[0, 0]
+        out[4 * b + 1] = k[0, 1]
+        out[4 * b + 2] = k[1, 0]
+        out[4 * b + 3] = k[1, 1]
+        return out
+
+    @wp.kernel(module="unique")
+    def eval_tri_stiffness_tiled_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
+                                        params: Params, dof_free: wp.array(dtype=wp.int32),
+                                        values: wp.array2d(dtype=scalar)):
+        i, lane = wp.tid()
+        t = i * block + lane
+        v = vec24()
+        if t < tri_nodes.shape[0]:  # the last block's spare threads add zeros the store leaves out
+            m00, m11, m22, m01, m12, m20 = masked_blocks(node_position, tri_nodes, params, dof_free, t)
+            v = put(put(put(put(put(put(v, 0, m00), 1, m11), 2, m22), 3, m01), 4, m12), 5, m20)
+        wp.tile_store(values, wp.tile_transpose(wp.tile(v)), offset=(i * block, 0))
+
+    return eval_tri_stiffness_tiled_kernel
+
+
+VARIANTS = ("triangle", "block", "coalesced", "tiled")
 
 
 def eval_tri_stiffness(node_position: wp.array, tri_nodes: wp.array, params, dof_free: wp.array,
@@ -238,14 +279,21 @@ def eval_tri_stiffness(node_position: wp.array, tri_nodes: wp.array, params, dof
     triangle, 24 scalar stores; the default on the CPU), 'block' (a thread per triangle, six 2x2
     stores; the default on a GPU, 1.6x faster there at 1e7 triangles,
     bench/results/kernels_cuda_float64.md) or 'coalesced' (a thread per block, consecutive
-    threads writing consecutive blocks).
+    threads writing consecutive blocks) or 'tiled' (a thread per triangle, a block's entries
+    staged in a shared-memory tile and stored together).
     """
     variant = variant or ("block" if values.device.is_cuda else "triangle")
     if variant not in VARIANTS:
         raise ValueError(f"variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
     kernels = _kernels(values.dtype)
     m = tri_nodes.shape[0]
-    if variant in ("block", "coalesced"):
+    if variant == "tiled":
+        block = TILE_BLOCK if values.device.is_cuda else 1  # a CPU block is one thread wide
+        table = wp.array(ptr=values.ptr, dtype=values.dtype, shape=(m, 24), device=values.device, copy=False)
+        wp.launch_tiled(_tiled_kernel(values.dtype, block), dim=[(m + block - 1) // block],
+                        inputs=[node_position, tri_nodes, params, dof_free, table], block_dim=block,
+                        device=values.device)
+    elif variant in ("block", "coalesced"):
         mat22 = linalg(values.dtype).mat22
         view = wp.array(ptr=values.ptr, dtype=mat22, shape=(6 * m,), device=values.device, copy=False)
         kernel, dim = (kernels[2], m) if variant == "block" else (kernels[3], 6 * m)

@@ -58,22 +58,29 @@ def test_stiffness_kernel_matches_reference(device, dtype, element, rng):
 def test_stiffness_kernel_variants_write_the_same_entries(device, element, rng):
     import warp as wp
 
-    from warp_paper.kernels.stiffness import eval_tri_stiffness
+    from warp_paper.kernels.stiffness import TILE_BLOCK, VARIANTS, eval_tri_stiffness
 
-    mesh = ref.random_mesh(rng, "polygon", 6)
+    mesh = ref.random_mesh(rng, "polygon", 12)
+    assert mesh.tri_count > TILE_BLOCK and mesh.tri_count % TILE_BLOCK  # a GPU's last tile is partial
     pattern = StiffnessPattern.build(mesh.tri_nodes, rng.random(mesh.node_count) > 0.2)
     an = FractureAnalysis(device)
     x = wp.array(mesh.node_position, dtype=an.vec2, device=device)
     tri = wp.array(mesh.tri_nodes, dtype=wp.int32, device=device)
     free = wp.array(pattern.dof_free, dtype=wp.int32, device=device)
-    out = [wp.full(pattern.nnz, 7.0, dtype=wp.float64, device=device) for _ in range(3)]
-    for values, variant in zip(out, ("triangle", "block", "coalesced")):
-        eval_tri_stiffness(x, tri, an.params(MATERIAL, element), free, values, variant=variant)
-    np.testing.assert_array_equal(out[0].numpy(), out[1].numpy())
-    want = out[0].numpy()  # the coalesced variant computes each block on its own: same formulas
-    np.testing.assert_allclose(out[2].numpy(), want, rtol=1e-14, atol=1e-14 * np.abs(want).max())
+    out = {}
+    for variant in VARIANTS:
+        # one spare entry past the end: no variant writes beyond its 24 M entries
+        values = wp.full(pattern.nnz + 1, 7.0, dtype=wp.float64, device=device)
+        eval_tri_stiffness(x, tri, an.params(MATERIAL, element), free, values[:pattern.nnz], variant=variant)
+        out[variant] = values.numpy()
+        assert out[variant][-1] == 7.0, variant
+    want = out["triangle"]
+    for variant in ("block", "tiled"):  # the same per-triangle code, other stores: bitwise equal
+        np.testing.assert_array_equal(out[variant], want, err_msg=variant)
+    # the coalesced variant computes each block on its own: the same formulas
+    np.testing.assert_allclose(out["coalesced"], want, rtol=1e-14, atol=1e-14 * np.abs(want).max())
     with pytest.raises(ValueError, match="variant"):
-        eval_tri_stiffness(x, tri, an.params(MATERIAL, element), free, out[0], variant="row")
+        eval_tri_stiffness(x, tri, an.params(MATERIAL, element), free, values, variant="row")
 
 
 @pytest.mark.parametrize("element", ["truss", "cst"])

@@ -18,6 +18,7 @@ for b in ${BENCHES:-kernels step}; do
     kernels) timeout 300 python3 bench/bench_kernels.py --device cuda --sizes ${KERNEL_SIZES:-1e5,1e6,1e7} 2>&1 | tail -25 ;;
     kernels32) timeout 300 python3 bench/bench_kernels.py --device cuda --dtype float32 --sizes ${KERNEL_SIZES:-1e5,1e6,1e7} 2>&1 | tail -25 ;;
     step) timeout 280 python3 bench/bench_step.py --device cuda --solver warp-cg --grids ${GRIDS:-24,317,708} --no-peers 2>&1 | tail -12 ;;
+    probe) timeout 120 python3 bench/gpu/access_probe.py 2>&1 | tail -8 ;;
     copy) timeout 120 python3 bench/gpu/copy_bandwidth.py 2>&1 | tail -3 ;;
     determinism) timeout 120 python3 bench/gpu/determinism.py 2>&1 | tail -20 ;;
     step-amg) timeout 400 python3 bench/bench_step.py --device cuda --solver warp-amg --grids ${GRIDS:-24,317,708} --no-peers 2>&1 | tail -8 ;;
