@@ -277,12 +277,12 @@ def eval_tri_stiffness(node_position: wp.array, tri_nodes: wp.array, params, dof
     dof_free: (2N,) int32 reduced index of each DOF, -1 when eliminated (its entries are 0).
     variant: how threads write the entries, with the same result: 'triangle' (a thread per
     triangle, 24 scalar stores; the default on the CPU), 'block' (a thread per triangle, six 2x2
-    stores; the default on a GPU, 1.6x faster there at 1e7 triangles,
-    bench/results/kernels_cuda_float64.md) or 'coalesced' (a thread per block, consecutive
-    threads writing consecutive blocks) or 'tiled' (a thread per triangle, a block's entries
-    staged in a shared-memory tile and stored together).
+    stores), 'coalesced' (a thread per block, consecutive threads writing consecutive blocks) or
+    'tiled' (a thread per triangle, a block's entries staged in a shared-memory tile and stored
+    together; the default on a GPU). At 1e7 triangles on an H100: triangle 4.41, block 4.26,
+    coalesced 2.41, tiled 1.25 ms (bench/results/gpu/h100/kernels_cuda_float64.md).
     """
-    variant = variant or ("block" if values.device.is_cuda else "triangle")
+    variant = variant or ("tiled" if values.device.is_cuda else "triangle")
     if variant not in VARIANTS:
         raise ValueError(f"variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
     kernels = _kernels(values.dtype)
