@@ -289,9 +289,11 @@ def fine_diagonal(x, tri, params, count, corners, mask, weight: float, out) -> N
               device=out.device)
 
 
-LANES_FROM = 16
+LANES_FROM = 32
 """Rows of this many entries on average or more may get a block of :data:`LANES` lanes each on a
-GPU (:func:`default_layout`)."""
+GPU (:func:`default_layout`). At 1e6 triangles on an H100 (bench/gpu/solve_profile.py), the 43k-row
+prolongation averaging 25 entries took 0.072 ms with lanes and 0.046 ms in sliced ELL, while every
+smaller level matrix averaging 49 or more was fastest with lanes."""
 LANES = 32
 SLICE = 32
 """Rows per slice of the sliced-ELL layout: one warp, each thread a row."""
