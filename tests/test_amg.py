@@ -322,6 +322,10 @@ def test_tearing_run_matches_cholmod_and_keeps_its_hierarchy(device, mode):
         np.testing.assert_allclose(b.state.node_separation, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
     assert len(sim.solver.stats.level_sizes) > 1
     assert sim.solver.stats.setups == 1  # the first hierarchy served every rebuild
+    if device.startswith("cuda"):
+        # A rebuild changes the arrays, not the kernels: the new graph is captured without an
+        # eager iteration, which only the first solve and the first with appended DOFs need.
+        assert sim.solver.stats.eager_iterations <= 2 < len(recs)
 
 
 def test_default_solver_is_warp_amg_for_large_sheets_on_a_gpu():

@@ -43,6 +43,7 @@ class AMGStats:
     last_residual: float = 0.0
     factorizations: int = 0  # the solver interface's field (always 0: nothing is factored)
     level_sizes: tuple = ()
+    eager_iterations: int = 0  # iterations run outside a CUDA graph (on a GPU: to load the kernels)
     last_phases: dict = None  # seconds of the last solve: operator, upload, capture, cg, download
 
 
@@ -127,6 +128,7 @@ class WarpAMGSolver:
         self._vectors: dict = {}
         self._graph = None
         self._graph_key = None
+        self._loaded = None  # the kernel set (_kernel_set) whose modules an eager iteration has loaded
         self._version = 0
         self._solved_for = None  # (host positions, their device copy, the solution) of the last solve
 
@@ -243,8 +245,10 @@ class WarpAMGSolver:
             if ext.shape[0] < tail.shape[0]:  # appended without a remap: those DOFs get no coarse row
                 ext = sp.vstack([ext, sp.csr_matrix((tail.shape[0] - ext.shape[0], ext.shape[1]))]).tocsr()
             ext = (sp.diags(tail.astype(np.float64)) @ ext).tocsr()
-            # The restriction has a row per coarse DOF, few of them nonempty: compressed rows.
-            held = self._ext_device = (tail.copy(), self._matrix(ext), self._matrix(ext.T, layout="rows"))
+            # The restriction has a row per coarse DOF, few of them nonempty: compressed rows. Both
+            # layouts are fixed, whatever the sizes, so that the CG graph's kernels stay the same.
+            held = self._ext_device = (tail.copy(), self._matrix(ext, layout="sell"),
+                                       self._matrix(ext.T, layout="rows"))
             self._graph = None
         return held[1], held[2]
 
@@ -467,6 +471,18 @@ class WarpAMGSolver:
         krylov.cg_direction(p, z, s["rz_new"], s["rz"])
         krylov.copy_scalar(s["rz_new"], s["rz"])
 
+    def _kernel_set(self, ext) -> tuple:
+        """What decides which kernel modules a CG iteration launches: the hierarchy (its version
+        fixes its matrices' layouts) and the appended DOFs' matrices' layouts."""
+        return self._version, None if ext is None else (ext[0].layout, ext[1].layout)
+
+    def _capture(self, iteration, graph_key) -> None:
+        t0 = time.perf_counter()
+        with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
+            iteration()
+        self._graph, self._graph_key = capture.graph, graph_key
+        self.stats.last_phases["capture"] += time.perf_counter() - t0
+
     def _pcg(self, fine, b, x, ext) -> tuple:
         """CG from x; returns (iterations, relative residual)."""
         n = b.shape[0]
@@ -487,21 +503,25 @@ class WarpAMGSolver:
             self._iteration(fine, x, r, z, p, ap, s, ext)
 
         graph_key = (self._version, n, id(fine[1]), id(fine[3]), id(fine[4]), id(fine[5]), id(x), id(ext))
+        kernels = self._kernel_set(ext)
         iters = 0
         while iters < self.max_iterations:
             if self.use_graph and self._graph is not None and self._graph_key == graph_key:
                 for _ in range(self.check_every):
                     wp.capture_launch(self._graph)
                 iters += self.check_every
+            elif self.use_graph and self._loaded == kernels:
+                # Only the arrays changed (a rebuild): the modules are loaded, so capture at once;
+                # the loop replays the new graph next (an eager iteration would launch it all twice).
+                self._capture(iteration, graph_key)
+                continue
             else:
                 iteration()  # eager: also loads the kernels' modules before a capture
                 iters += 1
+                self.stats.eager_iterations += 1
                 if self.use_graph:
-                    t0 = time.perf_counter()
-                    with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
-                        iteration()
-                    self._graph, self._graph_key = capture.graph, graph_key
-                    self.stats.last_phases["capture"] += time.perf_counter() - t0
+                    self._capture(iteration, graph_key)
+                    self._loaded = kernels
             residual = float(np.sqrt(s["rr"].numpy()[0])) / bnorm
             if not residual > self.rtol:  # converged, or NaN (reported by the caller)
                 break
