@@ -192,6 +192,26 @@ def test_solve_matches_cholmod(device, element, n, rng):
     assert solver.stats.setups == 1 and (again < first or again <= solver.check_every)
 
 
+def test_full_solve_equals_the_reduced_one_expanded(device, rng):
+    """solve_full takes the (N, 2) load whole (the load on fixed DOFs ignored) and returns every
+    DOF: the reduced solve's solution at the solved DOFs, exactly 0 at the others."""
+    mesh, pattern, analysis, values = _system(rng, device, n=24)
+    op = (mesh.node_position, mesh.tri_nodes, MATERIAL, "truss")
+    load = rng.normal(size=(pattern.node_count, 2))  # nonzero on the fixed nodes too
+    reduced = WarpAMGSolver(analysis, rtol=1e-11).solve(pattern, values, pattern.reduce(load), operator=op)
+    full = WarpAMGSolver(analysis, rtol=1e-11).solve_full(pattern, values, load, operator=op)
+    assert full.shape == (pattern.node_count, 2)
+    np.testing.assert_array_equal(full.reshape(-1)[~pattern.solved], 0.0)
+    np.testing.assert_allclose(full.reshape(-1)[pattern.solved], reduced, rtol=1e-9,
+                               atol=1e-9 * np.abs(reduced).max())
+    solver = WarpAMGSolver(analysis)
+    only_fixed = np.where(pattern.solved.reshape(-1, 2), 0.0, 1.0)  # loads nothing that is solved
+    np.testing.assert_array_equal(solver.solve_full(pattern, values, only_fixed, operator=op), 0.0)
+    assert solver.stats.last_iterations == 0
+    with pytest.raises(ValueError, match="load"):
+        solver.solve_full(pattern, values, load[:-1], operator=op)
+
+
 @pytest.mark.parametrize("sweeps,precision", [(1, "float32"), (3, "float32"), (1, "float64")])
 def test_vcycle_is_a_symmetric_positive_preconditioner(rng, sweeps, precision):
     mesh, pattern, analysis, values = _system(rng, "cpu", n=24)

@@ -275,13 +275,44 @@ class WarpAMGSolver:
               matvec=None, operator=None) -> np.ndarray:
         """Solve K_ff u = rhs. ``values``: the COO values, or a callable returning them (called
         only for a set-up). ``operator``: (node_position, tri_nodes, material, element) of K."""
-        from .solver import SingularSystemError
-
         if operator is None:
             raise ValueError("warp-amg needs the operator (node_position, tri_nodes, material, element)")
         self._solved_for = None
         if pattern.free_count == 0 or not np.any(rhs):
             return np.zeros(pattern.free_count)
+
+        def stage(staged, solved):
+            staged[:] = 0.0
+            staged[solved] = rhs
+
+        return self._solve(pattern, values, stage, operator)[pattern.solved]
+
+    def solve_full(self, pattern: StiffnessPattern, values, node_load: np.ndarray, key=None, touched_nodes=None,
+                   operator=None) -> np.ndarray:
+        """The solve of :meth:`solve` for the right-hand side ``node_load`` (N, 2) at the solved
+        DOFs, returned over every DOF: (N, 2), 0 at the DOFs not solved for. The load goes to the
+        device whole and the device zeroes the other DOFs, so the host neither gathers the
+        right-hand side nor scatters the solution (two passes over the DOFs each)."""
+        if operator is None:
+            raise ValueError("warp-amg needs the operator (node_position, tri_nodes, material, element)")
+        n = 2 * pattern.node_count
+        if node_load.shape != (pattern.node_count, 2):
+            raise ValueError(f"solve_full: the load is {node_load.shape}, the pattern has {pattern.node_count} nodes")
+        self._solved_for = None
+        if pattern.free_count == 0:
+            return np.zeros((pattern.node_count, 2))
+
+        def stage(staged, solved):
+            staged[:] = node_load.reshape(n)
+
+        return self._solve(pattern, values, stage, operator, masked=False).copy().reshape(-1, 2)
+
+    def _solve(self, pattern: StiffnessPattern, values, stage, operator, masked: bool = True) -> np.ndarray:
+        """CG for the right-hand side ``stage`` writes into the (2N,) host staging buffer; the
+        solution over every DOF (a view of the download buffer). ``masked``: whether the staged
+        vector is already 0 at the DOFs not solved for (else the device zeroes them)."""
+        from .solver import SingularSystemError
+
         x_host, tri_nodes, material, element = operator
         phases = self.stats.last_phases = {"capture": 0.0}
         t0 = time.perf_counter()
@@ -293,10 +324,10 @@ class WarpAMGSolver:
         ext = self._prolongation_ext(mask) if len(self._levels) > 1 else None
         t1 = time.perf_counter()
         b = self._vector("b", mask.shape[0])
-        staged = self._staging("b", mask.shape[0])
-        staged[:] = 0.0
-        staged[solved] = rhs
+        stage(self._staging("b", mask.shape[0]), solved)
         self._upload(b, "b")
+        if not masked:
+            krylov.zero_unmasked(b, fine[5])
         x = self._start(mask.shape[0], fine[5])
         self._previous = None  # x is CG's iterate now: the previous solution is back only on success
         t2 = time.perf_counter()
@@ -316,14 +347,14 @@ class WarpAMGSolver:
             raise SingularSystemError(f"warp-amg did not converge: relative residual {residual:.3g} > "
                                       f"{self.rtol:.3g} after {iters} iterations")
         if self._fresh_iterations is None:
-            self._fresh_iterations = iters
+            self._fresh_iterations = iters or None  # a solve that needed no iteration sets no baseline
         elif iters > self.resetup_growth * self._fresh_iterations + 4:
             self._stale = True  # the next solve sets up a fresh hierarchy
         full = self._download(x, "x_cg")
         self._previous = full
         self._solved_for = (x_host, fine[0], x)
         phases.update(cg=t3 - t2 - phases["capture"], download=time.perf_counter() - t3)
-        return full[solved]
+        return full
 
     def device_state(self, node_position: np.ndarray):
         """(positions, displacements) as (N,) float64 vec2 device arrays, straight from the last
@@ -489,7 +520,10 @@ class WarpAMGSolver:
         r, z, p, ap = (self._vector(k, n) for k in ("r", "z", "p", "ap"))
         s = {k: self._vector(k, 1) for k in ("rz", "rz_new", "pap", "rr", "bb")}
         krylov.dot(b, b, s["bb"])
-        bnorm = float(np.sqrt(s["bb"].numpy()[0])) or 1.0
+        bnorm = float(np.sqrt(s["bb"].numpy()[0]))
+        if bnorm == 0.0:  # no load on the solved DOFs: the solution is 0
+            x.zero_()
+            return 0, 0.0
         self._apply_fine(fine, x, b, b, 1, r)
         krylov.dot(r, r, s["rr"])
         residual = float(np.sqrt(s["rr"].numpy()[0])) / bnorm

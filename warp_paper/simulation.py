@@ -237,7 +237,10 @@ class Simulator:
             return self.analysis.stiffness_values(x, model.tri_nodes, model.material, cfg.element, pattern)
 
         values = assemble if matrix_free else assemble()  # a matrix-free solver assembles only to set up
-        rhs = pattern.reduce(load)
+        # A solver that solves over all DOFs (warp-amg) takes the load whole when nothing is
+        # prescribed: no reduced right-hand side, and its solution needs no expanding.
+        full = prescribed is None and hasattr(self.solver, "solve_full")
+        rhs = None if full else pattern.reduce(load)
         if prescribed is not None:
             rhs -= pattern.reduce(self.analysis.apply_stiffness(x, model.tri_nodes, model.material, cfg.element,
                                                                 prescribed))
@@ -253,8 +256,11 @@ class Simulator:
         # Small systems multiply through a CSR copy (its structure is cheap to build per pattern).
         product = matvec if pattern.free_count >= MATRIX_FREE_ABOVE else None
         operator = (x, model.tri_nodes, model.material, cfg.element)
-        u = pattern.expand(self.solver.solve(pattern, values, rhs, key=key, touched_nodes=touched, matvec=product,
-                                             operator=operator), fill=prescribed)
+        if full:
+            u = self.solver.solve_full(pattern, values, load, key=key, touched_nodes=touched, operator=operator)
+        else:
+            u = pattern.expand(self.solver.solve(pattern, values, rhs, key=key, touched_nodes=touched,
+                                                 matvec=product, operator=operator), fill=prescribed)
         if not node_solved.all():
             u[~node_solved] = 0.0
         if not np.all(np.isfinite(u)):
