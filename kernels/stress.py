@@ -13,7 +13,7 @@ import warp as wp
 from .material import lame_func, material_struct
 from .types import TRUSS, linalg
 
-__all__ = ["eval_tri_stress", "first_inverted_triangle", "VARIANTS"]
+__all__ = ["eval_tri_stress", "first_inverted_triangle"]
 
 
 @functools.lru_cache(maxsize=None)
@@ -29,9 +29,11 @@ def _kernel(scalar):
         n = wp.normalize(xb - xa)
         return wp.outer(n, n) * wp.dot(n, ub - ua)
 
-    @wp.func
-    def triangle_stress(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
-                        node_displacement: wp.array(dtype=vec2), params: Params, t: int) -> mat22:
+    @wp.kernel(module="unique")
+    def eval_tri_stress_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
+                               node_displacement: wp.array(dtype=vec2), params: Params,
+                               tri_stress: wp.array(dtype=mat22)):
+        t = wp.tid()
         i0 = tri_nodes[t, 0]
         i1 = tri_nodes[t, 1]
         i2 = tri_nodes[t, 2]
@@ -42,23 +44,14 @@ def _kernel(scalar):
         u1 = node_displacement[i1]
         u2 = node_displacement[i2]
         g0, g1, g2, area = la.shape_gradients(x0, x1, x2)
-        out = mat22()
         if params.model == TRUSS:
             v = bar_virial(x1, x2, u1, u2) + bar_virial(x2, x0, u2, u0) + bar_virial(x0, x1, u0, u1)
-            out = v * (params.E * params.A / (area * params.t))
+            tri_stress[t] = v * (params.E * params.A / (area * params.t))
         else:
             grad_u = wp.outer(u0, g0) + wp.outer(u1, g1) + wp.outer(u2, g2)
             eps = (grad_u + wp.transpose(grad_u)) * scalar(0.5)
             lam, mu = lame(params)
-            out = wp.identity(n=2, dtype=scalar) * (lam * wp.trace(eps)) + eps * (scalar(2.0) * mu)
-        return out
-
-    @wp.kernel(module="unique")
-    def eval_tri_stress_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
-                               node_displacement: wp.array(dtype=vec2), params: Params,
-                               tri_stress: wp.array(dtype=mat22)):
-        t = wp.tid()
-        tri_stress[t] = triangle_stress(node_position, tri_nodes, node_displacement, params, t)
+            tri_stress[t] = wp.identity(n=2, dtype=scalar) * (lam * wp.trace(eps)) + eps * (scalar(2.0) * mu)
 
     @wp.kernel(module="unique")
     def first_inverted_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
@@ -73,62 +66,15 @@ def _kernel(scalar):
         if e[0] * f[1] - e[1] * f[0] <= scalar(0.0):
             wp.atomic_min(first, 0, t)
 
-    return eval_tri_stress_kernel, first_inverted_kernel, triangle_stress
-
-
-@functools.lru_cache(maxsize=None)
-def _tiled_kernel(scalar, block: int):
-    """The stress of ``block`` triangles per block, stored through a (block, 4) tile of the
-    (M, 4) entry table so that the block's stores are one contiguous run."""
-    la = linalg(scalar)
-    vec2 = la.vec2
-    Params = material_struct(scalar)
-    triangle_stress = _kernel(scalar)[2]
-    vec4 = wp.types.vector(4, dtype=scalar)
-
-    @wp.kernel(module="unique")
-    def eval_tri_stress_tiled_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
-                                     node_displacement: wp.array(dtype=vec2), params: Params,
-                                     tri_stress: wp.array2d(dtype=scalar)):
-        i, lane = wp.tid()
-        t = i * block + lane
-        v = vec4()
-        if t < tri_nodes.shape[0]:  # the last block's spare threads add zeros the store leaves out
-            m = triangle_stress(node_position, tri_nodes, node_displacement, params, t)
-            v = vec4(m[0, 0], m[0, 1], m[1, 0], m[1, 1])
-        wp.tile_store(tri_stress, wp.tile_transpose(wp.tile(v)), offset=(i * block, 0))
-
-    return eval_tri_stress_tiled_kernel
-
-
-VARIANTS = ("thread", "tiled")
-TILE_BLOCK = 256
+    return eval_tri_stress_kernel, first_inverted_kernel
 
 
 def eval_tri_stress(node_position: wp.array, tri_nodes: wp.array, node_displacement: wp.array, params,
-                    tri_stress: wp.array, variant: str | None = None) -> None:
-    """tri_stress (M,) mat22 [Pa] from positions (N,) vec2 [m] and displacements (N,) vec2 [m].
-
-    variant, the same result either way: 'thread' (a thread per triangle stores its mat22; the
-    default on the CPU) or 'tiled' (a block's stresses staged in a shared-memory tile and stored
-    together; the default on a GPU)."""
-    device = tri_stress.device
-    variant = variant or ("tiled" if device.is_cuda else "thread")
-    if variant not in VARIANTS:
-        raise ValueError(f"variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
-    scalar = tri_stress.dtype._wp_scalar_type_
-    m = tri_nodes.shape[0]
-    if variant == "thread":
-        wp.launch(_kernel(scalar)[0], dim=m, inputs=[node_position, tri_nodes, node_displacement, params, tri_stress],
-                  device=device)
-        return
-    if not tri_stress.is_contiguous or tri_stress.shape[0] < m:
-        raise ValueError("eval_tri_stress: the tiled variant writes a contiguous array of at least M stresses")
-    block = TILE_BLOCK if device.is_cuda else 1  # a CPU block is one thread wide
-    table = wp.array(ptr=tri_stress.ptr, dtype=scalar, shape=(m, 4), device=device, copy=False)
-    wp.launch_tiled(_tiled_kernel(scalar, block), dim=[(m + block - 1) // block],
-                    inputs=[node_position, tri_nodes, node_displacement, params, table], block_dim=block,
-                    device=device)
+                    tri_stress: wp.array) -> None:
+    """tri_stress (M,) mat22 [Pa] from positions (N,) vec2 [m] and displacements (N,) vec2 [m]."""
+    kernel = _kernel(tri_stress.dtype._wp_scalar_type_)[0]
+    wp.launch(kernel, dim=tri_nodes.shape[0],
+              inputs=[node_position, tri_nodes, node_displacement, params, tri_stress], device=tri_stress.device)
 
 
 def first_inverted_triangle(node_position: wp.array, tri_nodes: wp.array, node_displacement: wp.array,

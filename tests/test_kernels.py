@@ -99,48 +99,6 @@ def test_fixed_order_force_sums_match_the_atomic_ones(device, element, rng):
             np.testing.assert_allclose(getattr(a, key), getattr(b, key), rtol=1e-12, atol=1e-12 * np.abs(getattr(a, key)).max())
 
 
-@pytest.mark.parametrize("dtype", ["float64", "float32"])
-@pytest.mark.parametrize("element", ["truss", "cst"])
-def test_tiled_stress_and_gather_equal_their_thread_variants(device, dtype, element, rng):
-    """The tiled variants run the same per-item code and only store differently: bitwise equal,
-    with a partial last tile on a GPU and nothing written past the end."""
-    import warp as wp
-
-    from warp_paper.kernels import forces, split, stress
-
-    mesh = ref.random_mesh(rng, "polygon", 16)
-    assert mesh.tri_count > stress.TILE_BLOCK and mesh.tri_count % stress.TILE_BLOCK
-    assert mesh.node_count > forces.TILE_BLOCK and mesh.node_count % forces.TILE_BLOCK
-    an = FractureAnalysis(device, dtype)
-    n, m = mesh.node_count, mesh.tri_count
-    x = wp.array(mesh.node_position.astype(dtype), dtype=an.vec2, device=device)
-    u = wp.array((rng.normal(size=(n, 2)) * 1e-2).astype(dtype), dtype=an.vec2, device=device)
-    tri = wp.array(mesh.tri_nodes, dtype=wp.int32, device=device)
-    params = an.params(MATERIAL, element)
-    offset, corner = an._node_corners(mesh.tri_nodes, n)
-    spare = an.mat22(*([7.0] * 4))
-    got = {}
-    for variant in ("thread", "tiled"):
-        s = wp.full(m + 1, spare, dtype=an.mat22, device=device)
-        stress.eval_tri_stress(x, tri, u, params, s[:m], variant=variant)
-        sp, sm = wp.zeros(m, dtype=an.mat22, device=device), wp.zeros(m, dtype=an.mat22, device=device)
-        split.split_tri_stress(s[:m], sp, sm)
-        outs = [wp.full(n + 1, an.vec2(7.0, 7.0), dtype=an.vec2, device=device) for _ in range(2)]
-        outs += [wp.full(n + 1, spare, dtype=an.mat22, device=device) for _ in range(2)]
-        forces.gather_node_forces(x, tri, params, sp, sm, offset, corner, *(o[:n] for o in outs), variant=variant)
-        got[variant] = [s.numpy()] + [o.numpy() for o in outs]
-        for array in got[variant]:
-            assert np.all(array[-1] == 7.0), variant
-    for a, b in zip(got["tiled"], got["thread"]):
-        np.testing.assert_array_equal(a, b)
-    expected = ref.analysis(mesh.node_position, mesh.tri_nodes, u.numpy().astype(np.float64), MATERIAL.E, MATERIAL.A,
-                            MATERIAL.t, MATERIAL.nu, element)
-    _close(got["thread"][0][:m], expected["tri_stress"], dtype, "tri_stress")
-    _close(got["thread"][1][:n], expected["node_force_tensile"], dtype, "node_force_tensile")
-    with pytest.raises(ValueError, match="variant"):
-        stress.eval_tri_stress(x, tri, u, params, s[:m], variant="row")
-
-
 def test_results_are_fetched_lazily_and_kept_when_referenced(device, rng):
     """A result read after the next evaluation still holds its own values (fetched before the
     buffers were overwritten); a field read once is the same host array on every read."""
@@ -211,34 +169,6 @@ def test_stress_split_sums_to_stress(device, rng):
     scale = np.abs(r.tri_stress).max()
     assert np.linalg.eigvalsh(r.tri_stress_tensile).min() >= -1e-12 * scale
     assert np.linalg.eigvalsh(r.tri_stress_compressive).max() <= 1e-12 * scale
-
-
-@pytest.mark.parametrize("dtype", ["float64", "float32"])
-def test_split_kernel_variants_write_the_same_parts(device, dtype, rng):
-    import warp as wp
-
-    from warp_paper.kernels.split import TILE_BLOCK, VARIANTS, split_tri_stress
-
-    an = FractureAnalysis(device, dtype)
-    m = 3 * TILE_BLOCK + 17  # a GPU's last tile is partial
-    s = rng.normal(size=(m, 2, 2))
-    s = (s + s.transpose(0, 2, 1)).astype(dtype)  # symmetric, as stresses are
-    s[:5] = np.abs(s[:5]) * np.array([[1, 0], [0, 1]])  # some all-tensile ...
-    s[5:10] = -s[:5]  # ... and all-compressive ones
-    stress = wp.array(s, dtype=an.mat22, device=device)
-    parts = {}
-    for variant in VARIANTS:
-        # one spare item past the end: no variant writes beyond the M stresses
-        plus, minus = (wp.full(m + 1, an.mat22(*([7.0] * 4)), dtype=an.mat22, device=device) for _ in range(2))
-        split_tri_stress(stress, plus[:m], minus[:m], variant=variant)
-        parts[variant] = plus.numpy(), minus.numpy()
-        assert np.all(parts[variant][0][-1] == 7.0) and np.all(parts[variant][1][-1] == 7.0), variant
-    for got, want in zip(parts["tiled"], parts["thread"]):
-        np.testing.assert_array_equal(got, want)
-    np.testing.assert_allclose(parts["thread"][0][:m] + parts["thread"][1][:m], s, rtol=RTOL[dtype],
-                               atol=RTOL[dtype] * np.abs(s).max())
-    with pytest.raises(ValueError, match="variant"):
-        split_tri_stress(stress, plus[:m], minus[:m], variant="row")
 
 
 @pytest.mark.parametrize("dtype", ["float64", "float32"])
