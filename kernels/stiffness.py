@@ -279,8 +279,8 @@ def eval_tri_stiffness(node_position: wp.array, tri_nodes: wp.array, params, dof
     triangle, 24 scalar stores; the default on the CPU), 'block' (a thread per triangle, six 2x2
     stores), 'coalesced' (a thread per block, consecutive threads writing consecutive blocks) or
     'tiled' (a thread per triangle, a block's entries staged in a shared-memory tile and stored
-    together; the default on a GPU). At 1e7 triangles on an H100: triangle 4.41, block 4.26,
-    coalesced 2.41, tiled 1.25 ms (bench/results/gpu/h100/kernels_cuda_float64.md).
+    together; the default on a GPU). At 1e7 triangles on an H100: triangle 4.45, block 4.25,
+    coalesced 2.40, tiled 1.23 ms (bench/results/kernels_cuda_float64.md).
     """
     variant = variant or ("tiled" if values.device.is_cuda else "triangle")
     if variant not in VARIANTS:
