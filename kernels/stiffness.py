@@ -232,7 +232,8 @@ float64 values takes 24 KiB of shared memory."""
 
 @functools.lru_cache(maxsize=None)
 def _tiled_kernel(scalar, block: int):
-    """The 'tiled' variant for ``block`` triangles per block: each thread computes its triangle's
+    """The 'tiled' variant for ``block`` triangles per block (the launch's block_dim, which must be
+    1 on the CPU, where a tile is one thread wide): each thread computes its triangle's
     24 entries, the block gathers them in a (block, 24) tile and stores it as one contiguous run,
     which the block's threads write side by side (a thread per triangle alone writes 8-byte
     pieces 192 bytes apart across a warp)."""

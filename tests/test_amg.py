@@ -208,8 +208,72 @@ def test_full_solve_equals_the_reduced_one_expanded(device, rng):
     only_fixed = np.where(pattern.solved.reshape(-1, 2), 0.0, 1.0)  # loads nothing that is solved
     np.testing.assert_array_equal(solver.solve_full(pattern, values, only_fixed, operator=op), 0.0)
     assert solver.stats.last_iterations == 0
+    # That solve took no iteration, so it set no baseline for the re-set-up rule: the next two
+    # solves (about 20 iterations, then fewer) keep the first hierarchy.
+    solver.solve_full(pattern, values, load, operator=op)
+    solver.solve_full(pattern, values, load * 1.001, operator=op)
+    solver.solve_full(pattern, values, load, operator=op)
+    assert solver.stats.setups == 1
     with pytest.raises(ValueError, match="load"):
         solver.solve_full(pattern, values, load[:-1], operator=op)
+
+
+def test_a_zero_load_keeps_the_warm_start_and_sets_nothing_up(rng):
+    mesh, pattern, analysis, values = _system(rng, "cpu", n=24)
+    op = (mesh.node_position, mesh.tri_nodes, MATERIAL, "truss")
+    load = rng.normal(size=(pattern.node_count, 2))
+    zero = np.zeros_like(load)
+    solver, plain = WarpAMGSolver(analysis), WarpAMGSolver(analysis)
+    np.testing.assert_array_equal(solver.solve_full(pattern, values, zero, operator=op), 0.0)
+    assert solver.stats.setups == 0  # nothing to solve: no hierarchy either
+    for s in (solver, plain):
+        np.random.seed(0)  # PyAMG's spectral radius estimate starts from a random vector
+        s.solve_full(pattern, values, load, operator=op)
+    solver.solve_full(pattern, values, zero, operator=op)  # e.g. a drag released on an unloaded sheet
+    got, want = (s.solve_full(pattern, values, load * 1.001, operator=op) for s in (solver, plain))
+    np.testing.assert_array_equal(got, want)  # the same warm start, so the same iterations
+    assert solver.stats.last_iterations == plain.stats.last_iterations
+
+
+def test_cg_graph_is_replayed_until_a_rebuild_and_then_recaptured_without_an_eager_iteration():
+    """The GPU's graph path, run on the CPU (Warp captures CPU graphs too): the same results as
+    eager iterations, one capture while nothing changes, and after each rebuild a capture
+    without an eager iteration once the kernels are loaded."""
+    from warp_paper.config import apply_overrides, build, load_config
+
+    name, cfg = load_config("pull-apart")
+    sc = build(name, apply_overrides(cfg, ["mesh.grid=16", 'run.device="cpu"']))
+    runs = {}
+    for use_graph in (False, True):
+        np.random.seed(0)  # PyAMG's spectral radius estimate starts from a random vector
+        sim = Simulator(sc.model, sc.control, SimConfig(**{**sc.sim_config.__dict__, "solver": "warp-amg",
+                                                          "device": "cpu"}))
+        sim.solver.use_graph = use_graph
+        runs[use_graph] = (sim, [sim.step() for _ in range(6)])
+    (_, eager), (sim, graphed) = runs[False], runs[True]
+    assert sum(bool(r.events) for r in graphed) >= 4
+    for a, b in zip(eager, graphed):
+        np.testing.assert_array_equal(a.state.node_displacement, b.state.node_displacement)
+    stats = sim.solver.stats
+    assert stats.eager_iterations <= 2  # the first solve, and the first with appended DOFs
+    # No rebuild: the same arrays (the corner table sliced anew, the same memory), the same
+    # graph, only new values in them.
+    pattern = sim._pattern(sim._solved_nodes()[0])
+    x, model = sim.state.node_position, sim.model
+    op = (x, model.tri_nodes, model.material, sim.config.element)
+
+    def values():
+        return sim.analysis.stiffness_values(x, model.tri_nodes, model.material, sim.config.element, pattern)
+
+    sim.solver.solve_full(pattern, values, sim.control.node_load, operator=op)  # the last rebuild's arrays
+    held = stats.captures
+    for factor in (1.5, -0.5):
+        load = sim.control.node_load * factor
+        u = sim.solver.solve_full(pattern, values, load, operator=op)
+        residual = (pattern.reduce(load) - pattern.reduce(sim.analysis.apply_stiffness(
+            x, model.tri_nodes, model.material, sim.config.element, u)))
+        assert np.linalg.norm(residual) <= 1e-8 * np.linalg.norm(pattern.reduce(load))
+    assert stats.captures == held
 
 
 @pytest.mark.parametrize("sweeps,precision", [(1, "float32"), (3, "float32"), (1, "float64")])
@@ -342,10 +406,8 @@ def test_tearing_run_matches_cholmod_and_keeps_its_hierarchy(device, mode):
         np.testing.assert_allclose(b.state.node_separation, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
     assert len(sim.solver.stats.level_sizes) > 1
     assert sim.solver.stats.setups == 1  # the first hierarchy served every rebuild
-    if device.startswith("cuda"):
-        # A rebuild changes the arrays, not the kernels: the new graph is captured without an
-        # eager iteration, which only the first solve and the first with appended DOFs need.
-        assert sim.solver.stats.eager_iterations <= 2 < len(recs)
+    if device.startswith("cuda"):  # graphs on: eager iterations only to load the kernels
+        assert sim.solver.stats.eager_iterations <= 2  # the first solve, the first with appended DOFs
 
 
 def test_default_solver_is_warp_amg_for_large_sheets_on_a_gpu():

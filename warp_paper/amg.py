@@ -43,7 +43,8 @@ class AMGStats:
     last_residual: float = 0.0
     factorizations: int = 0  # the solver interface's field (always 0: nothing is factored)
     level_sizes: tuple = ()
-    eager_iterations: int = 0  # iterations run outside a CUDA graph (on a GPU: to load the kernels)
+    eager_iterations: int = 0  # with graphs on (a GPU's default): iterations run outside one, to load kernels
+    captures: int = 0  # CG iterations captured as a graph (with graphs on)
     last_phases: dict = None  # seconds of the last solve: operator, upload, capture, cg, download
 
 
@@ -128,6 +129,7 @@ class WarpAMGSolver:
         self._vectors: dict = {}
         self._graph = None
         self._graph_key = None
+        self._params_key = None
         self._loaded = None  # the kernel set (_kernel_set) whose modules an eager iteration has loaded
         self._version = 0
         self._solved_for = None  # (host positions, their device copy, the solution) of the last solve
@@ -299,7 +301,8 @@ class WarpAMGSolver:
         if node_load.shape != (pattern.node_count, 2):
             raise ValueError(f"solve_full: the load is {node_load.shape}, the pattern has {pattern.node_count} nodes")
         self._solved_for = None
-        if pattern.free_count == 0:
+        if pattern.free_count == 0 or not np.any(node_load):
+            # as solve() does for a zero right-hand side: no set-up, the warm start kept
             return np.zeros((pattern.node_count, 2))
 
         def stage(staged, solved):
@@ -393,6 +396,7 @@ class WarpAMGSolver:
         tri = a._tri_nodes(tri_nodes)
         count, corners = a._node_corners(tri_nodes, n)
         params = make_material_params(wp.float64, material.E, material.A, material.t, material.nu, element)
+        self._params_key = (material.E, material.A, material.t, material.nu, element)  # baked into a graph
         w = self._vector("w0", 2 * n)
         krylov.fine_diagonal(xd, tri, params, count, corners, md[1], self._fine_weight, w)
         return (xd, tri, params, count, corners, md[1], w)
@@ -411,7 +415,7 @@ class WarpAMGSolver:
 
     def _download(self, dev: wp.array, name: str) -> np.ndarray:
         """``dev`` on the host: a view of the staging buffer of ``name``, valid until the next
-        download of that name (the solve hands on a copy of its solved rows only)."""
+        download of that name (solve and solve_full hand on copies of it)."""
         host = self._staging(name, dev.shape[0])
         wp.copy(self._vectors["host_" + name], dev, count=dev.shape[0])
         wp.synchronize_device(self.device)
@@ -507,11 +511,22 @@ class WarpAMGSolver:
         fixes its matrices' layouts) and the appended DOFs' matrices' layouts."""
         return self._version, None if ext is None else (ext[0].layout, ext[1].layout)
 
+    def _graph_key_of(self, fine, x, ext, n) -> tuple:
+        """What a captured CG iteration depends on beyond the solver's own work vectors (whose
+        reallocation drops the graph): the arrays it reads by address and size, the material
+        values passed by value, the hierarchy, and the appended DOFs' matrices (whose rebuild
+        drops the graph too). Equal keys replay the same launches on the same memory, whether or
+        not the arrays are the same Python objects (the corner table is sliced anew per call)."""
+        arrays = (fine[0], fine[1], fine[3], fine[4], fine[5], fine[6], x)
+        return (self._version, n, self._params_key, tuple((a.ptr, a.shape) for a in arrays),
+                None if ext is None else id(self._ext_device))
+
     def _capture(self, iteration, graph_key) -> None:
         t0 = time.perf_counter()
         with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
             iteration()
         self._graph, self._graph_key = capture.graph, graph_key
+        self.stats.captures += 1
         self.stats.last_phases["capture"] += time.perf_counter() - t0
 
     def _pcg(self, fine, b, x, ext) -> tuple:
@@ -536,7 +551,7 @@ class WarpAMGSolver:
         def iteration():
             self._iteration(fine, x, r, z, p, ap, s, ext)
 
-        graph_key = (self._version, n, id(fine[1]), id(fine[3]), id(fine[4]), id(fine[5]), id(x), id(ext))
+        graph_key = self._graph_key_of(fine, x, ext, n)
         kernels = self._kernel_set(ext)
         iters = 0
         while iters < self.max_iterations:
@@ -545,15 +560,15 @@ class WarpAMGSolver:
                     wp.capture_launch(self._graph)
                 iters += self.check_every
             elif self.use_graph and self._loaded == kernels:
-                # Only the arrays changed (a rebuild): the modules are loaded, so capture at once;
+                # Only the arrays changed (a rebuild, new DOFs): the modules are loaded, so capture at once;
                 # the loop replays the new graph next (an eager iteration would launch it all twice).
                 self._capture(iteration, graph_key)
                 continue
             else:
                 iteration()  # eager: also loads the kernels' modules before a capture
                 iters += 1
-                self.stats.eager_iterations += 1
                 if self.use_graph:
+                    self.stats.eager_iterations += 1
                     self._capture(iteration, graph_key)
                     self._loaded = kernels
             residual = float(np.sqrt(s["rr"].numpy()[0])) / bnorm
