@@ -62,6 +62,29 @@ def test_paper_mode_accumulates_deformation():
     np.testing.assert_array_equal(r2.state.node_position, r1.state.node_position + r1.state.node_displacement)
 
 
+def test_torn_paper_step_moves_then_remaps_the_state():
+    """A paper-mode step that tears rebuilds first and moves the nodes at their new count: the
+    state is, bit for bit, the moved state followed through the rebuild by State.remapped."""
+    from warp_paper.model import State
+
+    sim = _sim("pull-apart", "cpu", "mesh.grid=10")
+    maps, rebuild = [], sim._rebuild
+    sim._rebuild = lambda *a, **k: maps.append(rebuild(*a, **k)) or maps[-1]
+    torn = 0
+    for _ in range(8):
+        before, count = sim.state, len(maps)
+        rec = sim.step()
+        moved = State(before.node_position + rec.state.node_displacement,
+                      before.node_displacement + rec.state.node_displacement)
+        if len(maps) > count:
+            torn += 1
+            moved = moved.remapped(maps[-1])
+        for key in ("node_position", "node_displacement"):
+            np.testing.assert_array_equal(getattr(sim.state, key), getattr(moved, key), err_msg=key)
+        assert sim.state.step == rec.step + 1 and sim.state.node_position.shape == (sim.model.node_count, 2)
+    assert torn >= 2
+
+
 def test_prescribed_displacements_are_met_with_equilibrium_inside():
     """Fixed nodes with a prescribed displacement: the solve gives them exactly that (scaled by
     the load factor), and every free DOF is in equilibrium under K u (no load is applied)."""

@@ -291,11 +291,16 @@ class Simulator:
         if cfg.mode == "paper" and result.first_inverted >= 0:
             raise SimulationError(f"step {self.state.step}: triangle {result.first_inverted} inverted under the load "
                                   "(reduce the load or the step size)")
-        self._advance(x, u, node_solved, sim_time)
+        paper = cfg.mode == "paper"
+        if not paper:
+            self._advance(x, u, node_solved, sim_time)
         t0 = time.perf_counter()
-        if events:
-            self._rebuild(events)
+        # In paper mode the rebuild comes first (the cut is decided in rest coordinates): the
+        # moved positions are then written once, at their new size, with no copy to grow them.
+        node_map = self._rebuild(events, remap_state=not paper) if events else None
         timings["rebuild"] = time.perf_counter() - t0
+        if paper:
+            self._advance(x, u, node_solved, sim_time, node_map)
         self.events.extend((record.step, e) for e in events)
         return record
 
@@ -333,18 +338,26 @@ class Simulator:
         return StepRecord(self.state.step, self.state.time, lam, self.model.node_count, self.model.tri_count,
                           state, events, load, self.control.node_fixed.copy(), list(detached), timings)
 
-    def _advance(self, x, u, node_solved, sim_time) -> None:
+    def _advance(self, x, u, node_solved, sim_time, node_map: NodeMap | None = None) -> None:
         """Move the nodes: paper mode accumulates u; elastic mode shows rest + u (detached pieces
-        keep the position they had)."""
+        keep the position they had). In paper mode, ``node_map`` (a rebuild done first) appends
+        its nodes, interpolated as :meth:`State.remapped` does."""
         if self.config.mode == "paper":
-            position = x + u
-            displacement = self.state.node_displacement + u
+            n, k = x.shape[0], 0 if node_map is None else node_map.node_source.shape[0]
+            position, displacement = np.empty((n + k, 2)), np.empty((n + k, 2))
+            np.add(x, u, out=position[:n])
+            np.add(self.state.node_displacement, u, out=displacement[:n])
+            if k:
+                position[n:] = node_map.appended(position[:n])
+                displacement[n:] = node_map.appended(displacement[:n])
         else:
             displacement = np.where(node_solved[:, None], u, self.state.node_displacement)
             position = self.model.node_rest_position + displacement
         self.state = State(position, displacement, time=sim_time, step=self.state.step + 1)
 
-    def _rebuild(self, events: list[FractureEvent]) -> NodeMap:
+    def _rebuild(self, events: list[FractureEvent], remap_state: bool = True) -> NodeMap:
+        """Cut the model through ``events`` and follow every per-node and per-triangle array,
+        the state's too unless ``remap_state`` is False (the caller then remaps it)."""
         from .rebuild import rebuild
 
         self.model, node_map = rebuild(self.model, events)
@@ -356,7 +369,8 @@ class Simulator:
         if self._pattern_cache is not None:
             self._changed_tris = changed if self._changed_tris is None else np.union1d(self._changed_tris, changed)
         self.control = self.control.remapped(node_map)
-        self.state = self.state.remapped(node_map)
+        if remap_state:
+            self.state = self.state.remapped(node_map)
         if hasattr(self.solver, "remap"):
             self.solver.remap(node_map)
         version = self._topology_version
