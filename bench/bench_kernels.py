@@ -30,7 +30,6 @@ def bytes_moved(kernel: str, tris: int, nodes: int, s: int) -> int:
     table = {
         "eval_tri_stiffness": tri + v2 * nodes + 4 * 2 * nodes + 24 * s * tris,
         "eval_tri_stiffness_blocks": tri + v2 * nodes + 4 * 2 * nodes + 24 * s * tris,
-        "eval_tri_stiffness_coalesced": tri + v2 * nodes + 4 * 2 * nodes + 24 * s * tris,
         "eval_tri_stiffness_tiled": tri + v2 * nodes + 4 * 2 * nodes + 24 * s * tris,
         "eval_tri_stress": tri + 2 * v2 * nodes + m22 * tris,
         "split_tri_stress": 3 * m22 * tris,
@@ -82,8 +81,6 @@ def setup(tris: int, device: str, dtype: str):
                                                                    variant="triangle"),
         "eval_tri_stiffness_blocks": lambda: stiffness.eval_tri_stiffness(x, tri, params, dof_free, values,
                                                                           variant="block"),
-        "eval_tri_stiffness_coalesced": lambda: stiffness.eval_tri_stiffness(x, tri, params, dof_free, values,
-                                                                             variant="coalesced"),
         "eval_tri_stiffness_tiled": lambda: stiffness.eval_tri_stiffness(x, tri, params, dof_free, values,
                                                                          variant="tiled"),
         "eval_tri_stress": lambda: stress.eval_tri_stress(x, tri, u, params, s),

@@ -19,7 +19,6 @@ import sys
 import time
 from pathlib import Path
 
-
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench.bench_analysis import simulator, tear_every_step  # noqa: E402
 from bench.common import machine, write_results  # noqa: E402

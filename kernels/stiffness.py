@@ -22,12 +22,12 @@ BLOCK_PAIRS = np.array([[0, 0], [1, 1], [2, 2], [0, 1], [1, 2], [2, 0]], dtype=n
 
 
 @functools.lru_cache(maxsize=None)
-def _element_funcs(scalar):
-    """The ``wp.func`` pieces both block functions are made of: a bar's 2x2 block, a CST block,
-    the node pair of block b, and the pick of one of three values by index."""
+def tri_stiffness_func(scalar):
+    """``wp.func`` (x0, x1, x2, params) -> (K00, K11, K22, K01, K12, K20) at positions x."""
     la = linalg(scalar)
     vec2, mat22 = la.vec2, la.mat22
     Params = material_struct(scalar)
+    lame = lame_func(scalar)
 
     @wp.func
     def bar(xa: vec2, xb: vec2, p: Params) -> mat22:
@@ -43,27 +43,6 @@ def _element_funcs(scalar):
         return (wp.outer(gi, gj) * lam + wp.outer(gj, gi) * mu + eye * (mu * wp.dot(gi, gj))) * st
 
     @wp.func
-    def block_pair(b: int):
-        # BLOCK_PAIRS[b]: diagonal b = 0, 1, 2 (i = j = b); off-diagonal b = 3, 4, 5: (b - 3, b - 2 mod 3).
-        return wp.where(b < 3, b, b - 3), wp.where(b < 3, b, (b - 2) % 3)
-
-    @wp.func
-    def pick(k: int, a: vec2, b: vec2, c: vec2) -> vec2:
-        return wp.where(k == 0, a, wp.where(k == 1, b, c))
-
-    return bar, cst_block, block_pair, pick
-
-
-@functools.lru_cache(maxsize=None)
-def tri_stiffness_func(scalar):
-    """``wp.func`` (x0, x1, x2, params) -> (K00, K11, K22, K01, K12, K20) at positions x."""
-    la = linalg(scalar)
-    vec2 = la.vec2
-    Params = material_struct(scalar)
-    lame = lame_func(scalar)
-    bar, cst_block, _, _ = _element_funcs(scalar)
-
-    @wp.func
     def blocks(x0: vec2, x1: vec2, x2: vec2, p: Params):
         if p.model == TRUSS:
             b0 = bar(x1, x2, p)  # the bar opposite node 0
@@ -77,35 +56,6 @@ def tri_stiffness_func(scalar):
                 cst_block(g0, g1, lam, mu, st), cst_block(g1, g2, lam, mu, st), cst_block(g2, g0, lam, mu, st))
 
     return blocks
-
-
-@functools.lru_cache(maxsize=None)
-def tri_block_func(scalar):
-    """``wp.func`` (x0, x1, x2, params, b) -> block b of the triangle (BLOCK_PAIRS order), alone:
-    the same values as the b-th block of :func:`tri_stiffness_func`."""
-    la = linalg(scalar)
-    vec2, mat22 = la.vec2, la.mat22
-    Params = material_struct(scalar)
-    lame = lame_func(scalar)
-    bar, cst_block, block_pair, pick = _element_funcs(scalar)
-
-    @wp.func
-    def block(x0: vec2, x1: vec2, x2: vec2, p: Params, b: int) -> mat22:
-        i, j = block_pair(b)
-        out = mat22()
-        if p.model == TRUSS:
-            xi = pick(i, x0, x1, x2)
-            if b < 3:  # the two bars at node i
-                out = bar(xi, pick((i + 1) % 3, x0, x1, x2), p) + bar(xi, pick((i + 2) % 3, x0, x1, x2), p)
-            else:
-                out = -bar(xi, pick(j, x0, x1, x2), p)
-        else:
-            g0, g1, g2, area = la.shape_gradients(x0, x1, x2)
-            lam, mu = lame(p)
-            out = cst_block(pick(i, g0, g1, g2), pick(j, g0, g1, g2), lam, mu, area * p.t)
-        return out
-
-    return block
 
 
 @functools.lru_cache(maxsize=None)
@@ -198,31 +148,7 @@ def _kernels(scalar):
         blocks_out[6 * t + 4] = m12
         blocks_out[6 * t + 5] = m20
 
-    one_block = tri_block_func(scalar)
-    block_pair = _element_funcs(scalar)[2]
-
-    @wp.kernel(module="unique")
-    def eval_tri_stiffness_coalesced_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
-                                            params: Params, dof_free: wp.array(dtype=wp.int32),
-                                            blocks_out: wp.array(dtype=mat22)):
-        # One thread per (triangle, block): consecutive threads write consecutive 2x2 blocks, so a
-        # warp's stores are one contiguous run; the triangle's nodes are read by its six threads.
-        k = wp.tid()
-        t = k // 6
-        b = k - 6 * t
-        i0 = tri_nodes[t, 0]
-        i1 = tri_nodes[t, 1]
-        i2 = tri_nodes[t, 2]
-        m = one_block(node_position[i0], node_position[i1], node_position[i2], params, b)
-        i, j = block_pair(b)
-        ni = wp.where(i == 0, i0, wp.where(i == 1, i1, i2))
-        nj = wp.where(j == 0, i0, wp.where(j == 1, i1, i2))
-        r0, r1 = free_flags(dof_free, ni)
-        c0, c1 = free_flags(dof_free, nj)
-        blocks_out[k] = masked_block(m, r0, r1, c0, c1, wp.where(b < 3, 1, 0))
-
-    return (eval_tri_stiffness_kernel, apply_stiffness_kernel, eval_tri_stiffness_blocks_kernel,
-            eval_tri_stiffness_coalesced_kernel, masked_blocks)
+    return eval_tri_stiffness_kernel, apply_stiffness_kernel, eval_tri_stiffness_blocks_kernel, masked_blocks
 
 
 TILE_BLOCK = 128
@@ -240,7 +166,7 @@ def _tiled_kernel(scalar, block: int):
     la = linalg(scalar)
     vec2 = la.vec2
     Params = material_struct(scalar)
-    masked_blocks = _kernels(scalar)[4]
+    masked_blocks = _kernels(scalar)[3]
     vec24 = wp.types.vector(24, dtype=scalar)
 
     @wp.func
@@ -267,7 +193,7 @@ def _tiled_kernel(scalar, block: int):
     return eval_tri_stiffness_tiled_kernel
 
 
-VARIANTS = ("triangle", "block", "coalesced", "tiled")
+VARIANTS = ("triangle", "block", "tiled")
 
 
 def eval_tri_stiffness(node_position: wp.array, tri_nodes: wp.array, params, dof_free: wp.array,
@@ -278,10 +204,10 @@ def eval_tri_stiffness(node_position: wp.array, tri_nodes: wp.array, params, dof
     dof_free: (2N,) int32 reduced index of each DOF, -1 when eliminated (its entries are 0).
     variant: how threads write the entries, with the same result: 'triangle' (a thread per
     triangle, 24 scalar stores; the default on the CPU), 'block' (a thread per triangle, six 2x2
-    stores), 'coalesced' (a thread per block, consecutive threads writing consecutive blocks) or
-    'tiled' (a thread per triangle, a block's entries staged in a shared-memory tile and stored
-    together; the default on a GPU). At 1e7 triangles on an H100: triangle 4.45, block 4.25,
-    coalesced 2.40, tiled 1.23 ms (bench/results/kernels_cuda_float64.md).
+    stores) or 'tiled' (a thread per triangle, a block's entries staged in a shared-memory tile
+    and stored together; the default on a GPU). At 1e7 triangles on an H100: triangle 4.45, block
+    4.25, tiled 1.23 ms (bench/results/kernels_cuda_float64.md; a thread per 2x2 block, tried
+    and withdrawn, took 2.40).
     """
     variant = variant or ("tiled" if values.device.is_cuda else "triangle")
     if variant not in VARIANTS:
@@ -294,11 +220,10 @@ def eval_tri_stiffness(node_position: wp.array, tri_nodes: wp.array, params, dof
         wp.launch_tiled(_tiled_kernel(values.dtype, block), dim=[(m + block - 1) // block],
                         inputs=[node_position, tri_nodes, params, dof_free, table], block_dim=block,
                         device=values.device)
-    elif variant in ("block", "coalesced"):
+    elif variant == "block":
         mat22 = linalg(values.dtype).mat22
         view = wp.array(ptr=values.ptr, dtype=mat22, shape=(6 * m,), device=values.device, copy=False)
-        kernel, dim = (kernels[2], m) if variant == "block" else (kernels[3], 6 * m)
-        wp.launch(kernel, dim=dim, inputs=[node_position, tri_nodes, params, dof_free, view], device=values.device)
+        wp.launch(kernels[2], dim=m, inputs=[node_position, tri_nodes, params, dof_free, view], device=values.device)
     else:
         wp.launch(kernels[0], dim=m, inputs=[node_position, tri_nodes, params, dof_free, values], device=values.device)
 

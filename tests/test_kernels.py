@@ -74,11 +74,8 @@ def test_stiffness_kernel_variants_write_the_same_entries(device, element, rng):
         eval_tri_stiffness(x, tri, an.params(MATERIAL, element), free, values[:pattern.nnz], variant=variant)
         out[variant] = values.numpy()
         assert out[variant][-1] == 7.0, variant
-    want = out["triangle"]
     for variant in ("block", "tiled"):  # the same per-triangle code, other stores: bitwise equal
-        np.testing.assert_array_equal(out[variant], want, err_msg=variant)
-    # the coalesced variant computes each block on its own: the same formulas
-    np.testing.assert_allclose(out["coalesced"], want, rtol=1e-14, atol=1e-14 * np.abs(want).max())
+        np.testing.assert_array_equal(out[variant], out["triangle"], err_msg=variant)
     with pytest.raises(ValueError, match="variant"):
         eval_tri_stiffness(x, tri, an.params(MATERIAL, element), free, values, variant="row")
 

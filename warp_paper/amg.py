@@ -284,8 +284,7 @@ class WarpAMGSolver:
             return np.zeros(pattern.free_count)
 
         def stage(staged, solved):
-            staged[:] = 0.0
-            staged[solved] = rhs
+            staged[solved] = rhs  # the other DOFs are zeroed on the device
 
         return self._solve(pattern, values, stage, operator)[pattern.solved]
 
@@ -308,12 +307,12 @@ class WarpAMGSolver:
         def stage(staged, solved):
             staged[:] = node_load.reshape(n)
 
-        return self._solve(pattern, values, stage, operator, masked=False).copy().reshape(-1, 2)
+        return self._solve(pattern, values, stage, operator).copy().reshape(-1, 2)
 
-    def _solve(self, pattern: StiffnessPattern, values, stage, operator, masked: bool = True) -> np.ndarray:
-        """CG for the right-hand side ``stage`` writes into the (2N,) host staging buffer; the
-        solution over every DOF (a view of the download buffer). ``masked``: whether the staged
-        vector is already 0 at the DOFs not solved for (else the device zeroes them)."""
+    def _solve(self, pattern: StiffnessPattern, values, stage, operator) -> np.ndarray:
+        """CG for the right-hand side ``stage`` writes into the (2N,) host staging buffer at the
+        solved DOFs (the device zeroes the others); the solution over every DOF (a view of the
+        download buffer)."""
         from .solver import SingularSystemError
 
         x_host, tri_nodes, material, element = operator
@@ -329,8 +328,7 @@ class WarpAMGSolver:
         b = self._vector("b", mask.shape[0])
         stage(self._staging("b", mask.shape[0]), solved)
         self._upload(b, "b")
-        if not masked:
-            krylov.zero_unmasked(b, fine[5])
+        krylov.zero_unmasked(b, fine[5])
         x = self._start(mask.shape[0], fine[5])
         self._previous = None  # x is CG's iterate now: the previous solution is back only on success
         t2 = time.perf_counter()
@@ -508,8 +506,9 @@ class WarpAMGSolver:
 
     def _kernel_set(self, ext) -> tuple:
         """What decides which kernel modules a CG iteration launches: the hierarchy (its version
-        fixes its matrices' layouts) and the appended DOFs' matrices' layouts."""
-        return self._version, None if ext is None else (ext[0].layout, ext[1].layout)
+        fixes its matrices' layouts) and whether there are appended DOFs (their matrices' layouts
+        are fixed, see _prolongation_ext)."""
+        return self._version, ext is not None
 
     def _graph_key_of(self, fine, x, ext, n) -> tuple:
         """What a captured CG iteration depends on beyond the solver's own work vectors (whose

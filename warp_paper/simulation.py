@@ -261,8 +261,8 @@ class Simulator:
         else:
             u = pattern.expand(self.solver.solve(pattern, values, rhs, key=key, touched_nodes=touched,
                                                  matvec=product, operator=operator), fill=prescribed)
-        if not node_solved.all():
-            u[~node_solved] = 0.0
+        if prescribed is not None and not node_solved.all():
+            u[~node_solved] = 0.0  # a detached fixed node's prescribed value (expand's fill): unsolved, 0
         if not np.all(np.isfinite(u)):
             raise SimulationError(f"step {self.state.step}: the solve produced non-finite displacements")
         timings["solve"] = time.perf_counter() - t0
