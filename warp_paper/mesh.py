@@ -277,6 +277,13 @@ def _zip_rows(lower: np.ndarray, upper: np.ndarray, lo0: int, up0: int):
     return out
 
 
+AREA_EDGE_SCALE = 1.2
+"""polygon_mesh bounds each triangle's area by an equilateral triangle of side this times the
+edge length: Triangle refines until every triangle is under the bound, which leaves most of them
+well under it, so a bound of side h itself gives a mean edge well short of h. With this factor the
+mean edge is h (tests/test_mesh_edge_length.py)."""
+
+
 def polygon_mesh(outline: Sequence, edge_length: float, holes: Sequence = (), slits: Sequence = (),
                  min_angle: float = 28.0) -> Mesh:
     """A quality mesh (Shewchuk's Triangle) of a polygon with holes and pre-cut slits.
@@ -284,7 +291,9 @@ def polygon_mesh(outline: Sequence, edge_length: float, holes: Sequence = (), sl
     outline: (K, 2) polygon vertices, either orientation, not self-intersecting.
     holes: polygons cut out of the sheet. slits: (2, 2) segments along which the sheet is cut
     (nodes along a slit are duplicated; a slit ending on the outline opens the boundary there).
-    edge_length: target edge length [m]; triangles have no angle below ``min_angle`` degrees.
+    edge_length: target edge length [m], the mean edge of the mesh (see :data:`AREA_EDGE_SCALE`);
+    triangles have no angle below ``min_angle`` degrees. Triangle reads its area switch up to an
+    exponent's ``e``, so the bound is written in positional notation.
     """
     import triangle as tr
 
@@ -310,8 +319,8 @@ def polygon_mesh(outline: Sequence, edge_length: float, holes: Sequence = (), sl
     hole_points = [_interior_point(h) for h in holes]
     if hole_points:
         data["holes"] = np.array(hole_points)
-    area = np.sqrt(3) / 4 * edge_length ** 2
-    out = tr.triangulate(data, f"pq{min_angle:g}a{area:.17g}")
+    area = np.sqrt(3) / 4 * (AREA_EDGE_SCALE * edge_length) ** 2
+    out = tr.triangulate(data, f"pq{min_angle:g}a{np.format_float_positional(area, trim='-')}")
     pos, tri = out["vertices"], out["triangles"]
     tri = _orient_ccw(pos, tri)
     if slit_segs:
