@@ -142,8 +142,13 @@ class Simulator:
         return "warp-amg" if on_gpu and 2 * model.node_count >= GPU_SOLVER_FROM else "cholmod"
 
     def reset(self) -> None:
-        """Back to the initial model, control and rest state."""
+        """Back to the initial model, control and rest state, keeping nothing the steps derived:
+        a new device analysis (its buffers and node-to-corner table describe the torn mesh) and
+        a new solver of the same name (no kept factor, hierarchy or warm start), with every
+        topology cache cleared, so the steps after a reset are those of a new Simulator."""
         model, control = self._initial
+        self.analysis = FractureAnalysis(self.analysis.device, self.config.dtype)
+        self.solver = make_solver(self.solver.name, self.analysis.device, self.analysis)
         self.model = model.copy()
         self.control = replace(control, node_load=control.node_load.copy())  # the caller's array stays theirs
         self.state = State.at_rest(self.model)
