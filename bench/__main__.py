@@ -1,5 +1,7 @@
-"""``python -m bench [NAME ...] [--quick] [--device cpu|cuda]``: run benchmarks by name
-(default: all), each in turn; every one prints its table and writes bench/results/."""
+"""``python -m bench [NAME ...] [--quick] [--device cpu|cuda] [--results DIR]``, from the
+repository's root: run benchmarks by name (default: all), each in turn; every one prints its
+table and writes NAME.json / NAME.md to DIR (default ./bench-results; the repository's committed
+results are replaced only when asked: --results bench/results)."""
 
 import argparse
 import importlib
@@ -7,6 +9,8 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from bench.common import add_results_option  # noqa: E402
 
 NAMES = ["kernels", "solve", "amg", "analysis", "step", "rebuild", "noise", "viewer", "scaling"]
 
@@ -17,6 +21,7 @@ def main(argv=None) -> None:
                     help=f"any of {', '.join(NAMES)} (default: all)")
     ap.add_argument("--quick", action="store_true", help="a short pass (about a minute each)")
     ap.add_argument("--device", default="cpu")
+    add_results_option(ap)
     args = ap.parse_args(argv)
     for name in args.names or NAMES:
         module = importlib.import_module(f"bench.bench_{name}")
@@ -24,7 +29,7 @@ def main(argv=None) -> None:
         extra = ["--quick"] if args.quick else []
         if name not in ("rebuild", "noise", "viewer"):
             extra += ["--device", args.device]
-        module.main(extra)
+        module.main(extra + ["--results", str(args.results)])
 
 
 if __name__ == "__main__":

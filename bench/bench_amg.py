@@ -22,7 +22,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench.bench_analysis import simulator  # noqa: E402
-from bench.common import machine, print_table, write_results  # noqa: E402
+from bench.common import add_results_option, machine, print_table, write_results  # noqa: E402
 from warp_paper.amg import rigid_body_modes  # noqa: E402
 
 
@@ -111,6 +111,7 @@ def main(argv=None) -> None:
                     "counts do not depend on the device); --precision runs warp-amg on this device")
     ap.add_argument("--precision", action="store_true",
                     help="instead: warp-amg's V-cycle with its hierarchy in float64 against float32")
+    add_results_option(ap)
     args = ap.parse_args(argv)
     grids = [100] if args.quick else [int(g) for g in args.grids.split(",")]
     if args.precision:
@@ -121,7 +122,7 @@ def main(argv=None) -> None:
                                    ("rel_diff_to_float64", "max diff to float64", ".1e"),
                                    ("hierarchy_MB", "hierarchy MB", ".1f"), ("solve_s", "solve s", ".1f")])
         write_results(f"amg_precision_{device.split(':')[0]}", {"machine": machine(device), "rtol": 1e-9,
-                                                                "rows": rows}, table)
+                                                                "rows": rows}, table, results=args.results)
         return
     rows = []
     for grid in grids:
@@ -133,7 +134,8 @@ def main(argv=None) -> None:
                                ("iterations", "CG its", "d"), ("factor", "factor", ".3f"),
                                ("levels", "level sizes", ""), ("operator_complexity", "op. complexity", ".2f"),
                                ("setup_s", "set-up s", ".1f")])
-    write_results("amg_options_cpu", {"machine": machine("cpu"), "rtol": 1e-9, "rows": rows}, table)
+    write_results("amg_options_cpu", {"machine": machine("cpu"), "rtol": 1e-9, "rows": rows}, table,
+                  results=args.results)
 
 
 if __name__ == "__main__":

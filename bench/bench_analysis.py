@@ -17,7 +17,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench.common import machine, print_table, write_results  # noqa: E402
+from bench.common import add_results_option, machine, print_table, write_results  # noqa: E402
 
 GRIDS = [8, 12, 16, 20, 24, 100, 317]
 GOALS_MS = {24: 1.0, 317: 250.0}
@@ -66,6 +66,7 @@ def main(argv=None) -> None:
     ap.add_argument("--quick", action="store_true", help="fewer steps per size")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--grids", default=",".join(map(str, GRIDS)))
+    add_results_option(ap)
     args = ap.parse_args(argv)
     rows = []
     for grid in map(int, args.grids.split(",")):
@@ -78,7 +79,8 @@ def main(argv=None) -> None:
                                ("assemble_ms", "assemble", ".3f"), ("solve_ms", "solve", ".3f"),
                                ("kernels_ms", "kernels", ".3f"), ("goal_ms", "goal ms", "")])
     write_results(f"analysis_{args.device}", {"machine": machine(args.device), "rows": rows,
-                                              "time": time.strftime("%Y-%m-%d %H:%M:%S")}, table)
+                                              "time": time.strftime("%Y-%m-%d %H:%M:%S")}, table,
+                  results=args.results)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench.common import grid_side, machine, median_time, print_table, write_results  # noqa: E402
+from bench.common import add_results_option, grid_side, machine, median_time, print_table, write_results  # noqa: E402
 
 
 def bytes_moved(kernel: str, tris: int, nodes: int, s: int) -> int:
@@ -100,6 +100,7 @@ def main(argv=None) -> None:
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--dtype", default="float64", choices=["float32", "float64"])
     ap.add_argument("--sizes", help="comma list of triangle counts")
+    add_results_option(ap)
     args = ap.parse_args(argv)
     sizes = [10 ** k for k in range(3, 8 if args.device.startswith("cuda") else 7)]
     if args.quick:
@@ -126,7 +127,8 @@ def main(argv=None) -> None:
                                ("elements_per_s", "elements/s", ".3g"), ("GB_per_s", "GB/s", ".2f")])
     print("first launch (compile or cache load + launch), s:", {k: round(v, 3) for k, v in first.items()})
     write_results(f"kernels_{args.device.split(':')[0]}_{args.dtype}", {
-        "machine": machine(args.device), "dtype": args.dtype, "rows": rows, "first_launch_s": first}, table)
+        "machine": machine(args.device), "dtype": args.dtype, "rows": rows, "first_launch_s": first}, table,
+        results=args.results)
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench.common import machine, median_time, print_table, write_results  # noqa: E402
+from bench.common import add_results_option, machine, median_time, print_table, write_results  # noqa: E402
 
 # The event scene: 10 cracks of 50 edge pairs (1000 crack edges), 1 cm edges, 1 mm texels (a 1 m
 # sheet on a 1000-pixel view).
@@ -141,6 +141,7 @@ def versions() -> dict:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small sizes, few repeats")
+    add_results_option(parser)
     args = parser.parse_args(argv)
     from warp_paper.kernels.noise import NumpyNoise, OpenCLUnavailable, noise_backend
 
@@ -163,7 +164,7 @@ def main(argv=None) -> int:
         info["opencl_device"] = f"{dev.name} ({dev.platform.name} {dev.platform.version}), {dev.max_compute_units} units"
     payload = {"machine": info, "quick": args.quick, "rows": rows, "opencl_over_numpy": ratios,
                "goals": {"opencl_over_numpy": ">= 10", "event_update_ms": "< 2 at 1000 crack edges"}}
-    write_results("noise_cpu", payload, table)
+    write_results("noise_cpu", payload, table, results=args.results)
     return 0
 
 

@@ -24,7 +24,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench.common import grid_side, machine, print_table, write_results  # noqa: E402
+from bench.common import add_results_option, grid_side, machine, print_table, write_results  # noqa: E402
 from warp_paper.mesh import grid_mesh
 from warp_paper.model import FractureEvent, Model
 from warp_paper.rebuild import copy_model, rebuild, validate
@@ -100,6 +100,7 @@ def run_size(triangles: int, chains: int, chain_length: int, repeats: int, seed:
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer events, sizes up to 1e5")
+    add_results_option(parser)
     args = parser.parse_args(argv)
     sizes = SIZES[:3] if args.quick else SIZES
     chains, length, repeats = (10, 8, 2) if args.quick else (60, 8, 5)
@@ -115,7 +116,7 @@ def main(argv=None) -> None:
     ratio = rows[-1]["event_median_us"] / rows[0]["event_median_us"]
     print(f"largest / smallest median: {ratio:.2f}")
     write_results("rebuild_cpu", {"machine": machine(), "quick": args.quick, "results": rows, "flatness_ratio": ratio},
-                  table)
+                  table, results=args.results)
 
 
 if __name__ == "__main__":

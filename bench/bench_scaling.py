@@ -1,8 +1,8 @@
 """Scaling: the exponent of time against size for each phase, fit on log-log from the latest
-step and kernel results (bench/results/step_*.json, kernels_*.json); a PNG plot when matplotlib
-is installed.
+step and kernel results in the --results directory (step_DEVICE.json, kernels_DEVICE_float64.json);
+a PNG plot when matplotlib is installed, written there too.
 
-    python bench/bench_scaling.py [--device cpu|cuda]
+    python bench/bench_scaling.py [--device cpu|cuda] [--results DIR]
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench.common import RESULTS, print_table, write_results  # noqa: E402
+from bench.common import add_results_option, print_table, write_results  # noqa: E402
 
 PHASES = ["step_ms", "assemble_ms", "solve_ms", "kernels_ms", "rebuild_ms", "prepare_ms"]
 
@@ -33,10 +33,11 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--quick", action="store_true", help="(no effect: reads existing results)")
+    add_results_option(ap)
     args = ap.parse_args(argv)
     dev = args.device.split(":")[0]
     rows, series = [], {}
-    step_file = RESULTS / f"step_{dev}.json"
+    step_file = args.results / f"step_{dev}.json"
     if step_file.exists():
         step = json.loads(step_file.read_text())["rows"]
         big = [r for r in step if r["triangles"] >= 1000]
@@ -44,7 +45,7 @@ def main(argv=None) -> None:
             pts = [(r["triangles"], r[phase]) for r in big if r.get(phase)]
             if pts:
                 series[f"step/{phase}"] = pts
-    kern_file = RESULTS / f"kernels_{dev}_float64.json"
+    kern_file = args.results / f"kernels_{dev}_float64.json"
     if kern_file.exists():
         for r in json.loads(kern_file.read_text())["rows"]:
             if r["triangles"] >= 1e4:
@@ -66,11 +67,12 @@ def main(argv=None) -> None:
         ax.set_xlabel("triangles")
         ax.set_ylabel("ms")
         ax.legend(fontsize=7)
-        fig.savefig(RESULTS / f"scaling_{dev}.png", dpi=120)
-        print(f"wrote {RESULTS / f'scaling_{dev}.png'}")
+        args.results.mkdir(parents=True, exist_ok=True)
+        fig.savefig(args.results / f"scaling_{dev}.png", dpi=120)
+        print(f"wrote {args.results / f'scaling_{dev}.png'}")
     except ImportError:
         print("matplotlib not installed: no plot")
-    write_results(f"scaling_{dev}", {"rows": rows, "series": series}, table)
+    write_results(f"scaling_{dev}", {"rows": rows, "series": series}, table, results=args.results)
 
 
 if __name__ == "__main__":

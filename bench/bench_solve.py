@@ -20,7 +20,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench.common import grid_side, machine, median_time, print_table, write_results  # noqa: E402
+from bench.common import add_results_option, grid_side, machine, median_time, print_table, write_results  # noqa: E402
 
 
 def system(tris: int, device: str):
@@ -46,6 +46,7 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--device", default="cpu")
+    add_results_option(ap)
     args = ap.parse_args(argv)
     sizes = [10 ** k for k in range(3, 6 if args.quick else 7)]
     rows = []
@@ -87,7 +88,8 @@ def main(argv=None) -> None:
                                ("cholmod_reuse_ms", "cholmod reuse", ".3f"), ("cholmod_stale_cg_ms", "stale-factor CG", ".2f"),
                                ("stale_cg_iterations", "CG its", "d"), ("scipy_spsolve_ms", "scipy spsolve", ".1f"),
                                ("warp_cg_ms", "warp CG", ".1f"), ("warp_cg_iterations", "warp CG its", "")])
-    write_results(f"solve_{args.device.split(':')[0]}", {"machine": machine(args.device), "rows": rows}, table)
+    write_results(f"solve_{args.device.split(':')[0]}", {"machine": machine(args.device), "rows": rows}, table,
+                  results=args.results)
 
 
 if __name__ == "__main__":

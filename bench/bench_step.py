@@ -1,10 +1,12 @@
 """The full step (analysis + selection + rebuild) on the paper's scene, beside the paper's own
 timings and the obvious peers (bench/peers.py), with the peak memory of each size.
 
-Each size runs in its own process so its peak resident memory is its own. The toughness is set
+Each size runs in its own process so its peak resident memory is its own: the table gives the
+process's peak and the part above the process's memory once Python, NumPy and Warp are loaded
+(bench.common.SizeMemory), per triangle. The toughness is set
 to 0.9 of the first step's largest separation eigenvalue, so that the sheet tears every step.
 
-    python bench/bench_step.py [--quick] [--device cpu|cuda] [--grids 8,24,317]
+    python bench/bench_step.py [--quick] [--device cpu|cuda] [--grids 8,24,317] [--results DIR]
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from bench.common import machine, peak_rss_mb, print_table, write_results  # noqa: E402
+from bench.common import SizeMemory, add_results_option, machine, print_table, write_results  # noqa: E402
 
 GRIDS = [8, 12, 16, 20, 24, 100, 317, 708, 1000]
 PAPER_SECONDS = {8: 0.7, 12: 1.8, 16: 4.9, 20: 12.2, 24: 22.2}  # PAPER.md section 9
@@ -31,9 +33,14 @@ LOOP_PEER_MAX, VECTOR_PEER_MAX = 24, 317
 
 def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None = None,
            sweeps: int | None = None, dtype: str = "float64", amg_precision: str | None = None) -> dict:
+    import warp as wp
+
     from bench.peers import loop_analysis, vectorised_analysis
     from bench.bench_analysis import simulator, tear_every_step
+    import warp_paper.simulation  # noqa: F401  (loaded before the baseline, as are NumPy and Warp)
 
+    wp.init()
+    memory = SizeMemory()
     sim = simulator(grid, "paper", device, solver, dtype)
     if sweeps is not None:
         sim.solver.sweeps = sweeps  # before the first solve: nothing is captured yet
@@ -58,12 +65,11 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
     row = {"grid": grid, "nodes": first.node_count, "triangles": first.tri_count, "steps": steps, "events": events,
            "step_ms": 1e3 * statistics.median(times), "first_step_s": first_s,
            **{f"{k}_ms": 1e3 * statistics.median(v) for k, v in phases.items()},
-           "peak_rss_mb": peak_rss_mb(), "paper_s": PAPER_SECONDS.get(grid), "solver": sim.solver.name,
+           **memory.row(first.tri_count), "paper_s": PAPER_SECONDS.get(grid), "solver": sim.solver.name,
            "iterations": statistics.median(iterations), "iterations_max": max(iterations)}
     if hasattr(sim.solver.stats, "setups"):
         row.update(setups=sim.solver.stats.setups, setup_s=sim.solver.stats.setup_seconds,
                    levels=list(sim.solver.stats.level_sizes))
-    row["bytes_per_triangle"] = row["peak_rss_mb"] * 2 ** 20 / row["triangles"]
     if row["paper_s"]:
         row["vs_paper"] = row["paper_s"] / (row["step_ms"] / 1e3)
     if peers:
@@ -96,6 +102,7 @@ def main(argv=None) -> None:
                     help="the analysis kernels' precision (the solve is float64 either way)")
     ap.add_argument("--worker", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--steps", type=int, help=argparse.SUPPRESS)
+    add_results_option(ap)
     args = ap.parse_args(argv)
     if args.sweeps is not None and (args.solver != "warp-amg" or args.sweeps < 1):
         ap.error("--sweeps needs --solver warp-amg and a count >= 1")
@@ -133,7 +140,8 @@ def main(argv=None) -> None:
         ("kernels_ms", "kernels", ".3f"),
         ("rebuild_ms", "rebuild", ".3f"), ("paper_s", "paper s", ""), ("vs_paper", "x paper", ".0f"),
         ("loop_ms", "loop peer ms", ".1f"), ("vs_loop", "x loop", ".0f"), ("scipy_ms", "scipy peer ms", ".1f"),
-        ("vs_scipy", "x scipy", ".1f"), ("peak_rss_mb", "peak MiB", ".0f"), ("bytes_per_triangle", "B/tri", ".0f")])
+        ("vs_scipy", "x scipy", ".1f"), ("peak_rss_mb", "peak MiB", ".0f"), ("bytes_per_triangle", "B/tri", ".0f"),
+        ("size_peak_mb", "own MiB", ".0f"), ("size_bytes_per_triangle", "own B/tri", ".0f")])
     agree = all(r.get(f"{p}_same_node", True) and r.get(f"{p}_value_rel_err", 0) < 1e-6 for r in rows for p in ("loop", "scipy"))
     print(f"peers agree (same fracture node, eigenvalue to 1e-6): {agree}")
     name = (f"step_{args.device.split(':')[0]}" + (f"_{args.solver}" if args.solver else "")
@@ -144,7 +152,7 @@ def main(argv=None) -> None:
                          "amg_precision": args.amg_precision,
                          "dtype": args.dtype, "rows": rows,
                          "peers_agree": agree},
-                  table)
+                  table, results=args.results)
 
 
 if __name__ == "__main__":

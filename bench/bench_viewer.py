@@ -21,7 +21,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench.common import grid_side, machine, median_time, print_table, write_results  # noqa: E402
+from bench.common import add_results_option, grid_side, machine, median_time, print_table, write_results  # noqa: E402
 
 TRIANGLES = [1_000, 10_000, 100_000]
 GOAL = {"triangles": 10_000, "fps": 30.0}
@@ -104,6 +104,7 @@ def main(argv=None) -> None:
     parser.add_argument("--quick", action="store_true", help="fewer repeats")
     parser.add_argument("--size", default="960x720", help="framebuffer WIDTHxHEIGHT")
     parser.add_argument("--triangles", default=",".join(map(str, TRIANGLES)))
+    add_results_option(parser)
     args = parser.parse_args(argv)
     size = tuple(int(v) for v in args.size.lower().split("x"))
     from warp_paper.viewer.gpu import headless_context
@@ -119,7 +120,7 @@ def main(argv=None) -> None:
                "gl_renderer": ctx.info["GL_RENDERER"],
                "gl_version": ctx.info["GL_VERSION"], "size": list(size), "goal": GOAL, "rows": rows,
                "seconds": time.perf_counter() - started}
-    write_results("viewer_cpu", payload, table)
+    write_results("viewer_cpu", payload, table, results=args.results)
 
 
 if __name__ == "__main__":

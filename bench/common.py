@@ -12,7 +12,16 @@ import time
 from pathlib import Path
 from typing import Callable
 
-RESULTS = Path(__file__).resolve().parent / "results"
+DEFAULT_RESULTS = Path("bench-results")
+"""Where a benchmark writes unless told otherwise: ./bench-results/ in the current directory. The
+results the repository keeps (bench/results/) are written only when named: --results bench/results."""
+
+
+def add_results_option(parser) -> None:
+    """The --results DIR option every benchmark takes."""
+    parser.add_argument("--results", type=Path, default=DEFAULT_RESULTS, metavar="DIR",
+                        help="directory for the NAME.json / NAME.md results (default: ./bench-results; "
+                             "--results bench/results replaces the repository's committed results)")
 
 
 def machine(device: str = "cpu") -> dict:
@@ -67,6 +76,31 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def resident_mb() -> float:
+    """Resident memory of this process now [MiB] (from /proc; the peak so far where it is missing)."""
+    try:
+        pages = int(Path("/proc/self/statm").read_text().split()[1])
+    except (OSError, ValueError, IndexError):
+        return peak_rss_mb()
+    return pages * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
+
+
+class SizeMemory:
+    """The memory of one size's work, in a process of its own (a child per size, so no other
+    size's peak is in it): created once Python, NumPy and Warp are loaded, it keeps the resident
+    memory then as the baseline; :meth:`row` gives the process's peak and the part of it above
+    that baseline, which is the size's own (its kernels' loading included)."""
+
+    def __init__(self):
+        self.baseline_mb = resident_mb()
+
+    def row(self, triangles: int) -> dict:
+        peak = peak_rss_mb()
+        own = max(peak - self.baseline_mb, 0.0)
+        return {"peak_rss_mb": peak, "baseline_rss_mb": self.baseline_mb, "size_peak_mb": own,
+                "bytes_per_triangle": peak * 2 ** 20 / triangles, "size_bytes_per_triangle": own * 2 ** 20 / triangles}
+
+
 def print_table(rows: list[dict], columns: list[tuple[str, str, str]]) -> str:
     """Print rows as a Markdown table; columns are (key, header, format). Returns the text."""
     head = "| " + " | ".join(h for _, h, _ in columns) + " |"
@@ -83,14 +117,15 @@ def print_table(rows: list[dict], columns: list[tuple[str, str, str]]) -> str:
     return text
 
 
-def write_results(name: str, payload: dict, table: str | None = None) -> Path:
-    """bench/results/NAME.json (and NAME.md with the table)."""
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    path = RESULTS / f"{name}.json"
+def write_results(name: str, payload: dict, table: str | None = None, *, results: Path) -> Path:
+    """``results``/NAME.json (and NAME.md with the table); ``results`` is the --results directory."""
+    results = Path(results)
+    results.mkdir(parents=True, exist_ok=True)
+    path = results / f"{name}.json"
     path.write_text(json.dumps(payload, indent=1))
     if table is not None:
         m = payload.get("machine", {})
         header = f"# {name}\n\nMachine: {m.get('gpu') or m.get('cpu')} ({m.get('cores')} cores), warp {m.get('warp')}, numpy {m.get('numpy')}\n\n"
-        (RESULTS / f"{name}.md").write_text(header + table + "\n")
+        (results / f"{name}.md").write_text(header + table + "\n")
     print(f"wrote {path}")
     return path

@@ -21,7 +21,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench.bench_analysis import simulator, tear_every_step  # noqa: E402
-from bench.common import machine, write_results  # noqa: E402
+from bench.common import add_results_option, machine, write_results  # noqa: E402
 
 
 def profile(grid: int, steps: int, device: str, solver: str | None, top: int) -> tuple[dict, str]:
@@ -71,13 +71,14 @@ def main(argv=None) -> None:
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--solver", choices=["cholmod", "scipy", "warp-cg", "warp-amg"])
     ap.add_argument("--top", type=int, default=30)
+    add_results_option(ap)
     args = ap.parse_args(argv)
     if args.grid < 2 or args.steps < 1 or args.top < 1:
         raise SystemExit("--grid must be >= 2, --steps and --top >= 1")
     result, table = profile(args.grid, args.steps, args.device, args.solver, args.top)
     print(table)
     name = f"step_profile_{args.device.split(':')[0]}" + (f"_{args.solver}" if args.solver else "")
-    write_results(name, {"machine": machine(args.device), **result}, table)
+    write_results(name, {"machine": machine(args.device), **result}, table, results=args.results)
 
 
 if __name__ == "__main__":

@@ -35,7 +35,8 @@ def _add_scenario_options(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="warp-paper", description="Paper tearing simulation (FEM + separation tensor)")
+    parser = argparse.ArgumentParser(prog="warp-paper", description="Paper tearing simulation (FEM + separation tensor)",
+                                     epilog="Benchmarks are not installed: run python -m bench from the repository.")
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="simulate a scenario and write its outputs")
@@ -66,9 +67,6 @@ def build_parser() -> argparse.ArgumentParser:
     fig.add_argument("name", choices=["noise", "mesh-independence"])
     fig.add_argument("--out", type=Path, required=True)
     fig.add_argument("--overwrite", action="store_true")
-
-    bench = sub.add_parser("bench", help="run the benchmarks in bench/ (see python -m bench --help)")
-    bench.add_argument("args", nargs=argparse.REMAINDER)
     return parser
 
 
@@ -218,16 +216,8 @@ def cmd_figure(args) -> int:
     return figures_cli.run_figure(args.name, args.out)
 
 
-def cmd_bench(args) -> int:
-    import runpy
-
-    sys.argv = ["bench"] + list(args.args)
-    runpy.run_module("bench", run_name="__main__")
-    return 0
-
-
 COMMANDS = {"run": cmd_run, "resume": cmd_resume, "scenarios": cmd_scenarios, "view": cmd_view, "demo": cmd_demo,
-            "figure": cmd_figure, "bench": cmd_bench}
+            "figure": cmd_figure}
 
 
 def main(argv=None) -> int:

@@ -11,7 +11,6 @@ H200 copies 1.4x faster: this tells whether the per-thread access shape is what 
 """
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -19,7 +18,7 @@ import numpy as np
 import warp as wp
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-from bench.common import RESULTS, machine, median_time  # noqa: E402
+from bench.common import add_results_option, machine, median_time, write_results  # noqa: E402
 from warp_paper.kernels import split  # noqa: E402
 from warp_paper.kernels.types import linalg  # noqa: E402
 
@@ -69,6 +68,7 @@ def main(argv=None):
     ap.add_argument("--triangles", type=float, default=1e7)
     ap.add_argument("--device", default="cuda")
     ap.add_argument("--block", type=int, default=256)
+    add_results_option(ap)
     args = ap.parse_args(argv)
     device, m = args.device, int(args.triangles)
     block = args.block if device.startswith("cuda") else 1  # a CPU block is one thread wide
@@ -117,7 +117,7 @@ def main(argv=None):
         rows.append({"case": name, "median_ms": 1e3 * t, "GB_per_s": moved / t / 1e9, "correct": bool(ok)})
         print(f"{name:26s} {1e3 * t:8.4f} ms {moved / t / 1e9:8.1f} GB/s correct={ok}", flush=True)
     result = {"machine": machine(device), "triangles": m, "block": block, "rows": rows}
-    (RESULTS / f"access_probe_{device.split(':')[0]}.json").write_text(json.dumps(result, indent=1))
+    write_results(f"access_probe_{device.split(':')[0]}", result, results=args.results)
 
 
 if __name__ == "__main__":

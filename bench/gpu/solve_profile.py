@@ -17,7 +17,7 @@ import warp as wp
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from bench.bench_analysis import simulator  # noqa: E402
-from bench.common import RESULTS, machine, median_time  # noqa: E402
+from bench.common import add_results_option, machine, median_time, write_results  # noqa: E402
 from warp_paper.kernels import krylov  # noqa: E402
 
 
@@ -25,10 +25,11 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--grids", default="24,708")
     ap.add_argument("--device", default="cuda")
+    add_results_option(ap)
     args = ap.parse_args(argv)
     results = [profile(int(g), args) for g in args.grids.split(",")]
     print(json.dumps(results, indent=1))
-    (RESULTS / f"solve_profile_{args.device.split(':')[0]}.json").write_text(json.dumps(results, indent=1))
+    write_results(f"solve_profile_{args.device.split(':')[0]}", results, results=args.results)
 
 
 LAYOUTS = ("sell", "lanes", "csr")
