@@ -23,13 +23,16 @@ VIDEO_FPS = 15
 @dataclass
 class HeadlessResult:
     """frames: the PNGs written. video: run.mp4 / run.gif or None. renderer: GL_RENDERER.
-    message: the last fracture, or why the simulation stopped. halted: it stopped early."""
+    message: the last fracture, or why the simulation stopped. halted: it stopped early (it could
+    not go on). end: why the run was over before the frames ran out (its steps done, or its until
+    condition met; '' otherwise): the last frame shows its end."""
 
     frames: list = field(default_factory=list)
     video: Optional[Path] = None
     renderer: str = ""
     message: str = ""
     halted: bool = False
+    end: str = ""
     fracture_count: int = 0
 
 
@@ -70,17 +73,21 @@ def render_frames(session: SimSession, frames: int, out_dir: Path, size=(960, 72
                   options: RenderOptions = RenderOptions(), seed: int = 0, video: bool = True) -> HeadlessResult:
     """Frame 0 shows the sheet at rest; every later frame follows ``session.steps_per_frame``
     steps. The camera is fitted once to the rest shape, so frames line up into a video. A
-    simulation that stops early leaves the last frames showing where it stopped."""
+    simulation that stops early leaves the last frames showing where it stopped; a run that is
+    over (``session.finished``) renders no more frames."""
     out_dir = Path(out_dir)
     writer = FrameRenderer(size, options, seed)
     result = HeadlessResult(renderer=writer.ctx.info["GL_RENDERER"])
     try:
         for frame in range(frames):
+            if frame and session.finished:
+                break
             snap = session.advance() if frame else session.snapshot
             result.frames.append(writer.save(snap, out_dir / f"frame_{frame:05d}.png"))
     finally:
         writer.release()
     result.message, result.halted, result.fracture_count = session.message, session.halted, session.fracture_count
+    result.end = session.end
     if video and result.frames:
         result.video = write_video(result.frames, out_dir / "run")
     return result

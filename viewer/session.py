@@ -36,15 +36,21 @@ class SimSession:
 
     steps_per_frame: most steps per :meth:`advance`. budget_s: a batch stops early once it has
     taken this long (None: no limit), so a frame never waits for many slow steps.
+    steps, until: the run's length and stop condition (run.steps, run.until; None: no limit), as
+    ``warp-paper run`` applies them: once the run is over the session steps no more.
     snapshot: the latest SceneSnapshot. message: the last fracture or stop. halted: the
-    simulation raised and cannot step again until :meth:`reset`. fracture_count: events so far.
-    steps_per_second: measured over the last batch.
+    simulation raised and cannot step again until :meth:`reset`. end: why the run is over ('' while
+    it goes on); finished: it is (until :meth:`reset`). fracture_count: events so far. steps_per_second: measured over the
+    last batch.
     """
 
-    def __init__(self, sim: Simulator, steps_per_frame: int = 1, budget_s: Optional[float] = None):
+    def __init__(self, sim: Simulator, steps_per_frame: int = 1, budget_s: Optional[float] = None,
+                 steps: Optional[int] = None, until: str = "steps"):
         self.sim = sim
         self.steps_per_frame = steps_per_frame
         self.budget_s = budget_s
+        self.steps, self.until = steps, until
+        self.end = ""
         self._taker = SnapshotTaker(sim)
         self._record: Optional[StepRecord] = None
         self.message = ""
@@ -56,12 +62,21 @@ class SimSession:
     def fracture_count(self) -> int:
         return len(self.sim.events)
 
+    @property
+    def finished(self) -> bool:
+        return bool(self.end)
+
+    @property
+    def over(self) -> bool:
+        """No more steps: the run is finished or the simulation halted."""
+        return self.finished or self.halted
+
     def advance(self, steps: Optional[int] = None) -> SceneSnapshot:
         """Run up to ``steps`` (default steps_per_frame) steps within the time budget."""
         steps = self.steps_per_frame if steps is None else steps
         start = time.perf_counter()
         done = 0
-        while done < steps and not self.halted:
+        while done < steps and not self.over:
             self._step()
             done += 1
             if self.budget_s is not None and time.perf_counter() - start > self.budget_s:
@@ -80,6 +95,17 @@ class SimSession:
         note = describe_step(self._record)
         if note:
             self.message = note
+        self.end = self._end_of_run(self._record)
+        if self.end:
+            self.message = f"{note + '; ' if note else ''}run over: {self.end}"
+
+    def _end_of_run(self, record: StepRecord) -> str:
+        """Why the run is over after ``record``'s step, or '' while it goes on."""
+        if self.steps is not None and self.sim.state.step >= self.steps:
+            return f"{self.steps} steps done"
+        if self.sim.stops(record, self.until):
+            return "the sheet separated" if self.until == "separated" else f"no fracture in step {record.step}"
+        return ""
 
     def refresh(self) -> SceneSnapshot:
         """Take a new snapshot now (after a drag or a reset) and return it."""
@@ -90,7 +116,7 @@ class SimSession:
         """Back to the initial sheet (Simulator.reset)."""
         self.sim.reset()
         self._record = None
-        self.halted = False
+        self.halted, self.end = False, ""
         self.message = "reset"
         return self.refresh()
 

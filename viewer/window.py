@@ -49,22 +49,25 @@ class ViewerWindow:
 
     steps_per_frame: most steps per batch; a batch runs at most every BATCH_S and stops after
     budget_s, on the simulation thread, while this one draws at up to 60 frames per second.
+    steps, until: the run's length and stop condition (see SimSession); the sheet stays as it
+    is once the run is over, until r resets it. options: the overlays drawn at the start.
     script: optional ``script(window)`` generator, advanced once per frame (scripted input).
     """
 
     def __init__(self, sim, size=(960, 720), steps_per_frame: int = 1, paused: bool = False, seed: int = 0,
                  screenshot_dir: Path = Path("."), drag_stiffness: Optional[float] = None,
-                 budget_s: float = 1.0 / 30.0, script: Optional[Callable] = None):
+                 budget_s: float = 1.0 / 30.0, script: Optional[Callable] = None, steps: Optional[int] = None,
+                 until: str = "steps", options: Optional[RenderOptions] = None):
         self.glfw = _open_glfw()
         self.window, self.ctx = _create_window(self.glfw, size)
         width, height = self.glfw.get_framebuffer_size(self.window)
         self.renderer = Renderer(self.ctx, width, height)
-        self.session = SimSession(sim, steps_per_frame, budget_s)
+        self.session = SimSession(sim, steps_per_frame, budget_s, steps, until)
         self.sim_thread = SimThread(self.session, paused)
         self.camera = Camera.fit(self.session.snapshot.bounds(), width, height, margin=0.15)
         self.torn = TornEdgeBuilder(self.camera.pixel_size(), seed=seed)
         self._min_texel = float(np.ptp(self.session.snapshot.bounds(), axis=0).max()) / MAX_MASK_COLUMNS
-        self.options = RenderOptions()
+        self.options = RenderOptions() if options is None else options
         self.drag_stiffness = drag_stiffness or default_drag_stiffness(sim, self.session.snapshot.edge_length)
         self.screenshot_dir = Path(screenshot_dir)
         self.screenshots: list = []
@@ -144,6 +147,7 @@ class ViewerWindow:
                  f"{s.node_count} nodes", f"{s.tri_count} triangles", f"step {s.step}"]
         parts += [s.message] if s.message else []
         parts += ["halted, press r to reset"] if self.session.halted else []
+        parts += ["press r to reset"] if self.session.finished else []
         parts += ["paused"] if self.sim_thread.paused else []
         self.glfw.set_window_title(self.window, " | ".join(parts))
 

@@ -4,10 +4,15 @@ The core (this package) never imports moderngl or glfw; the Warp kernels live in
 ``warp_paper.kernels`` and the display in ``warp_paper.viewer``.
 """
 
+from importlib.metadata import PackageNotFoundError, version
+
 from .mesh import Mesh, MeshError, equilateral_mesh, grid_mesh, polygon_mesh
 from .model import Control, CrackEdges, FractureEvent, InputError, Material, Model, NodeMap, State
 
-__version__ = "0.1.0"
+try:
+    __version__ = version("warp-paper")  # the one version: pyproject.toml's, as installed
+except PackageNotFoundError:  # the sources without an installation
+    __version__ = "unknown"
 
 __all__ = [
     "Mesh", "MeshError", "grid_mesh", "equilateral_mesh", "polygon_mesh",

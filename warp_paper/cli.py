@@ -12,6 +12,9 @@ import sys
 import time
 from pathlib import Path
 
+from importlib import resources
+
+from . import __version__
 from .mesh import MeshError
 from .model import UNTIL, InputError
 
@@ -37,6 +40,7 @@ def _add_scenario_options(p: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="warp-paper", description="Paper tearing simulation (FEM + separation tensor)",
                                      epilog="Benchmarks are not installed: run python -m bench from the repository.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="simulate a scenario and write its outputs")
@@ -47,13 +51,15 @@ def build_parser() -> argparse.ArgumentParser:
     res.add_argument("checkpoint", type=Path)
     _add_output_options(res, inherit=True)
 
-    sub.add_parser("scenarios", help="list the preset scenarios")
+    scen = sub.add_parser("scenarios", help="list the preset scenarios (or print one's TOML)")
+    scen.add_argument("--show", metavar="NAME", help="print preset NAME's TOML (save it to start a --config file)")
 
     demo = sub.add_parser("demo", help="the default scene: a window when a display exists, else PNG frames")
     demo.add_argument("--out", type=Path, default=Path("out/demo"), help="where headless frames go")
     demo.add_argument("--frames", type=int, default=60)
     demo.add_argument("--overwrite", action="store_true", default=True, help=argparse.SUPPRESS)
     demo.add_argument("--headless", action="store_true", help="render frames even when a display exists")
+    _add_overlay_option(demo)
 
     view = sub.add_parser("view", help="the interactive viewer (or --headless frames)")
     _add_scenario_options(view)
@@ -62,12 +68,18 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--out", type=Path)
     view.add_argument("--overwrite", action="store_true")
     view.add_argument("--steps-per-frame", type=int, default=1)
+    _add_overlay_option(view)
 
     fig = sub.add_parser("figure", help="the paper's figures: noise comparison, mesh independence")
     fig.add_argument("name", choices=["noise", "mesh-independence"])
     fig.add_argument("--out", type=Path, required=True)
     fig.add_argument("--overwrite", action="store_true")
     return parser
+
+
+def _add_overlay_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--overlay", default="", metavar="LIST",
+                   help="overlays to draw, a comma list of wireframe, stress, glyphs, nodes (the window's keys 1-4)")
 
 
 def _add_output_options(p: argparse.ArgumentParser, inherit: bool = False) -> None:
@@ -186,8 +198,12 @@ def cmd_resume(args) -> int:
 
 
 def cmd_scenarios(args) -> int:
-    from .config import list_presets
+    from .config import list_presets, load_config
 
+    if args.show is not None:
+        name, _ = load_config(args.show)  # an unknown name is an InputError naming the presets
+        print(resources.files("warp_paper.scenarios").joinpath(f"{name}.toml").read_text(), end="")
+        return 0
     presets = list_presets()
     width = max(map(len, presets)) + 2
     for name, desc in presets.items():

@@ -182,7 +182,7 @@ def build_mesh(body: dict) -> meshes.Mesh:
         if kind == "equilateral":
             return meshes.equilateral_mesh(width, height, _number("mesh", body, "edge_length", positive=True),
                                            slits=body.get("slits", ()))
-        grid = body.get("grid", 24)
+        grid = _number("mesh", body, "grid", 24, integer=True)  # named as itself, not as the nx it sets
         nx = _number("mesh", body, "nx", grid, integer=True)
         ny = _number("mesh", body, "ny", grid, integer=True)
         if nx < 2 or ny < 2:

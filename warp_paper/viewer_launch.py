@@ -9,9 +9,21 @@ from pathlib import Path
 
 from .model import InputError
 
-__all__ = ["launch", "demo", "has_display"]
+__all__ = ["launch", "demo", "has_display", "OVERLAYS", "parse_overlays"]
 
 DEMO_SCENARIO = "paper-fig1b"
+
+OVERLAYS = ("wireframe", "stress", "glyphs", "nodes")
+"""The overlays --overlay switches on: the window's keys 1-4 (viewer.renderer.RenderOptions)."""
+
+
+def parse_overlays(text: str) -> tuple:
+    """The --overlay comma list (e.g. 'stress,glyphs') as a tuple of overlay names."""
+    names = tuple(n.strip() for n in (text or "").split(",") if n.strip())
+    for name in names:
+        if name not in OVERLAYS:
+            raise InputError(f"--overlay: unknown overlay {name!r}; choose from {', '.join(OVERLAYS)}")
+    return names
 
 
 def has_display() -> bool:
@@ -32,6 +44,7 @@ def launch(args) -> int:
     from .cli import scenario_from_args
 
     _check_counts(args)
+    overlays = parse_overlays(args.overlay)
     if args.headless and args.out is None:
         raise InputError("view --headless needs --out DIR for its frames")
     if not args.headless and not has_display():
@@ -39,11 +52,11 @@ def launch(args) -> int:
                          "use --headless --out DIR to render frames")
     scenario = scenario_from_args(args)
     if args.headless:
-        return _render_headless(scenario, Path(args.out), args.frames, args.steps_per_frame, args.overwrite)
+        return _render_headless(scenario, Path(args.out), args.frames, args.steps_per_frame, args.overwrite, overlays)
     from warp_paper.viewer.gpu import GLUnavailable
 
     try:
-        return _open_window(scenario, args.steps_per_frame)
+        return _open_window(scenario, args.steps_per_frame, overlays)
     except GLUnavailable as exc:
         raise InputError(f"view: {exc}; use --headless --out DIR to render frames") from None
 
@@ -53,34 +66,43 @@ def demo(args) -> int:
     from .config import build, load_config
 
     _check_counts(args)
+    overlays = parse_overlays(args.overlay)
     scenario = build(*load_config(DEMO_SCENARIO))
     if not args.headless and has_display():
         from warp_paper.viewer.gpu import GLUnavailable
 
         try:
-            return _open_window(scenario, 1)
+            return _open_window(scenario, 1, overlays)
         except GLUnavailable as exc:
             print(f"warp-paper demo: no window ({exc}); rendering frames instead", flush=True)
-    return _render_headless(scenario, Path(args.out), args.frames, 1, getattr(args, "overwrite", False))
+    return _render_headless(scenario, Path(args.out), args.frames, 1, getattr(args, "overwrite", False), overlays)
 
 
-def _open_window(scenario, steps_per_frame: int) -> int:
+def _render_options(overlays: tuple):
+    from warp_paper.viewer.renderer import RenderOptions
+
+    return RenderOptions(**{name: True for name in overlays})
+
+
+def _open_window(scenario, steps_per_frame: int, overlays: tuple = ()) -> int:
     from warp_paper.viewer.window import ViewerWindow
 
-    return ViewerWindow(scenario.simulator(), steps_per_frame=steps_per_frame, seed=scenario.seed).run()
+    return ViewerWindow(scenario.simulator(), steps_per_frame=steps_per_frame, seed=scenario.seed,
+                        steps=scenario.steps, until=scenario.until, options=_render_options(overlays)).run()
 
 
-def _render_headless(scenario, out: Path, frames: int, steps_per_frame: int, overwrite: bool) -> int:
+def _render_headless(scenario, out: Path, frames: int, steps_per_frame: int, overwrite: bool,
+                     overlays: tuple = ()) -> int:
     from warp_paper.viewer.gpu import GLUnavailable
     from warp_paper.viewer.headless import render_frames
     from warp_paper.viewer.session import SimSession
 
     from .runner import prepare_out_dir
 
-    session = SimSession(scenario.simulator(), steps_per_frame)
+    session = SimSession(scenario.simulator(), steps_per_frame, steps=scenario.steps, until=scenario.until)
     prepare_out_dir(out, overwrite)
     try:
-        result = render_frames(session, frames, out, seed=scenario.seed)
+        result = render_frames(session, frames, out, seed=scenario.seed, options=_render_options(overlays))
     except GLUnavailable as exc:
         print(f"warp-paper: cannot render headless: {exc}", flush=True)
         return 1
@@ -89,4 +111,6 @@ def _render_headless(scenario, out: Path, frames: int, steps_per_frame: int, ove
           f"{result.fracture_count} fracture events; renderer {result.renderer}", flush=True)
     if result.halted:
         print(f"warp-paper: simulation {result.message}", flush=True)
+    elif result.end:
+        print(f"the run is over ({result.end}): no frames after it", flush=True)
     return 1 if result.halted else 0
