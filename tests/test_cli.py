@@ -201,7 +201,8 @@ def test_exports_reopen_with_meshio(tmp_path):
     assert {"displacement", "separation", "fixed"} <= set(vtu.point_data)
 
 
-@pytest.mark.parametrize("name, expected", [("noise", "noise.png"), ("mesh-independence", "mesh_independence.png")])
+@pytest.mark.parametrize("name, expected", [("noise", "noise.png"), ("prescribed-cut", "prescribed_cut.png"),
+                                            ("mesh-independence", "prescribed_cut.png")])
 def test_figure_command_writes_the_figure(tmp_path, name, expected):
     assert run("figure", name, "--out", tmp_path / "fig") == 0
     assert (tmp_path / "fig" / expected).stat().st_size > 1000

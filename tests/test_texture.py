@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, strategies as st
 
 from warp_paper.crack_geometry import StripMesh, crack_strips
-from warp_paper.figures import figure_mesh_independence, figure_noise, straight_tear
+from warp_paper.figures import figure_noise, figure_prescribed_cut, straight_tear
 from warp_paper.kernels import noise
 from warp_paper.model import CrackEdges
 from warp_paper.texture import TornEdgeAtlas, TornEdgeStyle, octaves_for
@@ -205,13 +205,13 @@ def test_torn_edge_roughness_does_not_depend_on_the_mesh(tmp_path):
     deviation of the torn boundary from the drawn crack and the slope of its power spectrum agree
     within 10 %."""
     tear = dict(start=(0.0, 0.0), end=(1.0, 1.0), opening=0.08, warp=0.06)
-    result = figure_mesh_independence(tmp_path, straight_tear(8, **tear), straight_tear(24, **tear))
+    result = figure_prescribed_cut(tmp_path, straight_tear(8, **tear), straight_tear(24, **tear))
     print({k: result[k] for k in ("coarse", "fine", "rms_rel_diff", "slope_rel_diff")})
     assert result["coarse"]["triangles"] == 98 and result["fine"]["triangles"] == 1058
     assert result["rms_rel_diff"] <= 0.10 and result["slope_rel_diff"] <= 0.10
     # The measure sees the texture: millimetres of roughness, a red (falling) spectrum.
     assert 1e-3 < result["fine"]["rms"] < 2e-2 and result["fine"]["slope"] < -1.0
-    assert (tmp_path / "mesh_independence.png").exists()
+    assert (tmp_path / "prescribed_cut.png").exists()
 
 
 def test_figure_noise_writes_one_panel_per_noise(tmp_path):

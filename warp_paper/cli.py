@@ -70,10 +70,13 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--steps-per-frame", type=int, default=1)
     _add_overlay_option(view)
 
-    fig = sub.add_parser("figure", help="the paper's figures: noise comparison, mesh independence")
-    fig.add_argument("name", choices=["noise", "mesh-independence"])
-    fig.add_argument("--out", type=Path, required=True)
-    fig.add_argument("--overwrite", action="store_true")
+    fig = sub.add_parser("figure", help="the paper's texture figures: noise comparison, a prescribed cut at two "
+                                        "resolutions")
+    fig.add_argument("name", choices=["noise", "prescribed-cut", "mesh-independence"],
+                     help="noise: the paper's noise comparison; prescribed-cut (formerly mesh-independence): one "
+                          "drawn cut rendered from an 8 x 8 and a 24 x 24 grid")
+    fig.add_argument("--out", type=Path, required=True, help="directory for the figure's files (others there are kept)")
+    fig.add_argument("--overwrite", action="store_true", help="replace this figure's files in --out")
     return parser
 
 
@@ -225,11 +228,9 @@ def cmd_demo(args) -> int:
 
 
 def cmd_figure(args) -> int:
-    from .runner import prepare_out_dir
     from . import figures_cli
 
-    prepare_out_dir(args.out, args.overwrite)
-    return figures_cli.run_figure(args.name, args.out)
+    return figures_cli.run_figure(args.name, args.out, args.overwrite)
 
 
 COMMANDS = {"run": cmd_run, "resume": cmd_resume, "scenarios": cmd_scenarios, "view": cmd_view, "demo": cmd_demo,

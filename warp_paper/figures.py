@@ -2,8 +2,12 @@
 
 - :func:`figure_noise`: one torn edge with perlin, white and turbulence n = 1, 3, 5 noise (the
   paper's Figs. 11-12), plus the default look (turbulence at the screen's octave count, fibres).
-- :func:`figure_mesh_independence`: the same tear on a coarse and a fine mesh side by side, with
-  the roughness of both rendered torn edges measured (:func:`tear_roughness`).
+- :func:`figure_prescribed_cut`: one prescribed cut (not a simulated tear: :func:`straight_tear`)
+  rendered from a coarse and a fine mesh side by side, with the roughness of both rendered torn
+  edges measured (:func:`tear_roughness`): the texture does not depend on the mesh.
+
+Each figure writes only its own files (:func:`noise_files`, :data:`PRESCRIBED_CUT_FILES`), each
+through a temporary file and a rename, so a directory may hold several figures.
 
 The rasteriser samples pixel centres with a top-left rule, so triangles that share an edge cover
 each of its pixels exactly once, and interpolates texture coordinates affinely as a GPU does. It
@@ -14,18 +18,20 @@ halves (c *= mask), then outer halves (c = min(1, c + mask)).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from io import BytesIO
 from pathlib import Path
 
 import numpy as np
 
 from .crack_geometry import CrackPolylines, StripMesh, crack_polylines, crack_strips
+from .io import atomic_write_bytes
 from .mesh import cut_along_edges, grid_mesh, unique_edges
 from .model import CrackEdges, Model
 from .texture import TornEdgeAtlas, TornEdgeStyle
 from .topology import boundary_half_edges
 
-__all__ = ["straight_tear", "Frame", "Rendering", "render_tear", "tear_roughness", "figure_noise",
-           "figure_mesh_independence"]
+__all__ = ["straight_tear", "Frame", "Rendering", "render_tear", "tear_roughness", "figure_noise", "noise_files",
+           "figure_prescribed_cut", "PRESCRIBED_CUT_FILES"]
 
 PAPER_RGB = np.array([246, 241, 228], dtype=np.float64)
 BACKGROUND_RGB = np.array([38, 42, 50], dtype=np.float64)
@@ -312,13 +318,25 @@ _NOISE_PANELS = (
 )
 
 
+def noise_files() -> list:
+    """The names :func:`figure_noise` writes: noise_<panel>.png per panel, then noise.png."""
+    return [f"noise_{_slug(label)}.png" for label, _ in _NOISE_PANELS] + ["noise.png"]
+
+
+def _save_png(image, path: Path) -> Path:
+    """Write a Pillow image as PNG through a temporary file and a rename; returns ``path``."""
+    buf = BytesIO()
+    image.save(buf, format="PNG")
+    atomic_write_bytes(path, buf.getvalue())
+    return path
+
+
 def figure_noise(out_dir, seed: int = 0) -> list:
-    """Render the noise comparison; writes noise_<panel>.png per panel and noise.png (all
-    stacked, labelled) under ``out_dir``. Returns the written paths."""
+    """Render the noise comparison; writes :func:`noise_files` under ``out_dir``: one image per
+    panel and noise.png (all stacked, labelled). Returns the written paths."""
     from PIL import Image, ImageDraw
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     model, drawn = straight_tear(9, (0.0, 0.12), (1.0, 0.12), size=(1.0, 0.24), opening=0.04)
     base = dict(texel_world_size=_NOISE_PIXEL, frequency=6.0, amplitude=0.015, seed=seed)
     frame = Frame(0.0, 0.12 + 0.06, _NOISE_PIXEL, (int(0.12 / _NOISE_PIXEL), int(1.0 / _NOISE_PIXEL)))
@@ -326,9 +344,7 @@ def figure_noise(out_dir, seed: int = 0) -> list:
     for label, extra in _NOISE_PANELS:
         rgb = render_tear(model, drawn, TornEdgeStyle(**{**base, **extra}), frame).rgb()
         image = Image.fromarray(rgb)
-        path = out / f"noise_{_slug(label)}.png"
-        image.save(path)
-        paths.append(path)
+        paths.append(_save_png(image, out / f"noise_{_slug(label)}.png"))
         panels.append((label, image))
     sheet = Image.new("RGB", (frame.shape[1], len(panels) * (frame.shape[0] + 18)), tuple(BACKGROUND_RGB.astype(int)))
     draw = ImageDraw.Draw(sheet)
@@ -336,27 +352,29 @@ def figure_noise(out_dir, seed: int = 0) -> list:
         y = i * (frame.shape[0] + 18)
         draw.text((6, y + 3), label, fill=(230, 230, 230))
         sheet.paste(image, (0, y + 18))
-    path = out / "noise.png"
-    sheet.save(path)
-    return paths + [path]
+    return paths + [_save_png(sheet, out / "noise.png")]
 
 
 def _slug(label: str) -> str:
     return "".join(ch if ch.isalnum() else "_" for ch in label).strip("_").replace("__", "_")
 
 
-def figure_mesh_independence(out_dir, coarse: tuple, fine: tuple, style: TornEdgeStyle | None = None) -> dict:
-    """Render the same tear on a coarse and a fine mesh side by side (mesh_independence.png) and
-    measure both torn edges with :func:`tear_roughness`.
+PRESCRIBED_CUT_FILES = ("prescribed_cut.png",)
+"""What :func:`figure_prescribed_cut` writes (``warp-paper figure prescribed-cut`` adds its
+metrics, prescribed_cut.json)."""
 
-    coarse, fine: (Model, node_position) of the tear. style: defaults to one texel per 1/500 of
-    the sheet's extent. Returns {"coarse": {...}, "fine": {...}, "rms_rel_diff", "slope_rel_diff",
-    "image"}: relative differences taken against the fine mesh.
+
+def figure_prescribed_cut(out_dir, coarse: tuple, fine: tuple, style: TornEdgeStyle | None = None) -> dict:
+    """Render one prescribed cut (no simulation) from a coarse and a fine mesh side by side
+    (prescribed_cut.png) and measure both torn edges with :func:`tear_roughness`.
+
+    coarse, fine: (Model, node_position) of the cut (:func:`straight_tear`). style: defaults to
+    one texel per 1/500 of the sheet's extent. Returns {"coarse": {...}, "fine": {...},
+    "rms_rel_diff", "slope_rel_diff", "image"}: relative differences taken against the fine mesh.
     """
     from PIL import Image, ImageDraw
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     pts = np.concatenate([coarse[1], fine[1]])
     if style is None:
         extent = float(np.ptp(pts, axis=0).max())
@@ -369,13 +387,13 @@ def figure_mesh_independence(out_dir, coarse: tuple, fine: tuple, style: TornEdg
         rendering = render_tear(model, drawn, style, frame)
         result[name] = {**tear_roughness(rendering, style.frequency), "triangles": model.tri_count}
         image = Image.fromarray(rendering.rgb())
-        ImageDraw.Draw(image).text((6, 4), f"{name}: {model.tri_count} triangles", fill=(230, 230, 230))
+        ImageDraw.Draw(image).text((6, 4), f"prescribed cut, {name} mesh: {model.tri_count} triangles",
+                                   fill=(230, 230, 230))
         images.append(image)
     sheet = Image.new("RGB", (2 * frame.shape[1] + 8, frame.shape[0]), tuple(BACKGROUND_RGB.astype(int)))
     sheet.paste(images[0], (0, 0))
     sheet.paste(images[1], (frame.shape[1] + 8, 0))
-    path = out / "mesh_independence.png"
-    sheet.save(path)
+    path = _save_png(sheet, out / PRESCRIBED_CUT_FILES[0])
     for key in ("rms", "slope"):
         result[f"{key}_rel_diff"] = abs(result["coarse"][key] - result["fine"][key]) / abs(result["fine"][key])
     result["image"] = str(path)
