@@ -1,4 +1,6 @@
-"""Shared benchmark helpers: machine description, warmed-up median timing, tables and JSON."""
+"""Shared benchmark helpers: machine description, warmed-up median timing, tables and JSON.
+
+Every benchmark imports this module first, so Warp starts quietly (warp_paper.warp_init)."""
 
 from __future__ import annotations
 
@@ -11,6 +13,10 @@ import statistics
 import time
 from pathlib import Path
 from typing import Callable
+
+from warp_paper.warp_init import init_warp
+
+init_warp()
 
 DEFAULT_RESULTS = Path("bench-results")
 """Where a benchmark writes unless told otherwise: ./bench-results/ in the current directory. The

@@ -9,12 +9,9 @@ import warp as wp
 
 sys.path.insert(0, os.path.dirname(__file__))
 
-# Warp's start-up and module-load messages are noise in a CLI and in test logs.
-if hasattr(wp, "LOG_WARNING"):
-    wp.config.log_level = wp.LOG_WARNING
-else:  # warp < 1.12
-    wp.config.quiet = True
-wp.init()
+from warp_paper.warp_init import init_warp  # noqa: E402
+
+init_warp()  # Warp's greeting and, on a CPU machine, its no-driver line are noise in test logs
 
 DEVICES = ["cpu"] + (["cuda"] if wp.is_cuda_available() else [])
 

@@ -237,8 +237,16 @@ COMMANDS = {"run": cmd_run, "resume": cmd_resume, "scenarios": cmd_scenarios, "v
             "figure": cmd_figure}
 
 
+WARP_COMMANDS = ("run", "resume", "view", "demo")
+"""The commands that start Warp (the others never import it)."""
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if args.command in WARP_COMMANDS:
+        from .warp_init import init_warp
+
+        init_warp()
     try:
         return COMMANDS[args.command](args)
     except (InputError, MeshError) as exc:

@@ -37,8 +37,8 @@ def write_step(out_dir: Path, rec: StepRecord, model: Model, formats) -> list[Pa
         path = out_dir / f"step_{rec.step:05d}.{fmt}"
         if fmt == "vtu":
             mesh = _vtu_mesh(points, tri, rec, model)
-        else:
-            mesh = meshio.Mesh(points, [("triangle", tri)])
+        else:  # PLY indices are 32-bit: given 64-bit ones, meshio casts them and warns on every file
+            mesh = meshio.Mesh(points, [("triangle", tri.astype(np.int32) if fmt == "ply" else tri)])
         tmp = path.with_name(f".{path.name}.tmp{path.suffix}")
         meshio.write(tmp, mesh, file_format={"obj": "obj", "ply": "ply", "vtu": "vtu"}[fmt])
         tmp.replace(path)
