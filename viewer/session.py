@@ -40,8 +40,8 @@ class SimSession:
     ``warp-paper run`` applies them: once the run is over the session steps no more.
     snapshot: the latest SceneSnapshot. message: the last fracture or stop. halted: the
     simulation raised and cannot step again until :meth:`reset`. end: why the run is over ('' while
-    it goes on); finished: it is (until :meth:`reset`). fracture_count: events so far. steps_per_second: measured over the
-    last batch.
+    it goes on); finished: it is (until :meth:`reset`). fracture_count: events so far.
+    steps_per_second: measured over the last batch.
     """
 
     def __init__(self, sim: Simulator, steps_per_frame: int = 1, budget_s: Optional[float] = None,

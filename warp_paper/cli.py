@@ -10,9 +10,8 @@ import argparse
 import json
 import sys
 import time
-from pathlib import Path
-
 from importlib import resources
+from pathlib import Path
 
 from . import __version__
 from .mesh import MeshError
@@ -238,7 +237,7 @@ COMMANDS = {"run": cmd_run, "resume": cmd_resume, "scenarios": cmd_scenarios, "v
 
 
 WARP_COMMANDS = ("run", "resume", "view", "demo")
-"""The commands that start Warp (the others never import it)."""
+"""The commands that start Warp (quietly, through warp_init); the others need no Warp."""
 
 
 def main(argv=None) -> int:
