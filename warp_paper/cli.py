@@ -10,8 +10,10 @@ import argparse
 import json
 import sys
 import time
+from importlib import resources
 from pathlib import Path
 
+from . import __version__
 from .mesh import MeshError
 from .model import UNTIL, InputError
 
@@ -35,7 +37,9 @@ def _add_scenario_options(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="warp-paper", description="Paper tearing simulation (FEM + separation tensor)")
+    parser = argparse.ArgumentParser(prog="warp-paper", description="Paper tearing simulation (FEM + separation tensor)",
+                                     epilog="Benchmarks are not installed: run python -m bench from the repository.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="simulate a scenario and write its outputs")
@@ -46,13 +50,15 @@ def build_parser() -> argparse.ArgumentParser:
     res.add_argument("checkpoint", type=Path)
     _add_output_options(res, inherit=True)
 
-    sub.add_parser("scenarios", help="list the preset scenarios")
+    scen = sub.add_parser("scenarios", help="list the preset scenarios (or print one's TOML)")
+    scen.add_argument("--show", metavar="NAME", help="print preset NAME's TOML (save it to start a --config file)")
 
     demo = sub.add_parser("demo", help="the default scene: a window when a display exists, else PNG frames")
     demo.add_argument("--out", type=Path, default=Path("out/demo"), help="where headless frames go")
     demo.add_argument("--frames", type=int, default=60)
     demo.add_argument("--overwrite", action="store_true", default=True, help=argparse.SUPPRESS)
     demo.add_argument("--headless", action="store_true", help="render frames even when a display exists")
+    _add_overlay_option(demo)
 
     view = sub.add_parser("view", help="the interactive viewer (or --headless frames)")
     _add_scenario_options(view)
@@ -61,15 +67,21 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--out", type=Path)
     view.add_argument("--overwrite", action="store_true")
     view.add_argument("--steps-per-frame", type=int, default=1)
+    _add_overlay_option(view)
 
-    fig = sub.add_parser("figure", help="the paper's figures: noise comparison, mesh independence")
-    fig.add_argument("name", choices=["noise", "mesh-independence"])
-    fig.add_argument("--out", type=Path, required=True)
-    fig.add_argument("--overwrite", action="store_true")
-
-    bench = sub.add_parser("bench", help="run the benchmarks in bench/ (see python -m bench --help)")
-    bench.add_argument("args", nargs=argparse.REMAINDER)
+    fig = sub.add_parser("figure", help="the paper's texture figures: noise comparison, a prescribed cut at two "
+                                        "resolutions")
+    fig.add_argument("name", choices=["noise", "prescribed-cut", "mesh-independence"],
+                     help="noise: the paper's noise comparison; prescribed-cut (formerly mesh-independence): one "
+                          "drawn cut rendered from an 8 x 8 and a 24 x 24 grid")
+    fig.add_argument("--out", type=Path, required=True, help="directory for the figure's files (others there are kept)")
+    fig.add_argument("--overwrite", action="store_true", help="replace this figure's files in --out")
     return parser
+
+
+def _add_overlay_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--overlay", default="", metavar="LIST",
+                   help="overlays to draw, a comma list of wireframe, stress, glyphs, nodes (the window's keys 1-4)")
 
 
 def _add_output_options(p: argparse.ArgumentParser, inherit: bool = False) -> None:
@@ -188,8 +200,12 @@ def cmd_resume(args) -> int:
 
 
 def cmd_scenarios(args) -> int:
-    from .config import list_presets
+    from .config import list_presets, load_config
 
+    if args.show is not None:
+        name, _ = load_config(args.show)  # an unknown name is an InputError naming the presets
+        print(resources.files("warp_paper.scenarios").joinpath(f"{name}.toml").read_text(), end="")
+        return 0
     presets = list_presets()
     width = max(map(len, presets)) + 2
     for name, desc in presets.items():
@@ -211,27 +227,25 @@ def cmd_demo(args) -> int:
 
 
 def cmd_figure(args) -> int:
-    from .runner import prepare_out_dir
     from . import figures_cli
 
-    prepare_out_dir(args.out, args.overwrite)
-    return figures_cli.run_figure(args.name, args.out)
-
-
-def cmd_bench(args) -> int:
-    import runpy
-
-    sys.argv = ["bench"] + list(args.args)
-    runpy.run_module("bench", run_name="__main__")
-    return 0
+    return figures_cli.run_figure(args.name, args.out, args.overwrite)
 
 
 COMMANDS = {"run": cmd_run, "resume": cmd_resume, "scenarios": cmd_scenarios, "view": cmd_view, "demo": cmd_demo,
-            "figure": cmd_figure, "bench": cmd_bench}
+            "figure": cmd_figure}
+
+
+WARP_COMMANDS = ("run", "resume", "view", "demo")
+"""The commands that start Warp (quietly, through warp_init); the others need no Warp."""
 
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if args.command in WARP_COMMANDS:
+        from .warp_init import init_warp
+
+        init_warp()
     try:
         return COMMANDS[args.command](args)
     except (InputError, MeshError) as exc:
