@@ -22,20 +22,24 @@ import numpy as np
 
 from . import __version__
 from .config import Scenario, build
+from .export_usd import USD_FORMATS
 from .io import atomic_write_text, crack_edge_arrays, crack_edges_from_arrays, read_npz, write_npz, write_state
 from .model import Control, FractureEvent, InputError, Model, State
+from .provenance import provenance
 from .simulation import Simulator, StepRecord
 
 __all__ = ["RunOptions", "Run", "prepare_out_dir", "resume", "resume_options", "load_checkpoint", "EXPORT_FORMATS"]
 
-EXPORT_FORMATS = ("obj", "ply", "vtu", "png")
+MESH_FORMATS = ("obj", "ply", "vtu")
+EXPORT_FORMATS = MESH_FORMATS + ("png",) + USD_FORMATS
 
 
 @dataclass
 class RunOptions:
     """Output options: out_dir, save_states (every k-th step with save_every), checkpoint_every
-    (0 = never), export formats (subset of obj, ply, vtu, png; png also joins the frames into
-    run.mp4, or run.gif without ffmpeg), overwrite an existing out_dir."""
+    (0 = never), export formats (subset of obj, ply, vtu, png, usd, usda, usdc; png also joins the
+    frames into run.mp4, or run.gif without ffmpeg; usd writes one stage, export_usd.py), overwrite
+    an existing out_dir."""
 
     out_dir: Optional[Path] = None
     save_states: bool = False
@@ -53,7 +57,8 @@ class RunOptions:
         if bad:
             raise InputError(f"--export: unknown format {bad[0]!r}; choose from {', '.join(EXPORT_FORMATS)}")
         needs = [("meshio", "export", set(self.export) & {"obj", "ply", "vtu"}),
-                 ("moderngl", "viewer", set(self.export) & {"png"})]
+                 ("moderngl", "viewer", set(self.export) & {"png"}),
+                 ("pxr", "usd", set(self.export) & set(USD_FORMATS))]
         for module, extra, formats in needs:
             if formats and importlib.util.find_spec(module) is None:
                 raise InputError(f"--export {','.join(sorted(formats))} needs {module}: pip install 'warp-paper[{extra}]'")
@@ -86,6 +91,7 @@ class Run:
     events: list = field(default_factory=list)
     wall_seconds: float = 0.0
     frames: object = None  # the viewer's FrameWriter while PNG frames are exported
+    usd: object = None  # the UsdStageWriter while a USD stage is exported
     stopped: bool = False  # the until-condition ended the run
 
     def __post_init__(self):
@@ -111,13 +117,21 @@ class Run:
             return self._execute(progress)
         except (SimulationError, SingularSystemError) as exc:
             if self.options.out_dir is not None:  # keep what was done: the summary says where it stopped
-                summary = dict(self.summary(), error=str(exc))
+                summary = dict(self.summary(), error=str(exc), **self._close_usd())
                 atomic_write_text(Path(self.options.out_dir) / "summary.json", json.dumps(summary, indent=1))
             raise
+        finally:
+            if self.usd is not None:  # anything else stopped it: no stage rather than a partial one
+                self.usd.discard()
+                self.usd = None
 
     def _execute(self, progress: Optional[Callable]) -> dict:
         sim, sc, opt = self.simulator, self.scenario, self.options
         self._open_frames()
+        if set(opt.export) & set(USD_FORMATS) and self.usd is None:
+            from .export_usd import UsdStageWriter
+
+            self.usd = UsdStageWriter.for_run(self)
         t_start = time.perf_counter()
         while sim.state.step < sc.steps and not self.stopped:
             step_index = sim.state.step
@@ -135,7 +149,7 @@ class Run:
                 progress(self)
         self.wall_seconds += time.perf_counter() - t_start
         video = self.frames.close() if self.frames is not None else None
-        summary = self.summary()
+        summary = dict(self.summary(), **self._close_usd())
         if video is not None:
             summary["video"] = str(video)
         if opt.out_dir is not None:
@@ -145,6 +159,13 @@ class Run:
 
                 write_series(Path(opt.out_dir) / "export")
         return summary
+
+    def _close_usd(self) -> dict:
+        """Write the USD stage (when one is exported); returns the summary's entry naming it."""
+        if self.usd is None:
+            return {}
+        path, self.usd = self.usd.close(), None
+        return {"usd": str(path)}
 
     def _open_frames(self) -> None:
         """The PNG frame writer (an EGL context), opened before the first step so that a machine
@@ -167,20 +188,23 @@ class Run:
                                 "rest_position": rest[e.node].tolist()})
         self.steps.append({"step": rec.step, "time": rec.time, "load_factor": rec.load_factor,
                            "nodes": rec.node_count, "triangles": rec.tri_count, "events": len(rec.events),
-                           "detached": rec.detached_pieces, "timings": rec.timings})
+                           "detached": rec.detached_pieces, "pieces": self.simulator.piece_count(),
+                           "timings": rec.timings})
 
     def _write_step(self, rec: StepRecord) -> None:
         opt = self.options
         out = Path(opt.out_dir)
         if opt.save_states:
             write_state(out / "states" / f"step_{rec.step:05d}.npz", rec, rec.model, self.params)
-        meshes = [f for f in opt.export if f != "png"]
+        meshes = [f for f in opt.export if f in MESH_FORMATS]
         if meshes:
             from .export import write_step
 
             write_step(out / "export", rec, rec.model, meshes)
         if self.frames is not None:
             self.frames.write(rec, rec.model)
+        if self.usd is not None:
+            self.usd.add(rec, rec.model)
 
     def summary(self) -> dict:
         sim = self.simulator
@@ -205,6 +229,7 @@ class Run:
             "timings_total": {k: float(np.sum(v)) for k, v in phases.items()},
             "wall_seconds": self.wall_seconds,
             "versions": {"warp_paper": __version__, "python": platform.python_version(), "numpy": np.__version__},
+            "provenance": provenance(sim.analysis.device),
         }
 
     # -- checkpoints -------------------------------------------------------------------------
