@@ -14,6 +14,7 @@ from pathlib import Path
 
 from .mesh import MeshError
 from .model import UNTIL, InputError
+from .sweep import add_sweep_options
 
 __all__ = ["main", "build_parser"]
 
@@ -67,6 +68,10 @@ def build_parser() -> argparse.ArgumentParser:
     fig.add_argument("--out", type=Path, required=True)
     fig.add_argument("--overwrite", action="store_true")
 
+    sweep = sub.add_parser("sweep", help="run the product of --vary lists, one run each, on Dask (sweep.py)")
+    _add_scenario_options(sweep)
+    add_sweep_options(sweep)
+
     bench = sub.add_parser("bench", help="run the benchmarks in bench/ (see python -m bench --help)")
     bench.add_argument("args", nargs=argparse.REMAINDER)
     return parser
@@ -80,8 +85,9 @@ def _add_output_options(p: argparse.ArgumentParser, inherit: bool = False) -> No
                    help="with --save-states/--export: every k-th step")
     p.add_argument("--checkpoint-every", type=int, default=None if inherit else 0,
                    help="write a checkpoint every K steps")
-    p.add_argument("--export", default="", help="comma list of obj, ply, vtu (meshes per saved step) and png "
-                                               "(frames per saved step, joined into run.mp4 or run.gif)")
+    p.add_argument("--export", default="", help="comma list of obj, ply, vtu (meshes per saved step), png "
+                                               "(frames per saved step, joined into run.mp4 or run.gif) and "
+                                               "usd (one stage: export/run.usda or .usdc; usda, usdc force one)")
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty --out directory")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -218,6 +224,13 @@ def cmd_figure(args) -> int:
     return figures_cli.run_figure(args.name, args.out)
 
 
+def cmd_sweep(args) -> int:
+    from .sweep import require_dask, run_sweep
+
+    require_dask()
+    return run_sweep(args, scenario_from_args(args))
+
+
 def cmd_bench(args) -> int:
     import runpy
 
@@ -227,7 +240,7 @@ def cmd_bench(args) -> int:
 
 
 COMMANDS = {"run": cmd_run, "resume": cmd_resume, "scenarios": cmd_scenarios, "view": cmd_view, "demo": cmd_demo,
-            "figure": cmd_figure, "bench": cmd_bench}
+            "figure": cmd_figure, "sweep": cmd_sweep, "bench": cmd_bench}
 
 
 def main(argv=None) -> int:
