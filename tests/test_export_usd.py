@@ -106,6 +106,14 @@ def test_the_format_rule_writes_text_only_for_small_runs(requested, saved, trian
     assert export_usd.stage_format(requested, saved, triangles) == chosen
 
 
+def test_the_largest_eigenvalue_matches_numpy_on_random_symmetric_matrices(rng):
+    m = rng.normal(size=(500, 2, 2)) * 10.0 ** rng.uniform(-3, 6, size=(500, 1, 1))
+    m = 0.5 * (m + m.transpose(0, 2, 1))
+    np.testing.assert_allclose(export_usd.largest_eigenvalue(m), np.linalg.eigvalsh(m)[:, 1], rtol=1e-12,
+                               atol=1e-12 * np.abs(m).max())
+    assert export_usd.largest_eigenvalue(np.zeros((0, 2, 2))).shape == (0,)
+
+
 def test_the_saved_step_count_counts_the_multiples_of_save_every():
     for first in range(0, 7):
         for total in range(0, 12):

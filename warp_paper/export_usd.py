@@ -14,8 +14,9 @@ The stage holds, under the default prim ``/World``:
 
 Time code = step index; ``timeCodesPerSecond`` (and ``framesPerSecond``) = 1 / run.dt, so a time
 code read as seconds is the simulated time; start and end time codes are the first and last
-saved steps. ``metersPerUnit`` = 1 (the model is in metres) and ``upAxis`` = Y (the sheet lies in
-the XY plane, y up as in the figures).
+saved steps (a resumed run's stage holds the steps it ran, from its checkpoint on).
+``metersPerUnit`` = 1 (the model is in metres) and ``upAxis`` = Y (the sheet lies in the XY
+plane, y up as in the figures).
 
 Format rule (``--export usd``): text (``.usda``) when the saved steps times the triangles at the
 start are at most :data:`USDA_MAX_TRIANGLE_STEPS` (a file small enough to read and diff), binary
@@ -41,7 +42,7 @@ from typing import Optional
 import numpy as np
 
 __all__ = ["USD_FORMATS", "USDA_MAX_TRIANGLE_STEPS", "FLUSH_BYTES", "stage_format", "saved_step_count",
-           "UsdStageWriter"]
+           "largest_eigenvalue", "UsdStageWriter"]
 
 USD_FORMATS = ("usd", "usda", "usdc")
 """--export formats that write the run's USD stage: ``usd`` chooses by size, the others force one."""
@@ -157,10 +158,9 @@ class UsdStageWriter:
         points[:, :2] = s.node_position + s.node_displacement
         tri = np.ascontiguousarray(model.tri_nodes, dtype=np.int32)
         stress = np.asarray(s.tri_stress, dtype=np.float64)
-        face = {"stress_principal": np.linalg.eigvalsh(stress)[:, 1] if len(stress) else np.zeros(0),
-                "stress_xx": stress[:, 0, 0], "stress_yy": stress[:, 1, 1], "stress_xy": stress[:, 0, 1]}
-        separation = np.asarray(s.node_separation, dtype=np.float64)
-        vertex = {"separation": np.linalg.eigvalsh(separation)[:, 1] if len(separation) else np.zeros(0)}
+        face = {"stress_principal": largest_eigenvalue(stress), "stress_xx": stress[:, 0, 0],
+                "stress_yy": stress[:, 1, 1], "stress_xy": stress[:, 0, 1]}
+        vertex = {"separation": largest_eigenvalue(np.asarray(s.node_separation, dtype=np.float64))}
         t = float(rec.step)
         self._set(self.sheet.GetPointsAttr(), Vt.Vec3fArray, points, t)
         self._set(self.sheet.GetExtentAttr(), Vt.Vec3fArray, _extent(points), t)
@@ -211,6 +211,13 @@ class UsdStageWriter:
         """Drop the stage and its temporary file (a run that did not end)."""
         self.stage = self.sheet = self.cracks = None
         self.temp_path.unlink(missing_ok=True)
+
+
+def largest_eigenvalue(m: np.ndarray) -> np.ndarray:
+    """(k,) largest eigenvalue of each symmetric 2x2 matrix of ``m`` (k, 2, 2), in closed form:
+    the mean of the diagonal plus the radius of Mohr's circle."""
+    a, d, b = m[:, 0, 0], m[:, 1, 1], 0.5 * (m[:, 0, 1] + m[:, 1, 0])
+    return 0.5 * (a + d) + np.hypot(0.5 * (a - d), b)
 
 
 def _extent(points: np.ndarray) -> np.ndarray:
