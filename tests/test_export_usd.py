@@ -81,6 +81,16 @@ def test_usd_stage_matches_the_state_files_at_every_time_code(tmp_path):
     assert stage.GetTimeCodesPerSecond() == 2.0 and stage.GetFramesPerSecond() == 2.0
     assert (stage.GetStartTimeCode(), stage.GetEndTimeCode()) == (0.0, 9.0)
     assert stage.GetDefaultPrim().GetPath() == "/World"
+    assert_valid(stage)
+
+
+def assert_valid(stage):
+    """Every validator USD ships (stage metadata, attribute types, geometry rules) passes."""
+    from pxr import UsdValidation
+
+    validators = UsdValidation.ValidationRegistry().GetOrLoadAllValidators()
+    errors = UsdValidation.ValidationContext(validators).Validate(stage)
+    assert not errors, [f"{e.GetName()}: {e.GetMessage()}" for e in errors]
 
 
 def test_a_crate_stage_is_saved_as_it_goes_and_keeps_every_sample(tmp_path, monkeypatch):
@@ -96,6 +106,7 @@ def test_a_crate_stage_is_saved_as_it_goes_and_keeps_every_sample(tmp_path, monk
     stage, face_counts = check_stage_against_states(out / "export" / "run.usdc", out / "states",
                                                     [0.0, 2.0, 4.0, 6.0, 8.0])
     assert len(set(face_counts)) >= 2 and (stage.GetStartTimeCode(), stage.GetEndTimeCode()) == (0.0, 8.0)
+    assert_valid(stage)
 
 
 @pytest.mark.parametrize("requested, saved, triangles, chosen", [

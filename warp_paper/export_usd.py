@@ -22,8 +22,8 @@ Format rule (``--export usd``): text (``.usda``) when the saved steps times the 
 start are at most :data:`USDA_MAX_TRIANGLE_STEPS` (a file small enough to read and diff), binary
 crate (``.usdc``) otherwise; ``--export usda`` or ``usdc`` forces one. Memory: a crate stage is
 saved to its temporary file whenever :data:`FLUSH_BYTES` of samples are pending; crate saves
-append, and saved samples are read back from the file on demand, so a long run holds at most
-that much export data in memory. A text stage is built in memory and saved once, which the rule
+append, and saved samples are read back from the file on demand, so the memory the export holds
+does not grow with the length of the run. A text stage is built in memory and saved once, which the rule
 keeps small. The stage is written to a temporary file in the export folder and renamed over the
 final name when the run ends, so a reader never sees a half-written stage.
 
