@@ -4,7 +4,9 @@ reruns only the missing and failed runs."""
 
 import csv
 import json
+import os
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -193,6 +195,29 @@ def test_a_sweep_starts_its_own_local_cluster_and_passes_the_output_options(tmp_
         steps_run = json.loads((out / entry["out"] / "summary.json").read_text())["steps_run"]
         states = sorted(p.name for p in (out / entry["out"] / "states").iterdir())
         assert states == [f"step_{k:05d}.npz" for k in range(0, steps_run, 5)]
+
+
+def test_a_run_does_not_outlive_its_worker(tmp_path):
+    """Closing the cluster (an interrupted sweep) kills the runs its workers started."""
+    import psutil
+
+    command = ["run", "--scenario", "pull-apart", "--grid", "40", "--steps", "100000", "--out", str(tmp_path / "r"),
+               "--quiet"]
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0") as c, \
+            distributed.Client(c) as client:
+        worker_pid = next(iter(client.run(os.getpid).values()))
+        future = client.submit(sweep_cluster.run_point, "long", command, [], pure=False)
+        deadline = time.monotonic() + 60
+        runs = []
+        while not runs and time.monotonic() < deadline:
+            runs = [p for p in psutil.Process(worker_pid).children() if "warp_paper" in " ".join(p.cmdline())]
+            time.sleep(0.05)
+        assert runs, "the run did not start"
+        del future
+    _, alive = psutil.wait_procs(runs, timeout=10)
+    for p in alive:  # leave no process behind, even when the test fails
+        p.kill()
+    assert not alive, f"runs outlived their worker: {alive}"
 
 
 def test_each_local_worker_gets_its_own_gpu(monkeypatch):

@@ -212,10 +212,15 @@ def run_sweep(args, scenario) -> int:
         sweep_table.write_results(sweep_dir, entries, results)
         say(f"warp-paper sweep: {len(entries)} runs, {len(entries) - len(todo)} already finished")
         ran = sweep_cluster.execute(client, sweep_dir, todo, _run_args(args, export), gpus) if todo else ()
-        for done, result in enumerate(ran, start=1):
-            results[result["id"]] = result
-            sweep_table.write_results(sweep_dir, entries, results)
-            say(f"[{done}/{len(todo)}] {result['id']} exit {result['exit_code']} ({result['wall_seconds']:.1f} s)")
+        try:
+            for done, result in enumerate(ran, start=1):
+                results[result["id"]] = result
+                sweep_table.write_results(sweep_dir, entries, results)
+                say(f"[{done}/{len(todo)}] {result['id']} exit {result['exit_code']} "
+                    f"({result['wall_seconds']:.1f} s)")
+        except KeyboardInterrupt:  # the cluster closes, its workers kill their runs
+            print(f"warp-paper sweep: interrupted; the same command resumes it ({sweep_dir})", file=sys.stderr)
+            return 130
     summaries = {entry["id"]: read_summary(sweep_dir, entry) for entry in entries}
     table = sweep_table.write_table(sweep_dir, entries, results, summaries, keys)
     failed = sum(results.get(e["id"], {}).get("exit_code") != 0 for e in entries)

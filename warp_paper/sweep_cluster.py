@@ -31,6 +31,9 @@ STDERR_TAIL_LINES = 20
 SINGLE_THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 """Thread pools held to one thread per run (unless the user set them), so runs do not oversubscribe."""
 
+WAIT_POLL_S = 1.0
+"""How often a worker checks, while its run goes on, whether it is closing."""
+
 SCHEDULER_TIMEOUT = "20s"
 """How long to try to reach ``--scheduler`` before giving up (exit 2)."""
 
@@ -119,14 +122,32 @@ def run_point(run_id: str, command: list[str], gpus: list[str]) -> dict:
     env = run_env(gpus, worker)
     start = time.perf_counter()
     try:
-        done = subprocess.run([sys.executable, "-m", "warp_paper", *command], env=env, stdin=subprocess.DEVNULL,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, errors="replace")
-        code, stderr = done.returncode, done.stderr
+        proc = subprocess.Popen([sys.executable, "-m", "warp_paper", *command], env=env, stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, errors="replace")
     except OSError as exc:
-        code, stderr = None, f"cannot start the run: {exc}"
+        proc, code, stderr = None, None, f"cannot start the run: {exc}"
+    if proc is not None:
+        code, stderr = _wait(proc)
     tail = "\n".join(stderr.strip().splitlines()[-STDERR_TAIL_LINES:])[-4000:]
     return {"id": run_id, "exit_code": code, "stderr_tail": tail, "wall_seconds": time.perf_counter() - start,
             "worker": worker, "cuda_visible_devices": env.get("CUDA_VISIBLE_DEVICES")}
+
+
+def _wait(proc: subprocess.Popen) -> tuple[int, str]:
+    """The exit code and stderr of ``proc``; the run is killed when its worker closes (the sweep
+    was interrupted or the cluster shut down), so that no run outlives its worker."""
+    try:
+        while True:
+            try:
+                stderr = proc.communicate(timeout=WAIT_POLL_S)[1]
+                return proc.returncode, stderr
+            except subprocess.TimeoutExpired:
+                if _worker_closing():
+                    proc.kill()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
 
 
 def run_env(gpus: list[str], worker) -> dict:
@@ -138,6 +159,16 @@ def run_env(gpus: list[str], worker) -> dict:
     if gpus and worker is not None:
         env["CUDA_VISIBLE_DEVICES"] = gpus[int(worker) % len(gpus)]
     return env
+
+
+def _worker_closing() -> bool:
+    from distributed import get_worker
+    from distributed.core import Status
+
+    try:
+        return get_worker().status not in (Status.running, Status.paused)
+    except ValueError:  # not on a worker
+        return False
 
 
 def _worker_name():
