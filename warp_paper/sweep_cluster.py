@@ -7,7 +7,8 @@ pools are held to one thread, so N runs use N cores). For a CUDA sweep (run.devi
 unset on a machine with GPUs) the local workers are one per GPU by default and each run sees
 only its worker's GPU (CUDA_VISIBLE_DEVICES). With ``--scheduler ADDRESS`` the runs go to that
 cluster's workers, which must have warp-paper installed and see the sweep folder at the same path
-(a shared file system); each worker is started with the GPU it should use, if any.
+(a shared file system); each worker is started with the GPU it should use, if any. A run is
+killed when its worker closes, so an interrupted sweep leaves no run behind on a local cluster.
 """
 
 from __future__ import annotations
