@@ -126,8 +126,8 @@ def run_point(run_id: str, command: list[str], gpus: list[str]) -> dict:
         proc = subprocess.Popen([sys.executable, "-m", "warp_paper", *command], env=env, stdin=subprocess.DEVNULL,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, errors="replace")
     except OSError as exc:
-        proc, code, stderr = None, None, f"cannot start the run: {exc}"
-    if proc is not None:
+        code, stderr = None, f"cannot start the run: {exc}"
+    else:
         code, stderr = _wait(proc)
     tail = "\n".join(stderr.strip().splitlines()[-STDERR_TAIL_LINES:])[-4000:]
     return {"id": run_id, "exit_code": code, "stderr_tail": tail, "wall_seconds": time.perf_counter() - start,
