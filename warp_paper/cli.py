@@ -16,6 +16,7 @@ from pathlib import Path
 from . import __version__
 from .mesh import MeshError
 from .model import UNTIL, InputError
+from .sweep import add_sweep_options
 
 __all__ = ["main", "build_parser"]
 
@@ -76,6 +77,10 @@ def build_parser() -> argparse.ArgumentParser:
                           "drawn cut rendered from an 8 x 8 and a 24 x 24 grid")
     fig.add_argument("--out", type=Path, required=True, help="directory for the figure's files (others there are kept)")
     fig.add_argument("--overwrite", action="store_true", help="replace this figure's files in --out")
+
+    sweep = sub.add_parser("sweep", help="run the product of --vary lists, one run each, on Dask (sweep.py)")
+    _add_scenario_options(sweep)
+    add_sweep_options(sweep)
     return parser
 
 
@@ -92,8 +97,9 @@ def _add_output_options(p: argparse.ArgumentParser, inherit: bool = False) -> No
                    help="with --save-states/--export: every k-th step")
     p.add_argument("--checkpoint-every", type=int, default=None if inherit else 0,
                    help="write a checkpoint every K steps")
-    p.add_argument("--export", default="", help="comma list of obj, ply, vtu (meshes per saved step) and png "
-                                               "(frames per saved step, joined into run.mp4 or run.gif)")
+    p.add_argument("--export", default="", help="comma list of obj, ply, vtu (meshes per saved step), png "
+                                               "(frames per saved step, joined into run.mp4 or run.gif) and "
+                                               "usd (one stage: export/run.usda or .usdc; usda, usdc force one)")
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty --out directory")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -232,8 +238,15 @@ def cmd_figure(args) -> int:
     return figures_cli.run_figure(args.name, args.out, args.overwrite)
 
 
+def cmd_sweep(args) -> int:
+    from .sweep import require_dask, run_sweep
+
+    require_dask()
+    return run_sweep(args, scenario_from_args(args))
+
+
 COMMANDS = {"run": cmd_run, "resume": cmd_resume, "scenarios": cmd_scenarios, "view": cmd_view, "demo": cmd_demo,
-            "figure": cmd_figure}
+            "figure": cmd_figure, "sweep": cmd_sweep}
 
 
 WARP_COMMANDS = ("run", "resume", "view", "demo")
