@@ -136,13 +136,12 @@ def test_bad_mesh_file_exits_2(tmp_path, capsys, cells, words):
 
 def test_existing_output_directory_needs_overwrite(tmp_path, capsys):
     out = tmp_path / "out"
-    out.mkdir()
-    (out / "keep.txt").write_text("precious")
+    assert run("run", "--grid", "6", "--steps", "1", "--out", out, "--quiet") == 0
     assert run("run", "--grid", "6", "--steps", "1", "--out", out, "--quiet") == 2
     assert "--overwrite" in capsys.readouterr().err
-    assert (out / "keep.txt").read_text() == "precious"
+    (out / "keep.txt").write_text("precious")
     assert run("run", "--grid", "6", "--steps", "1", "--out", out, "--quiet", "--overwrite") == 0
-    assert not (out / "keep.txt").exists() and (out / "summary.json").exists()
+    assert (out / "keep.txt").read_text() == "precious" and (out / "summary.json").exists()
 
 
 def _final_states(out: Path) -> dict:

@@ -444,6 +444,9 @@ def test_demo_renders_frames_without_a_display(gl, tmp_path, monkeypatch, capsys
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     out = tmp_path / "demo"
-    assert main(["demo", "--frames", "2", "--out", str(out)]) == 0
-    assert len(list(out.glob("frame_*.png"))) == 2
+    assert main(["demo", "--frames", "3", "--out", str(out)]) == 0
+    assert len(list(out.glob("frame_*.png"))) == 3
     assert str(out) in capsys.readouterr().out
+    (out / "notes.txt").write_text("mine")
+    assert main(["demo", "--frames", "2", "--out", str(out)]) == 0, "a demo replaces its own output"
+    assert len(list(out.glob("frame_*.png"))) == 2 and (out / "notes.txt").read_text() == "mine"

@@ -49,9 +49,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("scenarios", help="list the preset scenarios")
 
     demo = sub.add_parser("demo", help="the default scene: a window when a display exists, else PNG frames")
-    demo.add_argument("--out", type=Path, default=Path("out/demo"), help="where headless frames go")
+    demo.add_argument("--out", type=Path, default=Path("out/demo"),
+                      help="where headless frames go (a demo's own earlier output there is replaced)")
     demo.add_argument("--frames", type=int, default=60)
-    demo.add_argument("--overwrite", action="store_true", default=True, help=argparse.SUPPRESS)
     demo.add_argument("--headless", action="store_true", help="render frames even when a display exists")
 
     view = sub.add_parser("view", help="the interactive viewer (or --headless frames)")
@@ -82,7 +82,8 @@ def _add_output_options(p: argparse.ArgumentParser, inherit: bool = False) -> No
                    help="write a checkpoint every K steps")
     p.add_argument("--export", default="", help="comma list of obj, ply, vtu (meshes per saved step) and png "
                                                "(frames per saved step, joined into run.mp4 or run.gif)")
-    p.add_argument("--overwrite", action="store_true", help="replace a non-empty --out directory")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace warp-paper's earlier output in --out (only a directory warp-paper made)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -127,13 +128,14 @@ class Progress:
 
 
 def cmd_run(args) -> int:
-    from .runner import Run, prepare_out_dir
+    from .outdir import claim
+    from .runner import Run
 
     scenario = scenario_from_args(args)
     options = _options(args)
     run = Run(scenario, options)  # builds the simulator: every check happens before --out is touched
-    prepare_out_dir(options.out_dir, options.overwrite)
-    return _execute(run, args)
+    with claim(options.out_dir, "run", args.argv, overwrite=options.overwrite):
+        return _execute(run, args)
 
 
 def _options(args):
@@ -170,7 +172,8 @@ def _execute(run, args) -> int:
 
 
 def cmd_resume(args) -> int:
-    from .runner import load_checkpoint, prepare_out_dir, resume, resume_options
+    from .outdir import claim
+    from .runner import load_checkpoint, resume, resume_options
 
     if args.out is None:
         raise InputError("resume needs --out DIR")
@@ -179,12 +182,12 @@ def cmd_resume(args) -> int:
         "save_states": args.save_states or None, "save_every": args.save_every,
         "checkpoint_every": args.checkpoint_every, "export": _export_formats(args.export, None),
         "overwrite": args.overwrite})
-    src = Path(args.checkpoint).resolve()
-    if Path(options.out_dir).resolve() in src.parents and options.overwrite:
-        raise InputError("--out would overwrite the directory that holds the checkpoint; choose another")
     run = resume(checkpoint, options)
-    prepare_out_dir(options.out_dir, options.overwrite)
-    return _execute(run, args)
+    # --out naming the run's own directory (OUT/checkpoints/step_*.npz) continues the run there.
+    in_place = Path(args.checkpoint).resolve().parent == Path(options.out_dir).resolve() / "checkpoints"
+    with claim(options.out_dir, "resume", args.argv, overwrite=options.overwrite, keep=[args.checkpoint],
+               continue_run=in_place):
+        return _execute(run, args)
 
 
 def cmd_scenarios(args) -> int:
@@ -211,11 +214,11 @@ def cmd_demo(args) -> int:
 
 
 def cmd_figure(args) -> int:
-    from .runner import prepare_out_dir
     from . import figures_cli
+    from .outdir import claim
 
-    prepare_out_dir(args.out, args.overwrite)
-    return figures_cli.run_figure(args.name, args.out)
+    with claim(args.out, "figure", args.argv, overwrite=args.overwrite):
+        return figures_cli.run_figure(args.name, args.out)
 
 
 def cmd_bench(args) -> int:
@@ -231,7 +234,9 @@ COMMANDS = {"run": cmd_run, "resume": cmd_resume, "scenarios": cmd_scenarios, "v
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
     args = build_parser().parse_args(argv)
+    args.argv = argv
     try:
         return COMMANDS[args.command](args)
     except (InputError, MeshError) as exc:

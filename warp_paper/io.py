@@ -33,7 +33,7 @@ from .model import CrackEdges, Model
 from .simulation import StepRecord
 
 __all__ = ["STATE_ARRAYS", "write_state", "read_state", "atomic_write_bytes", "atomic_write_text", "write_npz",
-           "read_npz", "crack_edge_arrays", "crack_edges_from_arrays"]
+           "read_npz", "crack_edge_arrays", "crack_edges_from_arrays", "current_umask"]
 
 STATE_ARRAYS = (
     "node_position", "node_rest_position", "tri_nodes", "node_fixed", "node_load", "node_displacement",
@@ -44,19 +44,53 @@ STATE_ARRAYS = (
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file and a rename, so a kill mid-write
-    never leaves a half-written file."""
+    never leaves a half-written file (the old file, if any, stays whole until the rename).
+
+    The file ends with the mode a plain ``open()`` gives (0666 less the umask), not mkstemp's
+    0600. An OSError (a full disk, a read-only file system) names ``path``; the temporary file
+    is removed.
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = None
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
+            os.fchmod(f.fileno(), 0o666 & ~current_umask())
+            view = memoryview(data)
+            while view:
+                view = view[os.write(f.fileno(), view):]
             os.fsync(f.fileno())
         os.replace(tmp, path)
+    except OSError as exc:
+        _discard(tmp)
+        raise OSError(exc.errno, exc.strerror, str(path)) from None
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        _discard(tmp)
         raise
+
+
+def _discard(tmp) -> None:
+    if tmp is not None:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+
+
+def current_umask() -> int:
+    """The process umask, read without changing it where Linux tells it (/proc), else set and
+    restored at once."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def atomic_write_text(path: Path, text: str) -> None:

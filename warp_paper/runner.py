@@ -12,7 +12,6 @@ from __future__ import annotations
 import importlib.util
 import json
 import platform
-import shutil
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -26,7 +25,7 @@ from .io import atomic_write_text, crack_edge_arrays, crack_edges_from_arrays, r
 from .model import Control, FractureEvent, InputError, Model, State
 from .simulation import Simulator, StepRecord
 
-__all__ = ["RunOptions", "Run", "prepare_out_dir", "resume", "resume_options", "load_checkpoint", "EXPORT_FORMATS"]
+__all__ = ["RunOptions", "Run", "resume", "resume_options", "load_checkpoint", "EXPORT_FORMATS"]
 
 EXPORT_FORMATS = ("obj", "ply", "vtu", "png")
 
@@ -59,20 +58,6 @@ class RunOptions:
                 raise InputError(f"--export {','.join(sorted(formats))} needs {module}: pip install 'warp-paper[{extra}]'")
         if (self.save_states or self.checkpoint_every or self.export) and self.out_dir is None:
             raise InputError("--save-states, --checkpoint-every and --export need --out DIR")
-
-
-def prepare_out_dir(out_dir: Optional[Path], overwrite: bool) -> None:
-    """Refuse a non-empty existing out_dir unless ``overwrite`` (then clear it); create it."""
-    if out_dir is None:
-        return
-    out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise InputError(f"--out {str(out_dir)!r} exists and is not a directory")
-    if out_dir.exists() and any(out_dir.iterdir()):
-        if not overwrite:
-            raise InputError(f"--out {str(out_dir)!r} already exists and is not empty; pass --overwrite to replace it")
-        shutil.rmtree(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
 
 
 @dataclass

@@ -39,7 +39,8 @@ def launch(args) -> int:
                          "use --headless --out DIR to render frames")
     scenario = scenario_from_args(args)
     if args.headless:
-        return _render_headless(scenario, Path(args.out), args.frames, args.steps_per_frame, args.overwrite)
+        return _render_headless(scenario, Path(args.out), args.frames, args.steps_per_frame,
+                                claim_args=("view", getattr(args, "argv", ()), args.overwrite))
     from warp_paper.viewer.gpu import GLUnavailable
 
     try:
@@ -61,7 +62,7 @@ def demo(args) -> int:
             return _open_window(scenario, 1)
         except GLUnavailable as exc:
             print(f"warp-paper demo: no window ({exc}); rendering frames instead", flush=True)
-    return _render_headless(scenario, Path(args.out), args.frames, 1, getattr(args, "overwrite", False))
+    return _render_headless(scenario, Path(args.out), args.frames, 1, claim_args=("demo", getattr(args, "argv", ()), False))
 
 
 def _open_window(scenario, steps_per_frame: int) -> int:
@@ -70,17 +71,19 @@ def _open_window(scenario, steps_per_frame: int) -> int:
     return ViewerWindow(scenario.simulator(), steps_per_frame=steps_per_frame, seed=scenario.seed).run()
 
 
-def _render_headless(scenario, out: Path, frames: int, steps_per_frame: int, overwrite: bool) -> int:
+def _render_headless(scenario, out: Path, frames: int, steps_per_frame: int, claim_args: tuple) -> int:
+    """Render to ``out``, claimed (outdir.claim) with claim_args = (command, argv, overwrite)."""
     from warp_paper.viewer.gpu import GLUnavailable
     from warp_paper.viewer.headless import render_frames
     from warp_paper.viewer.session import SimSession
 
-    from .runner import prepare_out_dir
+    from .outdir import claim
 
+    command, argv, overwrite = claim_args
     session = SimSession(scenario.simulator(), steps_per_frame)
-    prepare_out_dir(out, overwrite)
     try:
-        result = render_frames(session, frames, out, seed=scenario.seed)
+        with claim(out, command, argv, overwrite=overwrite):
+            result = render_frames(session, frames, out, seed=scenario.seed)
     except GLUnavailable as exc:
         print(f"warp-paper: cannot render headless: {exc}", flush=True)
         return 1
