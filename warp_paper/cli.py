@@ -32,6 +32,8 @@ def _add_scenario_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--solver", choices=["cholmod", "scipy", "warp-cg", "warp-amg"], help="linear solver (run.solver)")
     p.add_argument("--until", choices=list(UNTIL), help="stop condition (run.until)")
     p.add_argument("--seed", type=int, help="seed of the torn-edge noise (run.seed)")
+    p.add_argument("--max-nodes", type=int, help="refuse a mesh estimated above this many nodes (run.max_nodes, "
+                                                 "default 4000000)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -93,10 +95,12 @@ def scenario_from_args(args):
 
     if args.config is not None and args.scenario not in (None, "custom"):
         raise InputError("give either --scenario or --config, not both")
+    if args.scenario == "custom" and args.config is None:
+        raise InputError("--scenario custom needs --config FILE (copy a preset's TOML and edit it)")
     name, config = load_config(None if args.scenario == "custom" else args.scenario, args.config)
     flags = {"mesh.grid": args.grid, "run.steps": args.steps, "run.element": args.model, "run.mode": args.mode,
              "run.device": args.device, "run.dtype": args.dtype, "run.solver": args.solver,
-             "run.until": args.until, "run.seed": args.seed}
+             "run.until": args.until, "run.seed": args.seed, "run.max_nodes": args.max_nodes}
     overrides = list(args.overrides) + [f"{k}={json.dumps(v)}" for k, v in flags.items() if v is not None]
     return build(name, apply_overrides(config, overrides))
 

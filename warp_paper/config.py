@@ -7,8 +7,10 @@ raises :class:`~warp_paper.model.InputError` naming the field and the bad value.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import difflib
+import io
 import sys
 from dataclasses import dataclass
 from importlib import resources
@@ -28,13 +30,30 @@ else:  # pragma: no cover
 __all__ = ["Scenario", "list_presets", "load_config", "parse_override", "apply_overrides", "build",
            "dump_config"]
 
+MESH_KEYS = {
+    "grid": {"width", "height", "grid", "nx", "ny"},
+    "alternating": {"width", "height", "grid", "nx", "ny"},
+    "equilateral": {"width", "height", "edge_length", "slits"},
+    "polygon": {"outline", "edge_length", "holes", "slits"},
+    "file": {"file"},
+}
+"""The [mesh] keys each mesh kind takes (besides ``kind``); any other key is an error."""
+
+DEFAULT_MAX_NODES = 4_000_000
+"""Largest mesh, in nodes, that :func:`build` makes unless run.max_nodes (--max-nodes) says
+otherwise: a guard against a size typed wrong, which would otherwise exhaust the memory."""
+
+BYTES_PER_NODE = 8000
+"""Memory a node takes in a run on the CPU with CHOLMOD, for the estimate in a refusal: the peak
+resident memory of the largest grid in bench/results/step_cpu.json over its node count."""
+
 SCHEMA = {
-    "mesh": {"kind", "width", "height", "nx", "ny", "grid", "edge_length", "outline", "holes", "slits", "file"},
+    "mesh": {"kind"}.union(*MESH_KEYS.values()),
     "material": {"E", "A", "t", "nu", "tau"},
     "boundary": {"fixed"},
     "load": {"loads", "rate"},
     "run": {"mode", "element", "steps", "seed", "events_per_step", "criterion", "h_ref", "dt", "detached",
-            "until", "dtype", "solver", "device", "deterministic"},
+            "until", "dtype", "solver", "device", "deterministic", "max_nodes"},
 }
 TOP_LEVEL = {"description"}
 REGION_KEYS = {"edge", "box", "circle", "nodes", "force", "total_force", "displacement"}
@@ -85,7 +104,12 @@ def load_config(scenario: str | None = None, path: str | Path | None = None) -> 
         if not p.is_file():
             raise InputError(f"--config: no such file {str(p)!r}")
         try:
-            return p.stem, tomllib.loads(p.read_text())
+            return p.stem, tomllib.loads(p.read_bytes().decode("utf-8"))
+        except OSError as exc:
+            raise InputError(f"--config {str(p)!r}: cannot read it ({exc.strerror})") from None
+        except UnicodeDecodeError as exc:
+            raise InputError(f"--config {str(p)!r}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at "
+                             f"offset {exc.start}); TOML files are UTF-8") from None
         except tomllib.TOMLDecodeError as exc:
             raise InputError(f"--config {str(p)!r}: not valid TOML ({exc})") from None
     presets = list_presets()
@@ -160,52 +184,104 @@ def _number(section: str, body: dict, key: str, default=None, positive=False, in
     return int(value) if integer else float(value)
 
 
-def build_mesh(body: dict) -> meshes.Mesh:
-    """The sheet mesh of a [mesh] section."""
+def build_mesh(body: dict, max_nodes: int = DEFAULT_MAX_NODES) -> meshes.Mesh:
+    """The sheet mesh of a [mesh] section; its size is estimated first and a mesh of more than
+    ``max_nodes`` nodes refused."""
     kind = body.get("kind", "grid")
-    kinds = ("grid", "alternating", "equilateral", "polygon", "file")
+    kinds = tuple(MESH_KEYS)
     if kind not in kinds:
         raise InputError(f"mesh.kind must be one of {', '.join(kinds)}; got {kind!r}{_suggest(str(kind), kinds)}")
-    unused = sorted(set(body) & {"grid", "nx", "ny"}) if kind not in ("grid", "alternating") else []
-    if unused:
-        raise InputError(f"mesh.{unused[0]} (--grid) applies to grid meshes; a mesh of kind {kind!r} is sized by "
-                         "mesh.edge_length (e.g. --set mesh.edge_length=0.01)")
+    _check_mesh_keys(body, kind)
     try:
         if kind == "file":
-            return _mesh_from_file(body)
+            return _mesh_from_file(body, max_nodes)
         if kind == "polygon":
-            h = _number("mesh", body, "edge_length", positive=True)
-            holes = [_hole_polygon(hole, h, k) for k, hole in enumerate(body.get("holes", ()))]
-            return meshes.polygon_mesh(body.get("outline", ()), h, holes=holes, slits=body.get("slits", ()))
+            return _polygon(body, max_nodes)
         width = _number("mesh", body, "width", 0.2, positive=True)
         height = _number("mesh", body, "height", 0.2, positive=True)
         if kind == "equilateral":
-            return meshes.equilateral_mesh(width, height, _number("mesh", body, "edge_length", positive=True),
-                                           slits=body.get("slits", ()))
+            h = _number("mesh", body, "edge_length", positive=True)
+            _check_size(meshes.equilateral_node_count(width, height, h), max_nodes,
+                        f"mesh.edge_length = {h:g} on {width:g} x {height:g} m")
+            return meshes.equilateral_mesh(width, height, h, slits=body.get("slits", ()))
         grid = body.get("grid", 24)
         nx = _number("mesh", body, "nx", grid, integer=True)
         ny = _number("mesh", body, "ny", grid, integer=True)
         if nx < 2 or ny < 2:
             raise InputError(f"mesh.grid (nx, ny) must be at least 2, got {nx} x {ny}")
+        _check_size(meshes.grid_node_count(nx, ny), max_nodes, f"mesh.grid = {nx} x {ny}")
         return meshes.grid_mesh(width, height, nx, ny, "one" if kind == "grid" else "alternating")
     except meshes.MeshError as exc:
-        raise InputError(f"mesh: {exc}") from None
+        raise InputError(f"mesh.{exc}" if exc.field else f"mesh: {exc}") from None
 
 
-def _hole_polygon(hole, h: float, k: int):
-    """A hole is a polygon (a list of points) or a circle [cx, cy, r], traced at edge length h."""
-    arr = np.asarray(hole, dtype=object)
-    if arr.ndim == 1 and len(hole) == 3:
+def _check_mesh_keys(body: dict, kind: str) -> None:
+    """Reject each [mesh] key that the kind does not take (MESH_KEYS), by name."""
+    unused = sorted(set(body) - MESH_KEYS[kind] - {"kind"})
+    if not unused:
+        return
+    key = unused[0]
+    if key in ("grid", "nx", "ny"):
+        raise InputError(f"mesh.{key} (--grid) applies to grid meshes; a mesh of kind {kind!r} is sized by "
+                         "mesh.edge_length (e.g. --set mesh.edge_length=0.01)")
+    takers = [k for k, keys in MESH_KEYS.items() if key in keys]
+    raise InputError(f"mesh.{key} does not apply to a mesh of kind {kind!r} (it takes "
+                     f"{', '.join(sorted(MESH_KEYS[kind]))}); mesh.{key} is for kind {' or '.join(takers)}")
+
+
+def _check_size(nodes: float, max_nodes: int, what: str) -> None:
+    """Refuse a mesh estimated at more than ``max_nodes`` nodes, before any of it is made."""
+    if nodes > max_nodes:
+        raise InputError(f"{what} gives about {nodes:.3g} nodes, about {_bytes(nodes * BYTES_PER_NODE)} "
+                         f"of memory to simulate; the limit is run.max_nodes = {max_nodes} "
+                         "(raise it with --max-nodes N if this machine has the memory)")
+
+
+def _bytes(count: float) -> str:
+    for unit in ("B", "kB", "MB", "GB", "TB", "PB"):
+        if count < 1000 or unit == "PB":
+            return f"{count:.3g} {unit}"
+        count /= 1000
+    return f"{count:.3g} PB"  # pragma: no cover
+
+
+def _polygon(body: dict, max_nodes: int) -> meshes.Mesh:
+    """A polygon mesh: its outline parsed and its size estimated before the holes are traced."""
+    h = _number("mesh", body, "edge_length", positive=True)
+    outline = meshes._as_polygon(body.get("outline", ()), "outline")
+    slits = [meshes._as_slit(s, k) for k, s in enumerate(_list(body, "slits"))]
+    slit_length = sum(float(np.linalg.norm(s[1] - s[0])) for s in slits)
+    _check_size(meshes.polygon_node_count(outline, h, slit_length), max_nodes,
+                f"mesh.edge_length = {h:g} on an outline of {abs(meshes.polygon_area(outline)):.3g} m^2")
+    holes = [_hole_polygon(hole, h, k, outline) for k, hole in enumerate(_list(body, "holes"))]
+    return meshes.polygon_mesh(outline, h, holes=holes, slits=slits)
+
+
+def _list(body: dict, key: str) -> list:
+    value = body.get(key, [])
+    if not isinstance(value, list):
+        raise InputError(f"mesh.{key} must be a list, got {value!r}")
+    return value
+
+
+def _hole_polygon(hole, h: float, k: int, outline: np.ndarray):
+    """A hole is a polygon (a list of points) or a circle [cx, cy, r], traced at edge length h; a
+    circle must fit in the outline's bounding box (so tracing it is bounded by the sheet's size)."""
+    if isinstance(hole, (list, tuple)) and len(hole) == 3 and not any(isinstance(v, (list, tuple)) for v in hole):
         cx, cy, r = _floats(hole, 3, f"mesh.holes[{k}]")
         if r <= 0:
             raise InputError(f"mesh.holes[{k}]: circle radius must be positive, got {r}")
+        lo, hi = outline.min(axis=0), outline.max(axis=0)
+        if cx - r <= lo[0] or cy - r <= lo[1] or cx + r >= hi[0] or cy + r >= hi[1]:
+            raise InputError(f"mesh.holes[{k}] (circle at ({cx:g}, {cy:g}), radius {r:g}) is not inside the "
+                             "outline (a hole must lie within the sheet without touching its edge)")
         n = max(12, int(np.ceil(2 * np.pi * r / h)))
         a = 2 * np.pi * np.arange(n) / n
         return np.column_stack([cx + r * np.cos(a), cy + r * np.sin(a)])
     return hole
 
 
-def _mesh_from_file(body: dict) -> meshes.Mesh:
+def _mesh_from_file(body: dict, max_nodes: int) -> meshes.Mesh:
     path = Path(str(body.get("file", "")))
     if not path.is_file():
         raise InputError(f"mesh.file: no such file {str(path)!r}")
@@ -213,17 +289,26 @@ def _mesh_from_file(body: dict) -> meshes.Mesh:
         import meshio
     except ImportError:
         raise InputError("mesh.file needs meshio (pip install 'warp-paper[export]')") from None
-    try:
-        m = meshio.read(path)
-    except Exception as exc:  # meshio raises many types for unreadable files
-        raise InputError(f"mesh.file {str(path)!r}: cannot read it ({exc})") from None
+    m = _read_mesh_file(meshio, path)
     tri = [c.data for c in m.cells if c.type == "triangle"]
     if not tri:
         raise InputError(f"mesh.file {str(path)!r}: has no triangle cells")
+    _check_size(len(m.points), max_nodes, f"mesh.file {str(path)!r}")
     try:
         return meshes.Mesh(m.points[:, :2], np.concatenate(tri))
     except meshes.MeshError as exc:
         raise InputError(f"mesh.file {str(path)!r}: {exc}") from None
+
+
+def _read_mesh_file(meshio, path: Path):
+    """meshio.read, quiet: meshio prints its errors and calls sys.exit on a file it cannot read."""
+    said = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(said), contextlib.redirect_stderr(said):
+            return meshio.read(path)
+    except (Exception, SystemExit) as exc:  # meshio raises many types, and SystemExit, for unreadable files
+        detail = " ".join(said.getvalue().split()) or str(exc) or type(exc).__name__
+        raise InputError(f"mesh.file {str(path)!r}: cannot read it as a mesh ({detail[:200]})") from None
 
 
 def select_region(region: dict, position: np.ndarray, boundary: np.ndarray, where: str) -> np.ndarray:
@@ -337,13 +422,14 @@ def _traction_weights(m: meshes.Mesh, nodes: np.ndarray) -> np.ndarray:
 def build(name: str, config: dict) -> Scenario:
     """Validate ``config`` and build its model, control and simulation settings."""
     validate_keys(config)
-    m = build_mesh(config.get("mesh", {}))
+    run = dict(config.get("run", {}))
+    max_nodes = _number("run", run, "max_nodes", DEFAULT_MAX_NODES, positive=True, integer=True)
+    m = build_mesh(config.get("mesh", {}), max_nodes)
     mat_body = config.get("material", {})
     for key, value in mat_body.items():
         _number("material", mat_body, key)
     material = Material(**mat_body)
     control = build_control(config, m)
-    run = dict(config.get("run", {}))
     steps = _number("run", run, "steps", 100, integer=True)
     if steps < 0:
         raise InputError(f"run.steps must be >= 0, got {steps}")
@@ -351,6 +437,6 @@ def build(name: str, config: dict) -> Scenario:
     until = run.get("until", "steps")
     if until not in UNTIL:
         raise InputError(f"run.until must be steps, separated or events; got {until!r}")
-    sim_keys = {k: v for k, v in run.items() if k not in ("steps", "seed", "until")}
+    sim_keys = {k: v for k, v in run.items() if k not in ("steps", "seed", "until", "max_nodes")}
     sim_config = SimConfig(**sim_keys)
     return Scenario(name, Model.from_mesh(m, material), control, sim_config, steps, until, seed, config)

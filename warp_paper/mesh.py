@@ -21,11 +21,27 @@ __all__ = [
     "signed_areas",
     "edge_key",
     "unique_edges",
+    "MAX_COORDINATE",
+    "grid_node_count",
+    "equilateral_node_count",
+    "polygon_node_count",
 ]
+
+MAX_COORDINATE = 1.0e6
+"""Largest |coordinate| of a sheet [m]. Far inside float64's range, so that products of
+coordinates (areas, the Triangle library's predicates) never overflow; beyond it a mesh is refused
+by name instead of failing later as a degenerate triangle."""
 
 
 class MeshError(ValueError):
-    """A mesh that cannot be simulated: degenerate, inverted, non-manifold or malformed."""
+    """A mesh that cannot be simulated: degenerate, inverted, non-manifold or malformed.
+
+    field: the generator argument at fault ('outline', 'holes[1]', 'slits[0]', 'width'), named
+    first in the message, or None for a fault of the mesh itself."""
+
+    def __init__(self, message: str, field: str | None = None):
+        super().__init__(message)
+        self.field = field
 
 
 def signed_areas(node_position: np.ndarray, tri_nodes: np.ndarray) -> np.ndarray:
@@ -117,6 +133,10 @@ def check_mesh(node_position: np.ndarray, tri_nodes: np.ndarray) -> None:
     if not np.all(np.isfinite(node_position)):
         bad = int(np.flatnonzero(~np.isfinite(node_position).all(axis=1))[0])
         raise MeshError(f"node {bad} has a non-finite position {node_position[bad].tolist()}")
+    far = np.flatnonzero(np.abs(node_position).max(axis=1) > MAX_COORDINATE)
+    if far.size:
+        raise MeshError(f"node {int(far[0])} lies at {node_position[far[0]].tolist()}, beyond the "
+                        f"+-{MAX_COORDINATE:g} m a sheet may span")
     if tri_nodes.min() < 0 or tri_nodes.max() >= n:
         raise MeshError(f"tri_nodes index out of range [0, {n}): min {tri_nodes.min()}, max {tri_nodes.max()}")
     t = np.sort(tri_nodes, axis=1)
@@ -201,6 +221,7 @@ def grid_mesh(width: float, height: float, nx: int, ny: int, diagonal: str = "on
         raise MeshError(f"grid needs at least 2 x 2 nodes, got {nx} x {ny}")
     if not (width > 0 and height > 0):
         raise MeshError(f"grid width and height must be positive, got {width} x {height}")
+    _check_span(width, height)
     if diagonal not in ("one", "alternating"):
         raise MeshError(f"diagonal must be 'one' or 'alternating', got {diagonal!r}")
     x, y = np.meshgrid(np.linspace(0, width, nx), np.linspace(0, height, ny))
@@ -226,6 +247,9 @@ def equilateral_mesh(width: float, height: float, edge_length: float, slits: Seq
     """
     if not (width > 0 and height > 0 and edge_length > 0):
         raise MeshError(f"equilateral mesh needs positive sizes, got {width} x {height}, h={edge_length}")
+    _check_span(width, height)
+    for k, s in enumerate(slits):
+        _slit_in_rectangle(_as_slit(s, k), width, height, k)
     nx = max(1, int(round(width / edge_length)))
     ny = max(1, int(round(height / (edge_length * np.sqrt(3) / 2))))
     rows = []
@@ -262,6 +286,49 @@ def _cut_lattice_slits(pos, tri, slits, h):
     return cut_along_edges(pos, tri, np.concatenate(segments))
 
 
+def _check_span(width: float, height: float) -> None:
+    for name, value in (("width", width), ("height", height)):
+        if value > MAX_COORDINATE:
+            raise MeshError(f"{name} {value:g} m is beyond the {MAX_COORDINATE:g} m a sheet may span", name)
+
+
+def _slit_in_rectangle(slit: np.ndarray, width: float, height: float, k: int) -> None:
+    tol = 1e-9 * max(width, height)
+    if ((slit < -tol).any() or (slit[:, 0] > width + tol).any() or (slit[:, 1] > height + tol).any()):
+        raise MeshError(f"slits[{k}] {slit.tolist()} is not inside the sheet [0, {width:g}] x [0, {height:g}]",
+                        f"slits[{k}]")
+
+
+def grid_node_count(nx: int, ny: int) -> int:
+    """Nodes of :func:`grid_mesh` (exact)."""
+    return int(nx) * int(ny)
+
+
+def equilateral_node_count(width: float, height: float, edge_length: float) -> int:
+    """Nodes of :func:`equilateral_mesh` before its slits are cut (exact): ny + 1 rows of nx + 1
+    nodes, the odd ones with one more."""
+    nx = max(1, round(width / edge_length))
+    ny = max(1, round(height / (edge_length * np.sqrt(3) / 2)))
+    return int((nx + 1) * (ny + 1) + (ny + 1) // 2)
+
+
+def polygon_node_count(outline, edge_length: float, slit_length: float = 0.0) -> float:
+    """An upper estimate of the nodes of :func:`polygon_mesh` on ``outline`` (holes only lower it):
+    one node per equilateral triangle of the area bound (Triangle's quality mesh has about 0.8
+    of that inside), one per edge length of outline, and two per edge length of slit."""
+    poly = np.asarray(outline, dtype=np.float64)
+    area = abs(polygon_area(poly))
+    perimeter = float(np.linalg.norm(np.roll(poly, -1, axis=0) - poly, axis=1).sum())
+    h = float(edge_length)
+    return area / (np.sqrt(3) / 4 * h * h) + perimeter / h + 2.0 * slit_length / h
+
+
+def polygon_area(poly: np.ndarray) -> float:
+    """Signed area of a closed polygon (positive when counter-clockwise) [m^2]."""
+    x, y = poly[:, 0], poly[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
 def _zip_rows(lower: np.ndarray, upper: np.ndarray, lo0: int, up0: int):
     """Triangulate the strip between two sorted rows of nodes sharing both end x-coordinates."""
     i = j = 0
@@ -292,6 +359,10 @@ def polygon_mesh(outline: Sequence, edge_length: float, holes: Sequence = (), sl
     if not edge_length > 0:
         raise MeshError(f"edge_length must be positive, got {edge_length}")
     holes = [_as_polygon(h, f"holes[{k}]") for k, h in enumerate(holes)]
+    slits = [_as_slit(s, k) for k, s in enumerate(slits)]
+    from .layout import check_layout
+
+    check_layout(outline, holes, slits)
     verts, segs = [], []
     for poly in [outline] + holes:
         poly = _resample(poly, edge_length)
@@ -299,8 +370,8 @@ def polygon_mesh(outline: Sequence, edge_length: float, holes: Sequence = (), sl
         verts.extend(poly.tolist())
         segs.extend((base + k, base + (k + 1) % len(poly)) for k in range(len(poly)))
     slit_segs = []
-    for k, s in enumerate(slits):
-        pts = _resample(_as_slit(s, k), edge_length, closed=False)
+    for s in slits:
+        pts = _resample(s, edge_length, closed=False)
         base = len(verts)
         verts.extend(pts.tolist())
         segs.extend((base + i, base + i + 1) for i in range(len(pts) - 1))
@@ -329,22 +400,49 @@ def _merge_duplicate_vertices(verts: np.ndarray, segs: np.ndarray, tol: float):
     return np.ascontiguousarray(verts[first]), np.ascontiguousarray(segs, dtype=np.int32)
 
 
+def _points(value, name: str) -> np.ndarray:
+    """``value`` as a float64 array of numbers (not strings or booleans), or MeshError naming ``name``."""
+    try:
+        items = np.asarray(value, dtype=object).reshape(-1)
+    except ValueError:  # ragged nesting
+        items = None
+    if items is None or any(isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.number))
+                            for v in items):
+        raise MeshError(f"{name} must be a list of points [x, y] given as numbers, got {_short(value)}", name)
+    return np.asarray(value, dtype=np.float64)
+
+
+def _short(value, limit: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 def _as_polygon(poly, name: str) -> np.ndarray:
-    poly = np.asarray(poly, dtype=np.float64)
+    poly = _points(poly, name)
     if poly.ndim != 2 or poly.shape[1] != 2 or len(poly) < 3:
-        raise MeshError(f"{name} must be a list of at least 3 points [x, y], got shape {poly.shape}")
+        raise MeshError(f"{name} must be a list of at least 3 points [x, y], got shape {poly.shape}", name)
     if not np.isfinite(poly).all():
-        raise MeshError(f"{name} has a non-finite coordinate")
+        raise MeshError(f"{name} has a non-finite coordinate", name)
+    if np.abs(poly).max() > MAX_COORDINATE:
+        raise MeshError(f"{name} has a coordinate of {np.abs(poly).max():.3g} m, beyond the "
+                        f"+-{MAX_COORDINATE:g} m a sheet may span", name)
     if _self_intersects(poly):
-        raise MeshError(f"{name} intersects itself")
+        raise MeshError(f"{name} intersects itself", name)
+    if abs(polygon_area(poly)) <= 1e-14 * np.ptp(poly, axis=0).max() ** 2:
+        raise MeshError(f"{name} encloses no area", name)
     return poly
 
 
 def _as_slit(slit, k: int) -> np.ndarray:
     """slits[k] as a (2, 2) float64 segment, or MeshError."""
-    s = np.asarray(slit, dtype=np.float64)
+    name = f"slits[{k}]"
+    s = _points(slit, name)
     if s.shape != (2, 2) or not np.isfinite(s).all():
-        raise MeshError(f"slits[{k}] must be two finite points [[x0, y0], [x1, y1]], got {s.tolist()}")
+        raise MeshError(f"{name} must be two finite points [[x0, y0], [x1, y1]], got {s.tolist()}", name)
+    if np.abs(s).max() > MAX_COORDINATE:
+        raise MeshError(f"{name} has a coordinate beyond the +-{MAX_COORDINATE:g} m a sheet may span", name)
+    if np.allclose(s[0], s[1], rtol=0.0, atol=0.0):
+        raise MeshError(f"{name} has zero length", name)
     return s
 
 
