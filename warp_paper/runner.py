@@ -21,7 +21,8 @@ import numpy as np
 
 from . import __version__
 from .config import Scenario, build
-from .io import atomic_write_text, crack_edge_arrays, crack_edges_from_arrays, read_npz, write_npz, write_state
+from .checkpoint import checkpoint_arrays, load_checkpoint
+from .io import atomic_write_text, crack_edges_from_arrays, write_npz, write_state
 from .model import Control, FractureEvent, InputError, Model, State
 from .simulation import Simulator, StepRecord
 
@@ -209,13 +210,6 @@ class Run:
         return path
 
 
-CHECKPOINT_ARRAYS = ("node_rest_position", "tri_nodes", "crack_edge_nodes", "crack_edge_partner", "crack_edge_crack",
-                     "crack_edge_arc", "node_fixed", "node_load", "node_fixed_displacement", "load_rate",
-                     "node_position", "node_displacement")
-CHECKPOINT_META = ("scenario", "config", "steps", "events", "sim_events", "detached", "state_time", "state_step",
-                   "wall_seconds", "options", "topology_version")
-
-
 def _check_gl() -> None:
     """Fail before any work when PNG frames are asked for but no OpenGL (EGL) context can be made."""
     try:
@@ -224,31 +218,6 @@ def _check_gl() -> None:
         headless_context().release()
     except Exception as exc:  # moderngl/EGL raise several types when no context can be made
         raise InputError(f"--export png: cannot create an OpenGL context ({exc})") from None
-
-
-def checkpoint_arrays(model: Model, control: Control, state: State) -> dict:
-    return {
-        "node_rest_position": model.node_rest_position, "tri_nodes": model.tri_nodes,
-        **crack_edge_arrays(model.crack_edges), "node_fixed": control.node_fixed, "node_load": control.node_load,
-        "node_fixed_displacement": control.node_fixed_displacement, "load_rate": np.array(control.load_rate),
-        "node_position": state.node_position, "node_displacement": state.node_displacement,
-    }
-
-
-def load_checkpoint(path: Path) -> dict:
-    """A checkpoint's arrays and its decoded ``meta``; raises InputError for a bad file."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"checkpoint {str(path)!r}: no such file")
-    try:
-        out = read_npz(path)
-        out["meta"] = json.loads(str(out["meta"]))
-    except (OSError, ValueError, KeyError) as exc:
-        raise InputError(f"checkpoint {str(path)!r}: not a warp-paper checkpoint ({exc})") from None
-    missing = sorted((set(CHECKPOINT_ARRAYS) - set(out)) | (set(CHECKPOINT_META) - set(out["meta"])))
-    if missing:
-        raise InputError(f"checkpoint {str(path)!r}: not a warp-paper checkpoint (missing {', '.join(missing)})")
-    return out
 
 
 def resume_options(checkpoint: dict, out_dir: Path, overrides: dict) -> RunOptions:
@@ -264,7 +233,10 @@ def resume(checkpoint: dict, options: RunOptions) -> Run:
     """A Run continuing from a checkpoint (as :func:`load_checkpoint` returns it), its outputs going
     to ``options.out_dir``."""
     meta = checkpoint["meta"]
-    scenario = build(meta["scenario"], meta["config"])
+    try:
+        scenario = build(meta["scenario"], meta["config"])
+    except InputError as exc:
+        raise InputError(f"the checkpoint's config is invalid: {exc}") from None
     model = Model(checkpoint["node_rest_position"], checkpoint["tri_nodes"], scenario.model.material,
                   crack_edges_from_arrays(checkpoint))
     control = Control(checkpoint["node_fixed"], checkpoint["node_load"], checkpoint["node_fixed_displacement"],
