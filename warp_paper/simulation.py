@@ -276,6 +276,7 @@ class Simulator:
             held = self.solver.device_state(x)
         xa, ua = held if held is not None else (x, u)
         result = self.analysis.evaluate(xa, model.tri_nodes, ua, model.material, cfg.element, deterministic)
+        self._check_finite(result)
         eligible = node_solved & ~control.node_fixed
         value = result.device_array("node_separation_value")
         score = self.analysis.score(result.node_separation_value if value is None else value,
@@ -303,6 +304,18 @@ class Simulator:
             self._advance(x, u, node_solved, sim_time, node_map)
         self.events.extend((record.step, e) for e in events)
         return record
+
+    def _check_finite(self, result: AnalysisResult) -> None:
+        """Stop at the first analysed field holding a NaN or an inf (checked on the device)."""
+        from warp_paper.kernels import finite
+
+        rows = finite.first_nonfinite_rows({n: result.device_array(n) for n in finite.FIELDS}, self.analysis.device)
+        bad = np.flatnonzero(rows != finite.NONE)
+        if bad.size:
+            name = finite.FIELDS[bad[0]]
+            where = "triangle" if name.startswith("tri_") else "node"
+            raise SimulationError(f"step {self.state.step}: {name} is not finite (NaN or inf) at {where} "
+                                  f"{int(rows[bad[0]])}: a material value or a load is out of range")
 
     def _load(self, lam: float) -> np.ndarray:
         """The step's nodal load: the control's scaled by lam, plus the drag spring's."""
