@@ -156,23 +156,42 @@ def _export_formats(text: str, unset):
 
 
 def _execute(run, args) -> int:
+    from .interrupt import EXIT_INTERRUPTED, interrupted_line, stopping_on_signals
     from .simulation import SimulationError
     from .solver import SingularSystemError
 
     progress = Progress(run.scenario.steps, enabled=not args.quiet)
     try:
-        summary = run.execute(progress)
+        with stopping_on_signals(run):
+            summary = run.execute(progress)
     except (SimulationError, SingularSystemError) as exc:
         progress.close()
         print(f"warp-paper: simulation stopped: {exc}", file=sys.stderr)
         return 1
+    except OSError as exc:
+        progress.close()
+        print(f"warp-paper: cannot write the outputs: {_os_reason(exc)}", file=sys.stderr)
+        return 1
     progress.close()
+    if summary["interrupted"]:
+        print(interrupted_line(summary, run.options.out_dir), file=sys.stderr)
+        return EXIT_INTERRUPTED
     final = summary["final"]
     where = f"; outputs in {run.options.out_dir}" if run.options.out_dir else ""
     if not args.quiet:
         print(f"{summary['steps_run']} steps, {len(summary['events'])} fracture events, {final['nodes']} nodes, "
               f"{final['triangles']} triangles, {final['pieces']} piece(s){where}")
     return 0
+
+
+def _os_reason(exc: OSError) -> str:
+    """'disk full (No space left on device) writing PATH' and the like, in one line."""
+    import errno
+
+    what = {errno.ENOSPC: "disk full", errno.EDQUOT: "disk quota exceeded",
+            errno.EROFS: "read-only file system"}.get(exc.errno)
+    reason = f"{what} ({exc.strerror})" if what else (exc.strerror or str(exc))
+    return f"{reason} writing {exc.filename}" if exc.filename else reason
 
 
 def cmd_resume(args) -> int:
@@ -246,6 +265,15 @@ def main(argv=None) -> int:
     except (InputError, MeshError) as exc:
         print(f"warp-paper: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # before a run started, or a third Ctrl-C
+        from .interrupt import EXIT_INTERRUPTED
+
+        print("\nwarp-paper: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except MemoryError:
+        print(f"warp-paper: out of memory in '{args.command}' (a smaller mesh, or --max-nodes lower than the "
+              "machine's memory, refuses such a size before it starts)", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

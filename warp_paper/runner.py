@@ -73,14 +73,14 @@ class Run:
     wall_seconds: float = 0.0
     frames: object = None  # the viewer's FrameWriter while PNG frames are exported
     stopped: bool = False  # the until-condition ended the run
+    interrupted: Optional[str] = None  # the signal that stopped the run early (SIGINT, SIGTERM)
+    step_dropped: bool = False  # a second signal dropped the step in progress
 
     def __post_init__(self):
         if self.simulator is None:
             self.simulator = self.scenario.simulator()
         if "png" in self.options.export:
             _check_gl()
-
-
 
     @property
     def params(self) -> dict:
@@ -89,48 +89,72 @@ class Run:
         return {"E": m.E, "A": m.A, "t": m.t, "nu": m.nu, "tau": m.tau, "model": cfg.element, "mode": cfg.mode}
 
     def execute(self, progress: Optional[Callable] = None) -> dict:
-        """Step to the configured count (or the until condition); returns the summary."""
+        """Step to the configured count (or the until condition, or :meth:`interrupt`); returns
+        the summary. A KeyboardInterrupt during a step (a second Ctrl-C) drops that step: the
+        summary, marked interrupted, holds the steps done before it. A run that cannot go on, or
+        an output that cannot be written (a full disk), raises after writing a summary that says
+        so where it can."""
         from .simulation import SimulationError
         from .solver import SingularSystemError
 
         try:
             return self._execute(progress)
-        except (SimulationError, SingularSystemError) as exc:
+        except KeyboardInterrupt:
+            self.interrupted, self.step_dropped = self.interrupted or "SIGINT", True
+            return self._finish()
+        except (SimulationError, SingularSystemError, OSError) as exc:
             if self.options.out_dir is not None:  # keep what was done: the summary says where it stopped
-                summary = dict(self.summary(), error=str(exc))
-                atomic_write_text(Path(self.options.out_dir) / "summary.json", json.dumps(summary, indent=1))
+                try:
+                    self._write_summary(dict(self.summary(), error=str(exc)))
+                except OSError:
+                    pass  # the disk that failed the write above: the error itself is what the caller reports
             raise
+
+    def interrupt(self, signal_name: str) -> None:
+        """Stop after the step in progress (a signal handler calls this)."""
+        self.interrupted = signal_name
 
     def _execute(self, progress: Optional[Callable]) -> dict:
         sim, sc, opt = self.simulator, self.scenario, self.options
         self._open_frames()
         t_start = time.perf_counter()
-        while sim.state.step < sc.steps and not self.stopped:
-            step_index = sim.state.step
-            save = opt.save_states and step_index % opt.save_every == 0
-            rec = sim.step(keep_model=save or bool(opt.export and step_index % opt.save_every == 0))
-            self._log(rec)
-            if rec.model is not None:
-                self._write_step(rec)
-            self.stopped = sim.stops(rec, sc.until)
-            del rec  # a record dropped before the next step never copies its stresses to the host
-            if opt.checkpoint_every and sim.state.step % opt.checkpoint_every == 0:
-                sim.drop_solver_cache()
-                self.write_checkpoint()
-            if progress is not None:
-                progress(self)
-        self.wall_seconds += time.perf_counter() - t_start
-        video = self.frames.close() if self.frames is not None else None
+        try:
+            while sim.state.step < sc.steps and not self.stopped and self.interrupted is None:
+                step_index = sim.state.step
+                save = opt.save_states and step_index % opt.save_every == 0
+                rec = sim.step(keep_model=save or bool(opt.export and step_index % opt.save_every == 0))
+                self._log(rec)
+                if rec.model is not None:
+                    self._write_step(rec)
+                self.stopped = sim.stops(rec, sc.until)
+                del rec  # a record dropped before the next step never copies its stresses to the host
+                if opt.checkpoint_every and sim.state.step % opt.checkpoint_every == 0:
+                    sim.drop_solver_cache()
+                    self.write_checkpoint()
+                if progress is not None:
+                    progress(self)
+        finally:
+            self.wall_seconds += time.perf_counter() - t_start
+        return self._finish()
+
+    def _finish(self) -> dict:
+        """Close the frames (joining the video), write summary.json and the export series."""
+        opt = self.options
+        frames, self.frames = self.frames, None
+        video = frames.close() if frames is not None else None
         summary = self.summary()
         if video is not None:
             summary["video"] = str(video)
         if opt.out_dir is not None:
-            atomic_write_text(Path(opt.out_dir) / "summary.json", json.dumps(summary, indent=1))
+            self._write_summary(summary)
             if set(opt.export) & {"obj", "ply", "vtu"}:
                 from .export import write_series
 
                 write_series(Path(opt.out_dir) / "export")
         return summary
+
+    def _write_summary(self, summary: dict) -> None:
+        atomic_write_text(Path(self.options.out_dir) / "summary.json", json.dumps(summary, indent=1))
 
     def _open_frames(self) -> None:
         """The PNG frame writer (an EGL context), opened before the first step so that a machine
@@ -190,6 +214,8 @@ class Run:
             "timings_median": {k: float(np.median(v)) for k, v in phases.items()},
             "timings_total": {k: float(np.sum(v)) for k, v in phases.items()},
             "wall_seconds": self.wall_seconds,
+            "interrupted": self.interrupted is not None,
+            **({"signal": self.interrupted, "step_dropped": self.step_dropped} if self.interrupted else {}),
             "versions": {"warp_paper": __version__, "python": platform.python_version(), "numpy": np.__version__},
         }
 
