@@ -38,12 +38,12 @@ def measure(triangles: float, device: str, repeat: int) -> dict:
     check = median_time(lambda: finite.first_nonfinite_rows(fields, an.device), repeat=repeat, sync=sync)
     kernel = median_time(lambda: finite.first_nonfinite_rows(fields, an.device, kernel=True), repeat=repeat,
                          sync=sync)
-    del result, fields
+    del result  # else each evaluate below would first copy it to the host (AnalysisResult.materialize)
     evaluate = median_time(lambda: an.evaluate(x, model.tri_nodes, u, model.material, "truss"), repeat=repeat,
                            sync=sync)
     step = median_time(sim.step, repeat=max(3, repeat // 3), sync=sync)
-    return {"grid": n, "triangles": model.tri_count, "nodes": model.node_count, "check_ms": 1e3 * check, "kernel_ms": 1e3 * kernel,
-            "evaluate_ms": 1e3 * evaluate, "step_ms": 1e3 * step, "check_of_step": check / step}
+    return {"grid": n, "triangles": model.tri_count, "nodes": model.node_count, "check_ms": 1e3 * check,
+            "kernel_ms": 1e3 * kernel, "evaluate_ms": 1e3 * evaluate, "step_ms": 1e3 * step, "check_of_step": check / step}
 
 
 def main(argv=None) -> None:

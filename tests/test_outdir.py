@@ -183,7 +183,7 @@ def test_demo_replaces_only_a_demos_marked_output(tmp_path, monkeypatch, capsys)
     out = tmp_path / "runs"
     assert run("run", *SMALL, "--out", out) == 0
     assert run("demo", "--frames", "2", "--out", out) == 2, "a run's output is not the demo's to replace"
-    assert "pass --overwrite" in one_line_error(capsys)
+    assert "demo replaces only a demo's own output" in one_line_error(capsys)
 
 
 def test_figure_output_is_replaced_only_with_overwrite_and_foreign_files_stay(tmp_path, capsys):

@@ -36,8 +36,15 @@ def _add_scenario_options(p: argparse.ArgumentParser) -> None:
                                                  "default 4000000)")
 
 
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line too (exit 2), like every other bad input."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="warp-paper", description="Paper tearing simulation (FEM + separation tensor)")
+    parser = _Parser(prog="warp-paper", description="Paper tearing simulation (FEM + separation tensor)")
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="simulate a scenario and write its outputs")
@@ -258,7 +265,10 @@ COMMANDS = {"run": cmd_run, "resume": cmd_resume, "scenarios": cmd_scenarios, "v
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # argparse: --help (0), or a bad option (2) after printing its one line
+        return exc.code
     args.argv = argv
     try:
         return COMMANDS[args.command](args)

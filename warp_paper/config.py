@@ -102,7 +102,7 @@ def load_config(scenario: str | None = None, path: str | Path | None = None) -> 
     if path is not None:
         p = Path(path)
         if not p.is_file():
-            raise InputError(f"--config: no such file {str(p)!r}")
+            raise InputError(f"--config {str(p)!r}: {'is a directory' if p.is_dir() else 'no such file'}")
         try:
             return p.stem, tomllib.loads(p.read_bytes().decode("utf-8"))
         except OSError as exc:
@@ -199,6 +199,7 @@ def build_mesh(body: dict, max_nodes: int = DEFAULT_MAX_NODES) -> meshes.Mesh:
             return _polygon(body, max_nodes)
         width = _number("mesh", body, "width", 0.2, positive=True)
         height = _number("mesh", body, "height", 0.2, positive=True)
+        meshes._check_span(width, height)
         if kind == "equilateral":
             h = _number("mesh", body, "edge_length", positive=True)
             _check_size(meshes.equilateral_node_count(width, height, h), max_nodes,
@@ -341,6 +342,8 @@ def select_region(region: dict, position: np.ndarray, boundary: np.ndarray, wher
                  & (position[:, 1] >= box[1] - tol) & (position[:, 1] <= box[3] + tol))
     if "circle" in region:
         cx, cy, r = _floats(region["circle"], 3, f"{where}.circle")
+        if r <= 0:
+            raise InputError(f"{where}.circle: the radius must be positive, got {r:g}")
         mask &= np.hypot(position[:, 0] - cx, position[:, 1] - cy) <= r + tol
     if "nodes" in region:
         idx = np.asarray(region["nodes"])
@@ -376,14 +379,21 @@ def build_control(config: dict, m: meshes.Mesh) -> Control:
     fixed_disp = np.zeros((n, 2))
     load = np.zeros((n, 2))
     regions = config.get("boundary", {}).get("fixed", [])
-    if not isinstance(regions, list) or not regions:
+    if not isinstance(regions, list):
+        raise InputError(f"boundary.fixed must be a list of regions, e.g. fixed = [{{ edge = \"bottom\" }}]; "
+                         f"got {regions!r}")
+    if not regions:
         raise InputError("boundary.fixed is empty: fix at least one region, e.g. fixed = [{ edge = \"bottom\" }]")
     for k, region in enumerate(regions):
         for key in ("force", "total_force", "displacement"):
-            if key in region:
+            if isinstance(region, dict) and key in region:
                 raise InputError(f"boundary.fixed[{k}].{key}: fixed regions take no {key}; put it under [load]")
         fixed[select_region(region, pos, boundary, f"boundary.fixed[{k}]")] = True
-    for k, region in enumerate(config.get("load", {}).get("loads", [])):
+    loads = config.get("load", {}).get("loads", [])
+    if not isinstance(loads, list):
+        raise InputError(f"load.loads must be a list of regions with a force, e.g. loads = [{{ edge = \"top\", "
+                         f"total_force = [0.0, 10.0] }}]; got {loads!r}")
+    for k, region in enumerate(loads):
         where = f"load.loads[{k}]"
         nodes = select_region(region, pos, boundary, where)
         given = [key for key in ("force", "total_force", "displacement") if key in region]

@@ -170,8 +170,11 @@ def _decide(out: Path, command: str, overwrite: bool, continue_run: bool, keep: 
         return True
     if continue_run:
         return False
-    if marker.get("command") == command == "demo":
-        return True
+    if command == "demo":
+        if marker.get("command") == "demo":
+            return True
+        raise InputError(f"{where} holds the output of 'warp-paper {marker.get('command', '?')}'; demo replaces only "
+                         "a demo's own output: choose another --out")
     raise InputError(f"{where} already holds warp-paper output; pass --overwrite to replace it")
 
 
