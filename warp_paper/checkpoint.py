@@ -18,6 +18,7 @@ never resumed with its corruption copied into new outputs:
 from __future__ import annotations
 
 import json
+import math
 import numbers
 import zipfile
 import zlib
@@ -125,6 +126,8 @@ def _check_arrays(out: dict) -> None:
         if out[name].ndim < 1:
             raise _Bad(f"{name} has shape {out[name].shape}, expected {CHECKPOINT_ARRAYS[name][1]}")
         sizes[symbol] = out[name].shape[0]
+    if sizes["M"] == 0:
+        raise _Bad("tri_nodes holds no triangle")
     for name, (kind, shape) in CHECKPOINT_ARRAYS.items():
         out[name] = _checked_array(name, out[name], kind, tuple(sizes.get(d, d) for d in shape))
     for name, symbol in _INDEX_RANGE.items():
@@ -186,7 +189,12 @@ def _is_int(v) -> bool:
 
 
 def _is_number(v) -> bool:
-    return isinstance(v, numbers.Real) and not isinstance(v, bool) and np.isfinite(v)
+    if not isinstance(v, numbers.Real) or isinstance(v, bool):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:  # an integer too large for a float
+        return False
 
 
 def _count(v, n=None):

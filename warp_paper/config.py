@@ -171,11 +171,19 @@ def dump_config(config: dict) -> str:
     return tomli_w.dumps(config)
 
 
+def _finite(value) -> bool:
+    """Whether a TOML number is finite as a float (an integer too large for one is not)."""
+    try:
+        return bool(np.isfinite(float(value)))
+    except OverflowError:
+        return False
+
+
 def _number(section: str, body: dict, key: str, default=None, positive=False, integer=False):
     value = body.get(key, default)
     if value is None:
         raise InputError(f"{section}.{key} is required")
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not _finite(value):
         raise InputError(f"{section}.{key} must be a finite number, got {value!r}")
     if integer and int(value) != value:
         raise InputError(f"{section}.{key} must be an integer, got {value!r}")
@@ -204,7 +212,7 @@ def build_mesh(body: dict, max_nodes: int = DEFAULT_MAX_NODES) -> meshes.Mesh:
             h = _number("mesh", body, "edge_length", positive=True)
             _check_size(meshes.equilateral_node_count(width, height, h), max_nodes,
                         f"mesh.edge_length = {h:g} on {width:g} x {height:g} m")
-            return meshes.equilateral_mesh(width, height, h, slits=body.get("slits", ()))
+            return meshes.equilateral_mesh(width, height, h, slits=_list(body, "slits"))
         grid = body.get("grid", 24)
         nx = _number("mesh", body, "nx", grid, integer=True)
         ny = _number("mesh", body, "ny", grid, integer=True)
@@ -233,6 +241,7 @@ def _check_mesh_keys(body: dict, kind: str) -> None:
 def _check_size(nodes: float, max_nodes: int, what: str) -> None:
     """Refuse a mesh estimated at more than ``max_nodes`` nodes, before any of it is made."""
     if nodes > max_nodes:
+        nodes = _finite(nodes) and float(nodes) or float("inf")
         raise InputError(f"{what} gives about {nodes:.3g} nodes, about {_bytes(nodes * BYTES_PER_NODE)} "
                          f"of memory to simulate; the limit is run.max_nodes = {max_nodes} "
                          "(raise it with --max-nodes N if this machine has the memory)")
@@ -363,7 +372,7 @@ def select_region(region: dict, position: np.ndarray, boundary: np.ndarray, wher
 def _floats(value, count: int, where: str) -> np.ndarray:
     try:
         out = np.asarray(value, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InputError(f"{where} must be {count} numbers, got {value!r}") from None
     booleans = any(isinstance(v, bool) for v in np.asarray(value, dtype=object).reshape(-1))
     if out.size != count or not np.isfinite(out).all() or booleans:
@@ -436,9 +445,7 @@ def build(name: str, config: dict) -> Scenario:
     max_nodes = _number("run", run, "max_nodes", DEFAULT_MAX_NODES, positive=True, integer=True)
     m = build_mesh(config.get("mesh", {}), max_nodes)
     mat_body = config.get("material", {})
-    for key, value in mat_body.items():
-        _number("material", mat_body, key)
-    material = Material(**mat_body)
+    material = Material(**{key: _number("material", mat_body, key) for key in mat_body})
     control = build_control(config, m)
     steps = _number("run", run, "steps", 100, integer=True)
     if steps < 0:
@@ -448,5 +455,7 @@ def build(name: str, config: dict) -> Scenario:
     if until not in UNTIL:
         raise InputError(f"run.until must be steps, separated or events; got {until!r}")
     sim_keys = {k: v for k, v in run.items() if k not in ("steps", "seed", "until", "max_nodes")}
+    for key in {"dt", "h_ref"} & set(sim_keys):
+        sim_keys[key] = _number("run", run, key, positive=True)
     sim_config = SimConfig(**sim_keys)
     return Scenario(name, Model.from_mesh(m, material), control, sim_config, steps, until, seed, config)

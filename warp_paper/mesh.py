@@ -248,6 +248,7 @@ def equilateral_mesh(width: float, height: float, edge_length: float, slits: Seq
     if not (width > 0 and height > 0 and edge_length > 0):
         raise MeshError(f"equilateral mesh needs positive sizes, got {width} x {height}, h={edge_length}")
     _check_span(width, height)
+    _check_edge_length(edge_length, max(width, height))
     for k, s in enumerate(slits):
         _slit_in_rectangle(_as_slit(s, k), width, height, k)
     nx = max(1, int(round(width / edge_length)))
@@ -292,6 +293,12 @@ def _check_span(width: float, height: float) -> None:
             raise MeshError(f"{name} {value:g} m is beyond the {MAX_COORDINATE:g} m a sheet may span", name)
 
 
+def _check_edge_length(edge_length: float, extent: float) -> None:
+    """An edge length longer than the sheet meshes nothing sensible (and its square can overflow)."""
+    if edge_length > extent:
+        raise MeshError(f"edge_length {edge_length:g} m is longer than the sheet ({extent:g} m across)", "edge_length")
+
+
 def _slit_in_rectangle(slit: np.ndarray, width: float, height: float, k: int) -> None:
     tol = 1e-9 * max(width, height)
     if ((slit < -tol).any() or (slit[:, 0] > width + tol).any() or (slit[:, 1] > height + tol).any()):
@@ -320,7 +327,8 @@ def polygon_node_count(outline, edge_length: float, slit_length: float = 0.0) ->
     area = abs(polygon_area(poly))
     perimeter = float(np.linalg.norm(np.roll(poly, -1, axis=0) - poly, axis=1).sum())
     h = float(edge_length)
-    return area / (np.sqrt(3) / 4 * h * h) + perimeter / h + 2.0 * slit_length / h
+    with np.errstate(over="ignore", divide="ignore"):  # an absurd h estimates inf, which is refused
+        return float(np.float64(area) / h / h / (np.sqrt(3) / 4) + perimeter / h + 2.0 * slit_length / h)
 
 
 def polygon_area(poly: np.ndarray) -> float:
@@ -357,7 +365,8 @@ def polygon_mesh(outline: Sequence, edge_length: float, holes: Sequence = (), sl
 
     outline = _as_polygon(outline, "outline")
     if not edge_length > 0:
-        raise MeshError(f"edge_length must be positive, got {edge_length}")
+        raise MeshError(f"edge_length must be positive, got {edge_length}", "edge_length")
+    _check_edge_length(edge_length, float(np.ptp(outline, axis=0).max()))
     holes = [_as_polygon(h, f"holes[{k}]") for k, h in enumerate(holes)]
     slits = [_as_slit(s, k) for k, s in enumerate(slits)]
     from .layout import check_layout
@@ -409,7 +418,10 @@ def _points(value, name: str) -> np.ndarray:
     if items is None or any(isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.number))
                             for v in items):
         raise MeshError(f"{name} must be a list of points [x, y] given as numbers, got {_short(value)}", name)
-    return np.asarray(value, dtype=np.float64)
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except OverflowError:  # an integer too large for a float
+        raise MeshError(f"{name} has a coordinate beyond the +-{MAX_COORDINATE:g} m a sheet may span", name) from None
 
 
 def _short(value, limit: int = 60) -> str:
