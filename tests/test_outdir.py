@@ -237,10 +237,12 @@ def test_stale_temporary_files_are_removed_when_a_run_resumes_in_place(tmp_path)
     (out / "export").mkdir()
     for p in stale:
         p.write_bytes(b"half a file")
-    (out / ".my-hidden.tmp.txt.bak").write_text("not warp-paper's")
+    mine = [out / ".my-hidden.tmp.txt.bak", out / ".notes.tmp", out / ".draft.x1y2.tmp", out / "states" / ".a.b.tmp"]
+    for p in mine:
+        p.write_text("not warp-paper's")
     assert run("resume", out / "checkpoints" / "step_00002.npz", "--out", out, "--quiet") == 0
     assert not any(p.exists() for p in stale)
-    assert (out / ".my-hidden.tmp.txt.bak").exists()
+    assert all(p.exists() for p in mine)
     assert json.loads((out / "summary.json").read_text())["steps_run"] == 4
 
 

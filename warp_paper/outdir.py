@@ -18,7 +18,8 @@ Every command that writes ``--out`` (run, resume, demo, view --headless, figure)
 - While a command writes it holds an exclusive lock: ``fcntl.flock`` on ``.warp-paper.lock``,
   which names the holder (pid, host, command, start time). A second command into the same
   directory is refused naming the holder. Holding the lock, the command removes the stale
-  temporary files (``.NAME.*.tmp``) that a writer killed mid-write left.
+  temporary files (``.NAME.*.tmp`` of a NAME warp-paper writes there) that a writer killed
+  mid-write left.
 
 Every refusal raises :class:`~warp_paper.model.InputError` (the CLI's exit 2, one line) before
 anything is written; directories created for a claim that then fails are removed again.
@@ -59,13 +60,19 @@ OWNED_DIRS = {
 }
 """Folders warp-paper writes, and the files it writes in each (glob patterns)."""
 
-_TEMPORARY = re.compile(r"^\..+\.tmp(\.[A-Za-z0-9]+)?$")
+_TEMPORARY = re.compile(r"^\.(?P<name>.+?)\.(?:[A-Za-z0-9_]{1,16}\.tmp|tmp\.[A-Za-z0-9]+)$")
 
 
-def is_temporary(name: str) -> bool:
-    """Whether ``name`` is one of warp-paper's temporary files (``.NAME.XXXX.tmp`` from an atomic
-    write, ``.NAME.tmp.EXT`` from an export or a frame)."""
-    return bool(_TEMPORARY.match(name))
+def is_temporary(name: str, patterns=None) -> bool:
+    """Whether ``name`` is one of warp-paper's temporary files: ``.NAME.XXXXXXXX.tmp`` (an atomic
+    write) or ``.NAME.tmp.EXT`` (an export, a frame), NAME being a file warp-paper writes (one of
+    ``patterns``; by default any of :data:`OWNED_FILES` and :data:`OWNED_DIRS`)."""
+    match = _TEMPORARY.match(name)
+    if match is None:
+        return False
+    if patterns is None:
+        patterns = OWNED_FILES + tuple(p for ps in OWNED_DIRS.values() for p in ps)
+    return any(fnmatch.fnmatchcase(match["name"], p) for p in patterns)
 
 
 class OutDir:
@@ -305,7 +312,7 @@ def _is_dir(p: Path) -> bool:
 
 
 def _matches(name: str, patterns) -> bool:
-    return is_temporary(name) or any(fnmatch.fnmatchcase(name, p) for p in patterns)
+    return is_temporary(name, patterns) or any(fnmatch.fnmatchcase(name, p) for p in patterns)
 
 
 def _remove_matching(d: Path, patterns) -> None:
@@ -330,12 +337,12 @@ def _remove_owned(out: Path) -> None:
 
 def _remove_temporaries(out: Path) -> None:
     """Remove the temporary files a killed writer left (the lock is held: none is being written)."""
-    for d in [out] + [out / name for name in OWNED_DIRS]:
+    for d, patterns in [(out, OWNED_FILES)] + [(out / name, p) for name, p in OWNED_DIRS.items()]:
         if not _is_dir(d):
             continue
         try:
             for name in os.listdir(d):
-                if is_temporary(name) and _is_file(d / name):
+                if is_temporary(name, patterns) and _is_file(d / name):
                     (d / name).unlink()
         except OSError as exc:
             raise InputError(f"--out {str(out)!r}: cannot remove stale temporary files ({_reason(exc)})") from None
