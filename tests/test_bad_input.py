@@ -553,6 +553,23 @@ def existing_output(out: Path) -> None:
     (out / "notes.txt").write_text("mine")
 
 
+def refuse_to_mesh(*args, **kwargs):
+    """Every row is refused before a mesh is made: Triangle never runs (on a hole across the
+    outline it would allocate until the machine's memory is gone)."""
+    raise AssertionError("Triangle ran for a bad input")
+
+
+def limit_memory():
+    """In the child process: an address-space limit, so that a row that did reach Triangle fails
+    with MemoryError instead of exhausting the machine."""
+    import resource
+
+    resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT, MEMORY_LIMIT))
+
+
+MEMORY_LIMIT = 6 * 2 ** 30
+
+
 @pytest.fixture(scope="module")
 def good(tmp_path_factory) -> Path:
     """A valid checkpoint of a torn pull-apart run (read only by the rows)."""
@@ -575,6 +592,7 @@ def test_bad_input(case, existing, good, tmp_path, monkeypatch, capsys):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     held = case.setup(tmp_path, good) if case.setup else None
+    monkeypatch.setattr("triangle.triangulate", refuse_to_mesh)
     args = substitute(case.args, tmp_path, good)
     out = tmp_path / "out"
     if case.out:
@@ -618,7 +636,7 @@ def test_bad_input_in_a_real_process(name, good, tmp_path):
     before = tree(tmp_path)
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     proc = subprocess.run([sys.executable, "-m", "warp_paper", *args], cwd=work, env=env, capture_output=True,
-                          text=True, timeout=600)
+                          text=True, timeout=600, preexec_fn=limit_memory)
     # Warp itself prints a warning about a missing CUDA driver on a machine without a GPU.
     lines = [line for line in proc.stderr.strip().splitlines() if not line.startswith("Warp CUDA warning")]
     assert proc.returncode == case.code, proc.stderr
