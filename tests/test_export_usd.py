@@ -133,7 +133,7 @@ def test_the_saved_step_count_counts_the_multiples_of_save_every():
                 assert export_usd.saved_step_count(first, total, every) == expected, (first, total, every)
 
 
-def test_a_run_that_does_not_end_leaves_no_stage_and_no_temporary_file(tmp_path):
+def _run_failing_at_step_3(tmp_path, exc):
     name, config = load_config("pull-apart")
     scenario = build(name, apply_overrides(config, ["mesh.grid=8", "run.steps=6"]))
     out = tmp_path / "out"
@@ -141,15 +141,31 @@ def test_a_run_that_does_not_end_leaves_no_stage_and_no_temporary_file(tmp_path)
     r = Run(scenario, RunOptions(out_dir=out, export=("usdc",)))
     step = r.simulator.step
 
-    def interrupted(**kwargs):
+    def failing(**kwargs):
         if r.simulator.state.step == 3:
-            raise KeyboardInterrupt
+            raise exc
         return step(**kwargs)
 
-    r.simulator.step = interrupted
-    with pytest.raises(KeyboardInterrupt):
+    r.simulator.step = failing
+    return r, out
+
+
+def test_a_run_that_does_not_end_leaves_no_stage_and_no_temporary_file(tmp_path):
+    r, out = _run_failing_at_step_3(tmp_path, RuntimeError("a bug"))
+    with pytest.raises(RuntimeError):
         r.execute()
     assert r.usd is None and list((out / "export").iterdir()) == []
+
+
+def test_an_interrupted_run_writes_the_stage_of_the_steps_it_ran(tmp_path):
+    from pxr import Usd
+
+    r, out = _run_failing_at_step_3(tmp_path, KeyboardInterrupt)
+    summary = r.execute()
+    assert summary["interrupted"] and r.usd is None
+    stage = Usd.Stage.Open(summary["usd"])
+    assert (stage.GetStartTimeCode(), stage.GetEndTimeCode()) == (0, 2)
+    assert not [p for p in (out / "export").iterdir() if p.name.startswith(".")]
 
 
 def test_export_usd_without_pxr_exits_2_naming_the_extra(tmp_path, capsys, monkeypatch):

@@ -17,16 +17,16 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def digest(folder: Path) -> dict:
-    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir())}
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir())
+            if not p.name.startswith(".warp-paper")}  # the marker and lock name the last command
 
 
 def test_two_figures_share_a_directory_and_keep_the_users_files(tmp_path, capsys):
     figs = tmp_path / "figs"
-    figs.mkdir()
+    assert main(["figure", "noise", "--out", str(figs)]) == 0  # a new directory, marked as a figure's
     (figs / "notes.txt").write_text("mine")
-    assert main(["figure", "noise", "--out", str(figs)]) == 0
     assert main(["figure", "prescribed-cut", "--out", str(figs)]) == 0
-    assert {p.name for p in figs.iterdir()} == {"notes.txt", *figure_files("noise"), *figure_files("prescribed-cut")}
+    assert _names(figs) == {"notes.txt", *figure_files("noise"), *figure_files("prescribed-cut")}
     before = digest(figs)
     capsys.readouterr()
     assert main(["figure", "noise", "--out", str(figs)]) == 2, "its own files are there: refused"
@@ -50,7 +50,22 @@ def test_the_prescribed_cut_says_what_it_is_and_writes_its_metrics(name, tmp_pat
     metrics = json.loads((out / "prescribed_cut.json").read_text())
     assert metrics["coarse"]["triangles"] == 98 and metrics["fine"]["triangles"] == 1058
     assert f"{100 * metrics['rms_rel_diff']:.1f}% apart" in text
-    assert {p.name for p in out.iterdir()} == {"prescribed_cut.png", "prescribed_cut.json"}
+    assert _names(out) == {"prescribed_cut.png", "prescribed_cut.json"}
+
+
+def test_a_figure_into_a_directory_of_the_users_is_refused(tmp_path, capsys):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "thesis.txt").write_text("mine")
+    for extra in ([], ["--overwrite"]):
+        assert main(["figure", "noise", "--out", str(mine), *extra]) == 2
+        assert "not a warp-paper output directory" in capsys.readouterr().err
+        assert _names(mine) == {"thesis.txt"}
+
+
+def _names(directory) -> set:
+    """The files in ``directory`` other than warp-paper's marker and lock."""
+    return {p.name for p in directory.iterdir() if not p.name.startswith(".warp-paper")}
 
 
 def test_a_figure_into_a_file_is_refused(tmp_path, capsys):

@@ -35,11 +35,20 @@ def _add_scenario_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--solver", choices=["cholmod", "scipy", "warp-cg", "warp-amg"], help="linear solver (run.solver)")
     p.add_argument("--until", choices=list(UNTIL), help="stop condition (run.until)")
     p.add_argument("--seed", type=int, help="seed of the torn-edge noise (run.seed)")
+    p.add_argument("--max-nodes", type=int, help="refuse a mesh estimated above this many nodes (run.max_nodes, "
+                                                 "default 4000000)")
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line too (exit 2), like every other bad input."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="warp-paper", description="Paper tearing simulation (FEM + separation tensor)",
-                                     epilog="Benchmarks are not installed: run python -m bench from the repository.")
+    parser = _Parser(prog="warp-paper", description="Paper tearing simulation (FEM + separation tensor)",
+                     epilog="Benchmarks are not installed: run python -m bench from the repository.")
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -55,9 +64,9 @@ def build_parser() -> argparse.ArgumentParser:
     scen.add_argument("--show", metavar="NAME", help="print preset NAME's TOML (save it to start a --config file)")
 
     demo = sub.add_parser("demo", help="the default scene: a window when a display exists, else PNG frames")
-    demo.add_argument("--out", type=Path, default=Path("out/demo"), help="where headless frames go")
+    demo.add_argument("--out", type=Path, default=Path("out/demo"),
+                      help="where headless frames go (a demo's own earlier output there is replaced)")
     demo.add_argument("--frames", type=int, default=60)
-    demo.add_argument("--overwrite", action="store_true", default=True, help=argparse.SUPPRESS)
     demo.add_argument("--headless", action="store_true", help="render frames even when a display exists")
     _add_overlay_option(demo)
 
@@ -100,7 +109,8 @@ def _add_output_options(p: argparse.ArgumentParser, inherit: bool = False) -> No
     p.add_argument("--export", default="", help="comma list of obj, ply, vtu (meshes per saved step), png "
                                                "(frames per saved step, joined into run.mp4 or run.gif) and "
                                                "usd (one stage: export/run.usda or .usdc; usda, usdc force one)")
-    p.add_argument("--overwrite", action="store_true", help="replace a non-empty --out directory")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace warp-paper's earlier output in --out (only a directory warp-paper made)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -110,10 +120,12 @@ def scenario_from_args(args):
 
     if args.config is not None and args.scenario not in (None, "custom"):
         raise InputError("give either --scenario or --config, not both")
+    if args.scenario == "custom" and args.config is None:
+        raise InputError("--scenario custom needs --config FILE (copy a preset's TOML and edit it)")
     name, config = load_config(None if args.scenario == "custom" else args.scenario, args.config)
     flags = {"mesh.grid": args.grid, "run.steps": args.steps, "run.element": args.model, "run.mode": args.mode,
              "run.device": args.device, "run.dtype": args.dtype, "run.solver": args.solver,
-             "run.until": args.until, "run.seed": args.seed}
+             "run.until": args.until, "run.seed": args.seed, "run.max_nodes": args.max_nodes}
     overrides = list(args.overrides) + [f"{k}={json.dumps(v)}" for k, v in flags.items() if v is not None]
     return build(name, apply_overrides(config, overrides))
 
@@ -145,13 +157,14 @@ class Progress:
 
 
 def cmd_run(args) -> int:
-    from .runner import Run, prepare_out_dir
+    from .outdir import claim
+    from .runner import Run
 
     scenario = scenario_from_args(args)
     options = _options(args)
     run = Run(scenario, options)  # builds the simulator: every check happens before --out is touched
-    prepare_out_dir(options.out_dir, options.overwrite)
-    return _execute(run, args)
+    with claim(options.out_dir, "run", args.argv, overwrite=options.overwrite):
+        return _execute(run, args)
 
 
 def _options(args):
@@ -168,17 +181,26 @@ def _export_formats(text: str, unset):
 
 
 def _execute(run, args) -> int:
+    from .interrupt import EXIT_INTERRUPTED, interrupted_line, stopping_on_signals
     from .simulation import SimulationError
     from .solver import SingularSystemError
 
     progress = Progress(run.scenario.steps, enabled=not args.quiet)
     try:
-        summary = run.execute(progress)
+        with stopping_on_signals(run):
+            summary = run.execute(progress)
     except (SimulationError, SingularSystemError) as exc:
         progress.close()
         print(f"warp-paper: simulation stopped: {exc}", file=sys.stderr)
         return 1
+    except OSError as exc:
+        progress.close()
+        print(f"warp-paper: cannot write the outputs: {_os_reason(exc)}", file=sys.stderr)
+        return 1
     progress.close()
+    if summary["interrupted"]:
+        print(interrupted_line(summary, run.options.out_dir), file=sys.stderr)
+        return EXIT_INTERRUPTED
     final = summary["final"]
     where = f"; outputs in {run.options.out_dir}" if run.options.out_dir else ""
     if not args.quiet:
@@ -187,8 +209,19 @@ def _execute(run, args) -> int:
     return 0
 
 
+def _os_reason(exc: OSError) -> str:
+    """'disk full (No space left on device) writing PATH' and the like, in one line."""
+    import errno
+
+    what = {errno.ENOSPC: "disk full", errno.EDQUOT: "disk quota exceeded",
+            errno.EROFS: "read-only file system"}.get(exc.errno)
+    reason = f"{what} ({exc.strerror})" if what else (exc.strerror or str(exc))
+    return f"{reason} writing {exc.filename}" if exc.filename else reason
+
+
 def cmd_resume(args) -> int:
-    from .runner import load_checkpoint, prepare_out_dir, resume, resume_options
+    from .outdir import claim
+    from .runner import load_checkpoint, resume, resume_options
 
     if args.out is None:
         raise InputError("resume needs --out DIR")
@@ -197,12 +230,12 @@ def cmd_resume(args) -> int:
         "save_states": args.save_states or None, "save_every": args.save_every,
         "checkpoint_every": args.checkpoint_every, "export": _export_formats(args.export, None),
         "overwrite": args.overwrite})
-    src = Path(args.checkpoint).resolve()
-    if Path(options.out_dir).resolve() in src.parents and options.overwrite:
-        raise InputError("--out would overwrite the directory that holds the checkpoint; choose another")
     run = resume(checkpoint, options)
-    prepare_out_dir(options.out_dir, options.overwrite)
-    return _execute(run, args)
+    # --out naming the run's own directory (OUT/checkpoints/step_*.npz) continues the run there.
+    in_place = Path(args.checkpoint).resolve().parent == Path(options.out_dir).resolve() / "checkpoints"
+    with claim(options.out_dir, "resume", args.argv, overwrite=options.overwrite, keep=[args.checkpoint],
+               continue_run=in_place):
+        return _execute(run, args)
 
 
 def cmd_scenarios(args) -> int:
@@ -234,8 +267,12 @@ def cmd_demo(args) -> int:
 
 def cmd_figure(args) -> int:
     from . import figures_cli
+    from .outdir import claim
 
-    return figures_cli.run_figure(args.name, args.out, args.overwrite)
+    # A figure's own files are checked before the claim, so a refused figure touches nothing.
+    figures_cli.check_out_dir(Path(args.out), figures_cli.figure_files(args.name), args.overwrite)
+    with claim(args.out, "figure", args.argv, overwrite=args.overwrite):
+        return figures_cli.run_figure(args.name, args.out, args.overwrite)
 
 
 def cmd_sweep(args) -> int:
@@ -254,7 +291,12 @@ WARP_COMMANDS = ("run", "resume", "view", "demo")
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # argparse: --help (0), or a bad option (2) after printing its one line
+        return exc.code
+    args.argv = argv
     if args.command in WARP_COMMANDS:
         from .warp_init import init_warp
 
@@ -264,6 +306,15 @@ def main(argv=None) -> int:
     except (InputError, MeshError) as exc:
         print(f"warp-paper: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # before a run started, or a third Ctrl-C
+        from .interrupt import EXIT_INTERRUPTED
+
+        print("\nwarp-paper: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except MemoryError:
+        print(f"warp-paper: out of memory in '{args.command}' (a smaller mesh, or --max-nodes lower than the "
+              "machine's memory, refuses such a size before it starts)", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -12,7 +12,6 @@ from __future__ import annotations
 import importlib.util
 import json
 import platform
-import shutil
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -22,13 +21,14 @@ import numpy as np
 
 from . import __version__
 from .config import Scenario, build
+from .checkpoint import checkpoint_arrays, load_checkpoint
 from .export_usd import USD_FORMATS
-from .io import atomic_write_text, crack_edge_arrays, crack_edges_from_arrays, read_npz, write_npz, write_state
+from .io import atomic_write_text, crack_edges_from_arrays, write_npz, write_state
 from .model import Control, FractureEvent, InputError, Model, State
 from .provenance import provenance
 from .simulation import Simulator, StepRecord
 
-__all__ = ["RunOptions", "Run", "prepare_out_dir", "resume", "resume_options", "load_checkpoint", "EXPORT_FORMATS"]
+__all__ = ["RunOptions", "Run", "resume", "resume_options", "load_checkpoint", "EXPORT_FORMATS"]
 
 MESH_FORMATS = ("obj", "ply", "vtu")
 EXPORT_FORMATS = MESH_FORMATS + ("png",) + USD_FORMATS
@@ -66,20 +66,6 @@ class RunOptions:
             raise InputError("--save-states, --checkpoint-every and --export need --out DIR")
 
 
-def prepare_out_dir(out_dir: Optional[Path], overwrite: bool) -> None:
-    """Refuse a non-empty existing out_dir unless ``overwrite`` (then clear it); create it."""
-    if out_dir is None:
-        return
-    out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise InputError(f"--out {str(out_dir)!r} exists and is not a directory")
-    if out_dir.exists() and any(out_dir.iterdir()):
-        if not overwrite:
-            raise InputError(f"--out {str(out_dir)!r} already exists and is not empty; pass --overwrite to replace it")
-        shutil.rmtree(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-
-
 @dataclass
 class Run:
     """A scenario being simulated, with its outputs."""
@@ -93,14 +79,14 @@ class Run:
     frames: object = None  # the viewer's FrameWriter while PNG frames are exported
     usd: object = None  # the UsdStageWriter while a USD stage is exported
     stopped: bool = False  # the until-condition ended the run
+    interrupted: Optional[str] = None  # the signal that stopped the run early (SIGINT, SIGTERM)
+    step_dropped: bool = False  # a second signal dropped the step in progress
 
     def __post_init__(self):
         if self.simulator is None:
             self.simulator = self.scenario.simulator()
         if "png" in self.options.export:
             _check_gl()
-
-
 
     @property
     def params(self) -> dict:
@@ -109,21 +95,34 @@ class Run:
         return {"E": m.E, "A": m.A, "t": m.t, "nu": m.nu, "tau": m.tau, "model": cfg.element, "mode": cfg.mode}
 
     def execute(self, progress: Optional[Callable] = None) -> dict:
-        """Step to the configured count (or the until condition); returns the summary."""
+        """Step to the configured count (or the until condition, or :meth:`interrupt`); returns
+        the summary. A KeyboardInterrupt during a step (a second Ctrl-C) drops that step: the
+        summary, marked interrupted, holds the steps done before it. A run that cannot go on, or
+        an output that cannot be written (a full disk), raises after writing a summary that says
+        so where it can."""
         from .simulation import SimulationError
         from .solver import SingularSystemError
 
         try:
             return self._execute(progress)
-        except (SimulationError, SingularSystemError) as exc:
+        except KeyboardInterrupt:
+            self.interrupted, self.step_dropped = self.interrupted or "SIGINT", True
+            return self._finish()
+        except (SimulationError, SingularSystemError, OSError) as exc:
             if self.options.out_dir is not None:  # keep what was done: the summary says where it stopped
-                summary = dict(self.summary(), error=str(exc), **self._close_usd())
-                atomic_write_text(Path(self.options.out_dir) / "summary.json", json.dumps(summary, indent=1))
+                try:
+                    self._write_summary(dict(self.summary(), error=str(exc), **self._close_usd()))
+                except OSError:
+                    pass  # the disk that failed the write above: the error itself is what the caller reports
             raise
         finally:
             if self.usd is not None:  # anything else stopped it: no stage rather than a partial one
                 self.usd.discard()
                 self.usd = None
+
+    def interrupt(self, signal_name: str) -> None:
+        """Stop after the step in progress (a signal handler calls this)."""
+        self.interrupted = signal_name
 
     def _execute(self, progress: Optional[Callable]) -> dict:
         sim, sc, opt = self.simulator, self.scenario, self.options
@@ -133,27 +132,35 @@ class Run:
 
             self.usd = UsdStageWriter.for_run(self)
         t_start = time.perf_counter()
-        while sim.state.step < sc.steps and not self.stopped:
-            step_index = sim.state.step
-            save = opt.save_states and step_index % opt.save_every == 0
-            rec = sim.step(keep_model=save or bool(opt.export and step_index % opt.save_every == 0))
-            self._log(rec)
-            if rec.model is not None:
-                self._write_step(rec)
-            self.stopped = sim.stops(rec, sc.until)
-            del rec  # a record dropped before the next step never copies its stresses to the host
-            if opt.checkpoint_every and sim.state.step % opt.checkpoint_every == 0:
-                sim.drop_solver_cache()
-                self.write_checkpoint()
-            if progress is not None:
-                progress(self)
-        self.wall_seconds += time.perf_counter() - t_start
-        video = self.frames.close() if self.frames is not None else None
+        try:
+            while sim.state.step < sc.steps and not self.stopped and self.interrupted is None:
+                step_index = sim.state.step
+                save = opt.save_states and step_index % opt.save_every == 0
+                rec = sim.step(keep_model=save or bool(opt.export and step_index % opt.save_every == 0))
+                self._log(rec)
+                if rec.model is not None:
+                    self._write_step(rec)
+                self.stopped = sim.stops(rec, sc.until)
+                del rec  # a record dropped before the next step never copies its stresses to the host
+                if opt.checkpoint_every and sim.state.step % opt.checkpoint_every == 0:
+                    sim.drop_solver_cache()
+                    self.write_checkpoint()
+                if progress is not None:
+                    progress(self)
+        finally:
+            self.wall_seconds += time.perf_counter() - t_start
+        return self._finish()
+
+    def _finish(self) -> dict:
+        """Close the frames (joining the video), write summary.json and the export series."""
+        opt = self.options
+        frames, self.frames = self.frames, None
+        video = frames.close() if frames is not None else None
         summary = dict(self.summary(), **self._close_usd())
         if video is not None:
             summary["video"] = str(video)
         if opt.out_dir is not None:
-            atomic_write_text(Path(opt.out_dir) / "summary.json", json.dumps(summary, indent=1))
+            self._write_summary(summary)
             if set(opt.export) & {"obj", "ply", "vtu"}:
                 from .export import write_series
 
@@ -166,6 +173,9 @@ class Run:
             return {}
         path, self.usd = self.usd.close(), None
         return {"usd": str(path)}
+
+    def _write_summary(self, summary: dict) -> None:
+        atomic_write_text(Path(self.options.out_dir) / "summary.json", json.dumps(summary, indent=1))
 
     def _open_frames(self) -> None:
         """The PNG frame writer (an EGL context), opened before the first step so that a machine
@@ -228,6 +238,8 @@ class Run:
             "timings_median": {k: float(np.median(v)) for k, v in phases.items()},
             "timings_total": {k: float(np.sum(v)) for k, v in phases.items()},
             "wall_seconds": self.wall_seconds,
+            "interrupted": self.interrupted is not None,
+            **({"signal": self.interrupted, "step_dropped": self.step_dropped} if self.interrupted else {}),
             "versions": {"warp_paper": __version__, "python": platform.python_version(), "numpy": np.__version__},
             "provenance": provenance(sim.analysis.device),
         }
@@ -249,13 +261,6 @@ class Run:
         return path
 
 
-CHECKPOINT_ARRAYS = ("node_rest_position", "tri_nodes", "crack_edge_nodes", "crack_edge_partner", "crack_edge_crack",
-                     "crack_edge_arc", "node_fixed", "node_load", "node_fixed_displacement", "load_rate",
-                     "node_position", "node_displacement")
-CHECKPOINT_META = ("scenario", "config", "steps", "events", "sim_events", "detached", "state_time", "state_step",
-                   "wall_seconds", "options", "topology_version")
-
-
 def _check_gl() -> None:
     """Fail before any work when PNG frames are asked for but no OpenGL (EGL) context can be made."""
     try:
@@ -264,31 +269,6 @@ def _check_gl() -> None:
         headless_context().release()
     except Exception as exc:  # moderngl/EGL raise several types when no context can be made
         raise InputError(f"--export png: cannot create an OpenGL context ({exc})") from None
-
-
-def checkpoint_arrays(model: Model, control: Control, state: State) -> dict:
-    return {
-        "node_rest_position": model.node_rest_position, "tri_nodes": model.tri_nodes,
-        **crack_edge_arrays(model.crack_edges), "node_fixed": control.node_fixed, "node_load": control.node_load,
-        "node_fixed_displacement": control.node_fixed_displacement, "load_rate": np.array(control.load_rate),
-        "node_position": state.node_position, "node_displacement": state.node_displacement,
-    }
-
-
-def load_checkpoint(path: Path) -> dict:
-    """A checkpoint's arrays and its decoded ``meta``; raises InputError for a bad file."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"checkpoint {str(path)!r}: no such file")
-    try:
-        out = read_npz(path)
-        out["meta"] = json.loads(str(out["meta"]))
-    except (OSError, ValueError, KeyError) as exc:
-        raise InputError(f"checkpoint {str(path)!r}: not a warp-paper checkpoint ({exc})") from None
-    missing = sorted((set(CHECKPOINT_ARRAYS) - set(out)) | (set(CHECKPOINT_META) - set(out["meta"])))
-    if missing:
-        raise InputError(f"checkpoint {str(path)!r}: not a warp-paper checkpoint (missing {', '.join(missing)})")
-    return out
 
 
 def resume_options(checkpoint: dict, out_dir: Path, overrides: dict) -> RunOptions:
@@ -304,7 +284,10 @@ def resume(checkpoint: dict, options: RunOptions) -> Run:
     """A Run continuing from a checkpoint (as :func:`load_checkpoint` returns it), its outputs going
     to ``options.out_dir``."""
     meta = checkpoint["meta"]
-    scenario = build(meta["scenario"], meta["config"])
+    try:
+        scenario = build(meta["scenario"], meta["config"])
+    except InputError as exc:
+        raise InputError(f"the checkpoint's config is invalid: {exc}") from None
     model = Model(checkpoint["node_rest_position"], checkpoint["tri_nodes"], scenario.model.material,
                   crack_edges_from_arrays(checkpoint))
     control = Control(checkpoint["node_fixed"], checkpoint["node_load"], checkpoint["node_fixed_displacement"],

@@ -52,7 +52,8 @@ def launch(args) -> int:
                          "use --headless --out DIR to render frames")
     scenario = scenario_from_args(args)
     if args.headless:
-        return _render_headless(scenario, Path(args.out), args.frames, args.steps_per_frame, args.overwrite, overlays)
+        return _render_headless(scenario, Path(args.out), args.frames, args.steps_per_frame,
+                                claim_args=("view", getattr(args, "argv", ()), args.overwrite), overlays=overlays)
     from warp_paper.viewer.gpu import GLUnavailable
 
     try:
@@ -75,7 +76,8 @@ def demo(args) -> int:
             return _open_window(scenario, 1, overlays)
         except GLUnavailable as exc:
             print(f"warp-paper demo: no window ({exc}); rendering frames instead", flush=True)
-    return _render_headless(scenario, Path(args.out), args.frames, 1, getattr(args, "overwrite", False), overlays)
+    return _render_headless(scenario, Path(args.out), args.frames, 1,
+                            claim_args=("demo", getattr(args, "argv", ()), False), overlays=overlays)
 
 
 def _render_options(overlays: tuple):
@@ -91,18 +93,20 @@ def _open_window(scenario, steps_per_frame: int, overlays: tuple = ()) -> int:
                         steps=scenario.steps, until=scenario.until, options=_render_options(overlays)).run()
 
 
-def _render_headless(scenario, out: Path, frames: int, steps_per_frame: int, overwrite: bool,
+def _render_headless(scenario, out: Path, frames: int, steps_per_frame: int, claim_args: tuple,
                      overlays: tuple = ()) -> int:
+    """Render to ``out``, claimed (outdir.claim) with claim_args = (command, argv, overwrite)."""
     from warp_paper.viewer.gpu import GLUnavailable
     from warp_paper.viewer.headless import render_frames
     from warp_paper.viewer.session import SimSession
 
-    from .runner import prepare_out_dir
+    from .outdir import claim
 
+    command, argv, overwrite = claim_args
     session = SimSession(scenario.simulator(), steps_per_frame, steps=scenario.steps, until=scenario.until)
-    prepare_out_dir(out, overwrite)
     try:
-        result = render_frames(session, frames, out, seed=scenario.seed, options=_render_options(overlays))
+        with claim(out, command, argv, overwrite=overwrite):
+            result = render_frames(session, frames, out, seed=scenario.seed, options=_render_options(overlays))
     except GLUnavailable as exc:
         print(f"warp-paper: cannot render headless: {exc}", flush=True)
         return 1
