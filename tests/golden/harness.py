@@ -1,0 +1,23 @@
+"""How this version of the code runs a case of tests/golden/presets.py that tunes CHOLMOD: the
+part of the bitwise test that follows the code's interfaces (the digests do not change with it)."""
+
+from __future__ import annotations
+
+import contextlib
+
+
+@contextlib.contextmanager
+def cholmod_options(options: dict):
+    """CHOLMOD with ``options``: the Simulator's solver factory, wrapped for the block."""
+    from warp_paper import simulation, solver
+
+    made = simulation.make_solver
+
+    def make(name, *args, **kwargs):
+        return solver.CholmodSolver(**options) if name == "cholmod" else made(name, *args, **kwargs)
+
+    simulation.make_solver = make
+    try:
+        yield
+    finally:
+        simulation.make_solver = made

@@ -1,0 +1,27 @@
+"""Every preset's state files, checkpoints and summary are bitwise those of tests/golden/presets.json
+(made by tests/golden/make_preset_golden.py): a refactor changes no result. It compares bits,
+not tolerances; a change that alters results on purpose regenerates the file and says why."""
+
+import json
+from pathlib import Path
+
+from golden.harness import cholmod_options
+from golden.presets import run_cases
+
+from warp_paper.cli import main
+
+GOLDEN = Path(__file__).parent / "golden" / "presets.json"
+
+
+def test_every_preset_run_is_bitwise_the_golden_one(tmp_path):
+    golden = json.loads(GOLDEN.read_text())
+    digests = run_cases(tmp_path, main, cholmod_options)
+    assert sorted(digests) == sorted(golden["cases"])
+    for case, files in golden["cases"].items():
+        got = digests[case]
+        assert sorted(got) == sorted(files), f"{case}: files {sorted(set(got) ^ set(files))} differ"
+        for name, arrays in files.items():
+            for array, expected in arrays.items():
+                assert got[name].get(array) == expected, (
+                    f"{case}: {name} [{array}] differs from {GOLDEN.name} (made on {golden['platform']}); "
+                    f"regenerate it with {golden['how']} only for a change of results on purpose")
