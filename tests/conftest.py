@@ -2,6 +2,7 @@
 
 import os
 import sys
+import zlib
 
 import numpy as np
 import pytest
@@ -36,5 +37,6 @@ def pytest_generate_tests(metafunc):
 
 @pytest.fixture
 def rng(request):
-    """A fresh random generator per test, seeded from the test name so failures reproduce."""
-    return np.random.default_rng(abs(hash(request.node.nodeid)) % (2 ** 32))
+    """A fresh random generator per test, seeded from the test name so failures reproduce (a CRC of
+    the name: Python's own str hash differs from process to process)."""
+    return np.random.default_rng(zlib.crc32(request.node.nodeid.encode()))
