@@ -143,7 +143,8 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="small sizes, few repeats")
     add_results_option(parser)
     args = parser.parse_args(argv)
-    from warp_paper.kernels.noise import NumpyNoise, OpenCLUnavailable, noise_backend
+    from warp_paper.errors import OpenCLUnavailable
+    from warp_paper.kernels.noise import NumpyNoise, noise_backend
 
     backends = {}
     try:

@@ -24,10 +24,12 @@ from functools import lru_cache
 
 import numpy as np
 
+from warp_paper.errors import OpenCLUnavailable
+
 __all__ = [
     "NOISE_KINDS", "TURBULENCE_MEAN", "SHAPE_BOUNDS", "NoiseSpec", "TornMaskSpec",
     "permutation_table", "octave_weight", "eval_noise_numpy", "eval_torn_mask_numpy",
-    "NumpyNoise", "OpenCLNoise", "OpenCLUnavailable", "noise_backend",
+    "NumpyNoise", "OpenCLNoise", "noise_backend",
 ]
 
 NOISE_KINDS = ("perlin", "white", "turbulence")
@@ -421,10 +423,6 @@ __kernel void eval_torn_mask(__global const real *column_s, __global const real 
     mask[(2 * rows - 1 - j) * columns + c] = 1.0f - keep;
 }
 """
-
-
-class OpenCLUnavailable(RuntimeError):
-    """No usable OpenCL: pyopencl missing, no platform or device, or the program failed to build."""
 
 
 class OpenCLNoise:

@@ -13,7 +13,8 @@ from warp_paper.assembly import StiffnessPattern
 from warp_paper.kernels import krylov
 from warp_paper.kernels.material import make_material_params
 from warp_paper.simulation import SimConfig, Simulator
-from warp_paper.solver import CholmodSolver, SingularSystemError
+from warp_paper.errors import SingularSystemError
+from warp_paper.solver import CholmodSolver
 
 MATERIAL = Material(E=3.0e9, A=1.0e-6, t=1.0e-4, nu=0.3, tau=1e30)
 

@@ -8,7 +8,7 @@ import pytest
 
 from warp_paper.checkpoint import CHECKPOINT_ARRAYS, CHECKPOINT_META, load_checkpoint
 from warp_paper.cli import main
-from warp_paper.model import InputError
+from warp_paper.errors import InputError
 
 
 @pytest.fixture(scope="module")

@@ -209,7 +209,8 @@ def test_figure_command_writes_the_figure(tmp_path, name, expected):
 
 def test_png_export_writes_frames_and_a_video(tmp_path):
     pytest.importorskip("moderngl")
-    from warp_paper.viewer.gpu import GLUnavailable, headless_context
+    from warp_paper.errors import GLUnavailable
+    from warp_paper.viewer.gpu import headless_context
 
     try:
         headless_context().release()

@@ -8,7 +8,7 @@ import warp as wp
 from warp_paper.config import apply_overrides, build, load_config
 from warp_paper.kernels import finite
 from warp_paper.kernels.types import linalg, scalar_type
-from warp_paper.simulation import SimulationError
+from warp_paper.errors import SimulationError
 
 SHAPES = {"tri_stress": (2, 2), "tri_stress_tensile": (2, 2), "tri_stress_compressive": (2, 2),
           "node_force_tensile": (2,), "node_force_compressive": (2,), "node_separation": (2, 2),

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from warp_paper.layout import check_layout
-from warp_paper.mesh import (MeshError, equilateral_mesh, equilateral_node_count, grid_mesh, grid_node_count,
+from warp_paper.errors import MeshError
+from warp_paper.mesh import (equilateral_mesh, equilateral_node_count, grid_mesh, grid_node_count,
                              polygon_mesh, polygon_node_count)
 
 SQUARE = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])

@@ -7,6 +7,7 @@ import warnings
 import numpy as np
 import pytest
 
+from warp_paper.errors import OpenCLUnavailable
 from warp_paper.kernels import noise
 from warp_paper.kernels.noise import NoiseSpec, TornMaskSpec
 
@@ -16,7 +17,7 @@ PRECISIONS = [np.float32, np.float64]
 def _opencl(dtype):
     try:
         return noise.noise_backend("opencl", dtype)
-    except noise.OpenCLUnavailable as e:
+    except OpenCLUnavailable as e:
         pytest.skip(f"no OpenCL device for {np.dtype(dtype).name}: {e}")
 
 
@@ -128,7 +129,7 @@ def test_without_pyopencl_the_numpy_fallback_warns_once(monkeypatch):
     monkeypatch.setattr(noise, "_warned_fallback", False)
     noise._opencl_backend.cache_clear()
     try:
-        with pytest.raises(noise.OpenCLUnavailable, match="pyopencl is not installed"):
+        with pytest.raises(OpenCLUnavailable, match="pyopencl is not installed"):
             noise.noise_backend("opencl")
         with pytest.warns(RuntimeWarning, match="falls back to NumPy"):
             first = noise.noise_backend()

@@ -16,7 +16,7 @@ import pytest
 from warp_paper.cli import main
 from warp_paper.io import atomic_write_text
 from warp_paper.outdir import LOCK, MARKER, claim
-from warp_paper.model import InputError
+from warp_paper.errors import InputError
 
 SMALL = ["--grid", "6", "--steps", "2", "--quiet"]
 

@@ -13,8 +13,8 @@ import pytest
 
 from warp_paper.mesh import grid_mesh, polygon_mesh
 from warp_paper.model import Control, CrackEdges, FractureEvent, Model, State
-from warp_paper.rebuild import (ANGLE_SNAP, QUALITY_FLOOR, T_SNAP, RebuildError, copy_model, rebuild,
-                                validate)
+from warp_paper.errors import RebuildError
+from warp_paper.rebuild import ANGLE_SNAP, QUALITY_FLOOR, T_SNAP, copy_model, rebuild, validate
 from warp_paper.topology import tri_quality
 
 S = math.sqrt(1.25)  # length of the half-diagonal cuts (0.5, 1) on the grid

@@ -131,7 +131,7 @@ def test_drag_pulls_the_node_toward_the_target():
 
 
 def test_config_validation_names_the_field():
-    from warp_paper.model import InputError
+    from warp_paper.errors import InputError
 
     with pytest.raises(InputError, match="run.events_per_step"):
         SimConfig(events_per_step=0)

@@ -8,7 +8,8 @@ from warp_paper import Control, Material, Model, grid_mesh
 from warp_paper.analysis import FractureAnalysis
 from warp_paper.assembly import StiffnessPattern
 from warp_paper.simulation import SimConfig, Simulator
-from warp_paper.solver import CholmodSolver, ScipySolver, SingularSystemError, WarpCGSolver
+from warp_paper.errors import SingularSystemError
+from warp_paper.solver import CholmodSolver, ScipySolver, WarpCGSolver
 
 MATERIAL = Material(E=3.0e9, A=1.0e-6, t=1.0e-4, nu=0.3, tau=1e30)
 

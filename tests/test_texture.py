@@ -6,6 +6,7 @@ import pytest
 from hypothesis import given, strategies as st
 
 from warp_paper.crack_geometry import StripMesh, crack_strips
+from warp_paper.errors import OpenCLUnavailable
 from warp_paper.figures import figure_noise, figure_prescribed_cut, straight_tear
 from warp_paper.kernels import noise
 from warp_paper.model import CrackEdges
@@ -16,7 +17,7 @@ from warp_paper.texture import TornEdgeAtlas, TornEdgeStyle, octaves_for
 def opencl():
     try:
         return noise.noise_backend("opencl")
-    except noise.OpenCLUnavailable as e:
+    except OpenCLUnavailable as e:
         pytest.skip(f"no OpenCL device: {e}")
 
 

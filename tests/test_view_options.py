@@ -116,7 +116,8 @@ def test_an_unknown_overlay_is_refused_by_name(argv, tmp_path, capsys):
 @pytest.fixture(scope="module")
 def gl():
     pytest.importorskip("moderngl", reason="moderngl is not installed (pip install 'warp-paper[viewer]')")
-    from warp_paper.viewer.gpu import GLUnavailable, headless_context
+    from warp_paper.errors import GLUnavailable
+    from warp_paper.viewer.gpu import headless_context
 
     try:
         ctx = headless_context()

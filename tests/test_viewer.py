@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from warp_paper.mesh import cut_along_edges, grid_mesh
-from warp_paper.model import FractureEvent, InputError, Model
+from warp_paper.errors import InputError
+from warp_paper.model import FractureEvent, Model
 
 from warp_paper.viewer.camera import Camera
 from warp_paper.viewer.snapshot import SceneSnapshot, crack_tip_nodes, sym2_max_eig, unique_edges
@@ -241,7 +242,7 @@ def test_snapshot_copies_the_state_and_pads_a_rebuilt_mesh():
 
 
 def test_session_halts_when_the_simulation_cannot_go_on(monkeypatch):
-    from warp_paper.simulation import SimulationError
+    from warp_paper.errors import SimulationError
     from warp_paper.viewer.session import SimSession
 
     sim = small_simulator("material.tau=1e9")
@@ -287,7 +288,8 @@ def test_view_needs_a_display_or_headless(monkeypatch):
 def gl():
     """An EGL context; the GL tests skip (with the reason) where none can be made."""
     pytest.importorskip("moderngl", reason="moderngl is not installed (pip install 'warp-paper[viewer]')")
-    from warp_paper.viewer.gpu import GLUnavailable, headless_context
+    from warp_paper.errors import GLUnavailable
+    from warp_paper.viewer.gpu import headless_context
 
     try:
         ctx = headless_context()

@@ -4,11 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["GLUnavailable", "headless_context", "Stream", "texture_from_array"]
+from warp_paper.errors import GLUnavailable
 
-
-class GLUnavailable(RuntimeError):
-    """No OpenGL 3.3 context could be made (no EGL, no display, or a driver too old)."""
+__all__ = ["headless_context", "Stream", "texture_from_array"]
 
 
 def headless_context():

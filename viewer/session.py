@@ -6,8 +6,8 @@ from __future__ import annotations
 import time
 from typing import Optional
 
-from warp_paper.simulation import SimulationError, Simulator, StepRecord
-from warp_paper.solver import SingularSystemError
+from warp_paper.errors import SimulationError
+from warp_paper.simulation import Simulator, StepRecord
 
 from .snapshot import SceneSnapshot, SnapshotTaker
 
@@ -88,7 +88,7 @@ class SimSession:
     def _step(self) -> None:
         try:
             self._record = self.sim.step()
-        except (SimulationError, SingularSystemError) as exc:
+        except SimulationError as exc:
             self.halted = True
             self.message = f"stopped: {exc}"
             return

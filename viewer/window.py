@@ -13,8 +13,9 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from warp_paper.errors import GLUnavailable
+
 from .camera import Camera
-from .gpu import GLUnavailable
 from .renderer import Renderer, RenderOptions
 from .session import SimSession, default_drag_stiffness
 from .torn import TornEdgeBuilder

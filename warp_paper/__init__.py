@@ -6,8 +6,9 @@ The core (this package) never imports moderngl or glfw; the Warp kernels live in
 
 from importlib.metadata import PackageNotFoundError, version
 
-from .mesh import Mesh, MeshError, equilateral_mesh, grid_mesh, polygon_mesh
-from .model import Control, CrackEdges, FractureEvent, InputError, Material, Model, NodeMap, State
+from .errors import InputError, MeshError
+from .mesh import Mesh, equilateral_mesh, grid_mesh, polygon_mesh
+from .model import Control, CrackEdges, FractureEvent, Material, Model, NodeMap, State
 
 try:
     __version__ = version("warp-paper")  # the one version: pyproject.toml's, as installed

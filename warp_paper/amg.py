@@ -28,6 +28,7 @@ from warp_paper.kernels import krylov
 from warp_paper.kernels.material import make_material_params
 
 from .assembly import StiffnessPattern
+from .errors import SingularSystemError
 
 __all__ = ["WarpAMGSolver", "AMGStats"]
 
@@ -313,8 +314,6 @@ class WarpAMGSolver:
         """CG for the right-hand side ``stage`` writes into the (2N,) host staging buffer at the
         solved DOFs (the device zeroes the others); the solution over every DOF (a view of the
         download buffer)."""
-        from .solver import SingularSystemError
-
         x_host, tri_nodes, material, element = operator
         phases = self.stats.last_phases = {"capture": 0.0}
         t0 = time.perf_counter()

@@ -19,7 +19,8 @@ from warp_paper.kernels.material import make_material_params
 from warp_paper.kernels.types import linalg, scalar_type
 
 from .assembly import StiffnessPattern
-from .model import InputError, Material
+from .errors import InputError
+from .model import Material
 
 __all__ = ["AnalysisResult", "FractureAnalysis", "default_device"]
 

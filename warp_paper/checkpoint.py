@@ -27,8 +27,9 @@ from pathlib import Path
 import numpy as np
 
 from .io import crack_edge_arrays, read_npz
-from .mesh import MeshError, check_mesh
-from .model import Control, InputError, Model, State
+from .errors import CheckpointError, MeshError
+from .mesh import check_mesh
+from .model import Control, Model, State
 
 __all__ = ["CHECKPOINT_ARRAYS", "CHECKPOINT_META", "checkpoint_arrays", "load_checkpoint"]
 
@@ -74,42 +75,38 @@ def checkpoint_arrays(model: Model, control: Control, state: State) -> dict:
 
 def load_checkpoint(path: Path) -> dict:
     """A checkpoint's arrays and its decoded ``meta``, validated (module docstring); raises
-    InputError naming the file and what is wrong with it."""
+    CheckpointError (an InputError) naming the file and what is wrong with it."""
     path = Path(path)
     where = f"checkpoint {str(path)!r}"
     try:
         out = _read(path)
         _check_arrays(out)
         out["meta"] = _check_meta(out["meta"], len(out["node_rest_position"]))
-    except _Bad as exc:
-        raise InputError(f"{where}: {exc}") from None
+    except CheckpointError as exc:
+        raise CheckpointError(f"{where}: {exc}") from None
     return out
-
-
-class _Bad(Exception):
-    """What is wrong with a checkpoint (load_checkpoint adds the file's name)."""
 
 
 def _read(path: Path) -> dict:
     if not path.is_file():
-        raise _Bad("no such file")
+        raise CheckpointError("no such file")
     try:
         with open(path, "rb") as f:
             head = f.read(4)
     except OSError as exc:
-        raise _Bad(f"cannot read it ({exc.strerror})") from None
+        raise CheckpointError(f"cannot read it ({exc.strerror})") from None
     if not head:
-        raise _Bad("the file is empty")
+        raise CheckpointError("the file is empty")
     if head != _ZIP_MAGIC:
-        raise _Bad("not a warp-paper checkpoint (not an .npz archive)")
+        raise CheckpointError("not a warp-paper checkpoint (not an .npz archive)")
     try:
         return read_npz(path)
     except ValueError as exc:
         if "pickle" in str(exc):
-            raise _Bad("holds an object array; a warp-paper checkpoint holds plain arrays only") from None
-        raise _Bad(f"corrupt or truncated ({_short(exc)})") from None
+            raise CheckpointError("holds an object array; a warp-paper checkpoint holds plain arrays only") from None
+        raise CheckpointError(f"corrupt or truncated ({_short(exc)})") from None
     except (OSError, EOFError, KeyError, zipfile.BadZipFile, zlib.error, RuntimeError) as exc:
-        raise _Bad(f"corrupt or truncated ({type(exc).__name__}: {_short(exc)})") from None
+        raise CheckpointError(f"corrupt or truncated ({type(exc).__name__}: {_short(exc)})") from None
 
 
 def _short(exc: BaseException, limit: int = 120) -> str:
@@ -120,67 +117,67 @@ def _short(exc: BaseException, limit: int = 120) -> str:
 def _check_arrays(out: dict) -> None:
     missing = sorted(set(CHECKPOINT_ARRAYS) - set(out)) + ([] if "meta" in out else ["meta"])
     if missing:
-        raise _Bad(f"not a warp-paper checkpoint (missing {', '.join(missing)})")
+        raise CheckpointError(f"not a warp-paper checkpoint (missing {', '.join(missing)})")
     sizes = {}
     for symbol, name in _SIZE_OF.items():
         if out[name].ndim < 1:
-            raise _Bad(f"{name} has shape {out[name].shape}, expected {CHECKPOINT_ARRAYS[name][1]}")
+            raise CheckpointError(f"{name} has shape {out[name].shape}, expected {CHECKPOINT_ARRAYS[name][1]}")
         sizes[symbol] = out[name].shape[0]
     if sizes["M"] == 0:
-        raise _Bad("tri_nodes holds no triangle")
+        raise CheckpointError("tri_nodes holds no triangle")
     for name, (kind, shape) in CHECKPOINT_ARRAYS.items():
         out[name] = _checked_array(name, out[name], kind, tuple(sizes.get(d, d) for d in shape))
     for name, symbol in _INDEX_RANGE.items():
         a = out[name]
         if a.size and (a.min() < 0 or a.max() >= sizes[symbol]):
-            raise _Bad(f"{name} holds indices outside [0, {sizes[symbol]}) (min {a.min()}, max {a.max()})")
+            raise CheckpointError(f"{name} holds indices outside [0, {sizes[symbol]}) (min {a.min()}, max {a.max()})")
     partner = out["crack_edge_partner"]
     if partner.size and not (np.all(partner[partner] == np.arange(partner.size)) and np.all(partner != np.arange(partner.size))):
-        raise _Bad("crack_edge_partner does not pair the crack edges (each edge's partner must name it back)")
+        raise CheckpointError("crack_edge_partner does not pair the crack edges (each edge's partner must name it back)")
     if out["crack_edge_crack"].size and out["crack_edge_crack"].min() < 0:
-        raise _Bad("crack_edge_crack holds a negative crack id")
+        raise CheckpointError("crack_edge_crack holds a negative crack id")
     if not float(out["load_rate"]) > 0:
-        raise _Bad(f"load_rate must be positive, got {float(out['load_rate'])}")
+        raise CheckpointError(f"load_rate must be positive, got {float(out['load_rate'])}")
     try:
         check_mesh(out["node_rest_position"], out["tri_nodes"])
     except MeshError as exc:
-        raise _Bad(f"its rest mesh is invalid: {exc}") from None
+        raise CheckpointError(f"its rest mesh is invalid: {exc}") from None
 
 
 def _checked_array(name: str, a: np.ndarray, kind: str, shape: tuple) -> np.ndarray:
     if a.shape != shape:
-        raise _Bad(f"{name} has shape {a.shape}, expected {shape}")
+        raise CheckpointError(f"{name} has shape {a.shape}, expected {shape}")
     ok = {"float": a.dtype == np.float64, "int": a.dtype in (np.int32, np.int64), "bool": a.dtype == np.bool_}[kind]
     if not ok:
         expected = {"float": "float64", "int": "int32 or int64", "bool": "bool"}[kind]
-        raise _Bad(f"{name} has dtype {a.dtype}, expected {expected}")
+        raise CheckpointError(f"{name} has dtype {a.dtype}, expected {expected}")
     if kind == "float" and not np.isfinite(a).all():
-        raise _Bad(f"{name} holds a non-finite value (NaN or inf)")
+        raise CheckpointError(f"{name} holds a non-finite value (NaN or inf)")
     if kind == "int":
         if a.size and (a.min() < np.iinfo(np.int32).min or a.max() > np.iinfo(np.int32).max):
-            raise _Bad(f"{name} holds indices beyond int32")
+            raise CheckpointError(f"{name} holds indices beyond int32")
         return a.astype(np.int32, copy=False)
     return a
 
 
 def _check_meta(raw: np.ndarray, node_count: int) -> dict:
     if raw.shape != () or raw.dtype.kind != "U":
-        raise _Bad(f"meta must be one JSON string, got an array of shape {raw.shape} and dtype {raw.dtype}")
+        raise CheckpointError(f"meta must be one JSON string, got an array of shape {raw.shape} and dtype {raw.dtype}")
     try:
         meta = json.loads(str(raw))
     except ValueError:
-        raise _Bad("meta is not valid JSON") from None
+        raise CheckpointError("meta is not valid JSON") from None
     if not isinstance(meta, dict):
-        raise _Bad(f"meta must be a JSON object, got {type(meta).__name__}")
+        raise CheckpointError(f"meta must be a JSON object, got {type(meta).__name__}")
     missing = sorted(set(CHECKPOINT_META) - set(meta))
     if missing:
-        raise _Bad(f"not a warp-paper checkpoint (missing {', '.join(missing)})")
+        raise CheckpointError(f"not a warp-paper checkpoint (missing {', '.join(missing)})")
     for key, rule in CHECKPOINT_META.items():
         problem = _META_RULES[rule](meta[key], node_count)
         if problem:
-            raise _Bad(f"meta.{key} {problem}")
+            raise CheckpointError(f"meta.{key} {problem}")
     if not isinstance(meta.get("stopped", False), bool):
-        raise _Bad(f"meta.stopped must be true or false, got {meta['stopped']!r}")
+        raise CheckpointError(f"meta.stopped must be true or false, got {meta['stopped']!r}")
     return meta
 
 

@@ -14,8 +14,8 @@ from importlib import resources
 from pathlib import Path
 
 from . import __version__
-from .mesh import MeshError
-from .model import UNTIL, InputError
+from .errors import InputError, MeshError, SimulationError
+from .model import UNTIL
 from .sweep import add_sweep_options
 
 __all__ = ["main", "build_parser"]
@@ -182,14 +182,12 @@ def _export_formats(text: str, unset):
 
 def _execute(run, args) -> int:
     from .interrupt import EXIT_INTERRUPTED, interrupted_line, stopping_on_signals
-    from .simulation import SimulationError
-    from .solver import SingularSystemError
 
     progress = Progress(run.scenario.steps, enabled=not args.quiet)
     try:
         with stopping_on_signals(run):
             summary = run.execute(progress)
-    except (SimulationError, SingularSystemError) as exc:
+    except SimulationError as exc:
         progress.close()
         print(f"warp-paper: simulation stopped: {exc}", file=sys.stderr)
         return 1

@@ -2,7 +2,7 @@
 
 Every preset is such a file shipped in ``warp_paper/scenarios/``; ``--set section.key=value``
 overrides any key. :func:`build` validates the whole configuration before any work starts and
-raises :class:`~warp_paper.model.InputError` naming the field and the bad value.
+raises :class:`~warp_paper.errors.InputError` naming the field and the bad value.
 """
 
 from __future__ import annotations
@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from . import mesh as meshes
-from .model import UNTIL, Control, InputError, Material, Model
+from .errors import InputError, MeshError
+from .model import UNTIL, Control, Material, Model
 from .simulation import SimConfig
 
 if sys.version_info >= (3, 11):
@@ -220,7 +221,7 @@ def build_mesh(body: dict, max_nodes: int = DEFAULT_MAX_NODES) -> meshes.Mesh:
             raise InputError(f"mesh.grid (nx, ny) must be at least 2, got {nx} x {ny}")
         _check_size(meshes.grid_node_count(nx, ny), max_nodes, f"mesh.grid = {nx} x {ny}")
         return meshes.grid_mesh(width, height, nx, ny, "one" if kind == "grid" else "alternating")
-    except meshes.MeshError as exc:
+    except MeshError as exc:
         raise InputError(f"mesh.{exc}" if exc.field else f"mesh: {exc}") from None
 
 
@@ -306,7 +307,7 @@ def _mesh_from_file(body: dict, max_nodes: int) -> meshes.Mesh:
     _check_size(len(m.points), max_nodes, f"mesh.file {str(path)!r}")
     try:
         return meshes.Mesh(m.points[:, :2], np.concatenate(tri))
-    except meshes.MeshError as exc:
+    except MeshError as exc:
         raise InputError(f"mesh.file {str(path)!r}: {exc}") from None
 
 

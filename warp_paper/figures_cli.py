@@ -12,7 +12,7 @@ from pathlib import Path
 
 from .figures import PRESCRIBED_CUT_FILES, figure_noise, figure_prescribed_cut, noise_files, straight_tear
 from .io import atomic_write_text
-from .model import InputError
+from .errors import InputError
 
 __all__ = ["FIGURES", "ALIASES", "figure_files", "run_figure"]
 

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import FractureEvent, InputError, Model
+from .errors import InputError
+from .model import FractureEvent, Model
 
 __all__ = ["PaperCriterion", "ScaledCriterion", "make_criterion", "select_events", "node_edge_length"]
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mesh import MeshError
+from .errors import MeshError
 
 __all__ = ["check_layout", "TOLERANCE"]
 

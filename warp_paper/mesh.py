@@ -11,9 +11,10 @@ from typing import Sequence
 
 import numpy as np
 
+from .errors import MeshError
+
 __all__ = [
     "Mesh",
-    "MeshError",
     "grid_mesh",
     "equilateral_mesh",
     "polygon_mesh",
@@ -31,17 +32,6 @@ MAX_COORDINATE = 1.0e6
 """Largest |coordinate| of a sheet [m]. Far inside float64's range, so that products of
 coordinates (areas, the Triangle library's predicates) never overflow; beyond it a mesh is refused
 by name instead of failing later as a degenerate triangle."""
-
-
-class MeshError(ValueError):
-    """A mesh that cannot be simulated: degenerate, inverted, non-manifold or malformed.
-
-    field: the generator argument at fault ('outline', 'holes[1]', 'slits[0]', 'width'), named
-    first in the message, or None for a fault of the mesh itself."""
-
-    def __init__(self, message: str, field: str | None = None):
-        super().__init__(message)
-        self.field = field
 
 
 def signed_areas(node_position: np.ndarray, tri_nodes: np.ndarray) -> np.ndarray:

@@ -12,17 +12,14 @@ from typing import Optional
 
 import numpy as np
 
+from .errors import InputError
 from .mesh import Mesh, signed_areas, unique_edges
 
-__all__ = ["Material", "CrackEdges", "Model", "Control", "State", "NodeMap", "FractureEvent", "InputError"]
+__all__ = ["Material", "CrackEdges", "Model", "Control", "State", "NodeMap", "FractureEvent"]
 
 
 UNTIL = ("steps", "separated", "events")
 """When a run stops: after its step count, once the sheet is in pieces, or after a step without a fracture."""
-
-
-class InputError(ValueError):
-    """Bad user input (an option, a load, a material value): the message names the field and value."""
 
 
 @dataclass(frozen=True)

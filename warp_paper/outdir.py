@@ -23,7 +23,7 @@ Every command that writes ``--out`` (run, resume, demo, view --headless, figure)
   temporary files (``.NAME.*.tmp`` of a NAME warp-paper writes there) that a writer killed
   mid-write left.
 
-Every refusal raises :class:`~warp_paper.model.InputError` (the CLI's exit 2, one line) before
+Every refusal raises :class:`~warp_paper.errors.InputError` (the CLI's exit 2, one line) before
 anything is written; directories created for a claim that then fails are removed again.
 """
 
@@ -42,7 +42,7 @@ from pathlib import Path
 from typing import Optional, Sequence
 
 from . import __version__
-from .model import InputError
+from .errors import InputError
 
 __all__ = ["MARKER", "LOCK", "OWNED_FILES", "OWNED_DIRS", "OutDir", "claim", "is_temporary"]
 

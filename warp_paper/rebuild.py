@@ -56,12 +56,13 @@ from typing import NamedTuple, Optional, Sequence
 
 import numpy as np
 
-from .mesh import MeshError, check_mesh
-from .model import Model, NodeMap, FractureEvent
-from .topology import (RebuildError, Topology, boundary_half_edges, check_crack_edges, check_t_junctions,
+from .errors import MeshError, RebuildError
+from .mesh import check_mesh
+from .model import FractureEvent, Model, NodeMap
+from .topology import (Topology, boundary_half_edges, check_crack_edges, check_t_junctions,
                        half_edge, tri_quality)
 
-__all__ = ["rebuild", "validate", "copy_model", "RebuildError", "T_SNAP", "ANGLE_SNAP", "QUALITY_FLOOR"]
+__all__ = ["rebuild", "validate", "copy_model", "T_SNAP", "ANGLE_SNAP", "QUALITY_FLOOR"]
 
 T_SNAP = 0.15
 """Snap when q would land within this fraction of the edge length from a or b (PAPER.md 7: 0.1-0.2)."""

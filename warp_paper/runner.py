@@ -24,7 +24,8 @@ from .config import Scenario, build
 from .checkpoint import checkpoint_arrays, load_checkpoint
 from .export_usd import USD_FORMATS
 from .io import atomic_write_text, crack_edges_from_arrays, write_npz, write_state
-from .model import Control, FractureEvent, InputError, Model, State
+from .errors import InputError, SimulationError
+from .model import Control, FractureEvent, Model, State
 from .provenance import provenance
 from .simulation import Simulator, StepRecord
 
@@ -100,15 +101,12 @@ class Run:
         summary, marked interrupted, holds the steps done before it. A run that cannot go on, or
         an output that cannot be written (a full disk), raises after writing a summary that says
         so where it can."""
-        from .simulation import SimulationError
-        from .solver import SingularSystemError
-
         try:
             return self._execute(progress)
         except KeyboardInterrupt:
             self.interrupted, self.step_dropped = self.interrupted or "SIGINT", True
             return self._finish()
-        except (SimulationError, SingularSystemError, OSError) as exc:
+        except (SimulationError, OSError) as exc:
             if self.options.out_dir is not None:  # keep what was done: the summary says where it stopped
                 try:
                     self._write_summary(dict(self.summary(), error=str(exc), **self._close_usd()))

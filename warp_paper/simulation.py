@@ -20,10 +20,11 @@ import numpy as np
 from .analysis import AnalysisResult, FractureAnalysis
 from .assembly import StiffnessPattern
 from .fracture import make_criterion, select_events
-from .model import UNTIL, Control, FractureEvent, InputError, Model, NodeMap, State
-from .solver import SOLVERS, SingularSystemError, make_solver
+from .errors import InputError, SimulationError, SingularSystemError
+from .model import UNTIL, Control, FractureEvent, Model, NodeMap, State
+from .solver import SOLVERS, make_solver
 
-__all__ = ["SimConfig", "Simulator", "StepRecord", "SimulationError"]
+__all__ = ["SimConfig", "Simulator", "StepRecord"]
 
 MATRIX_FREE_ABOVE = 50000
 """Reduced systems of this many DOFs or more multiply by K matrix-free in CG (no CSR per rebuild)."""
@@ -31,10 +32,6 @@ MATRIX_FREE_ABOVE = 50000
 
 GPU_SOLVER_FROM = 20000
 """On a GPU, the default solver is warp-amg from this many DOFs (2 per node) on, CHOLMOD below."""
-
-
-class SimulationError(RuntimeError):
-    """The simulation cannot go on (an inverted element, a singular system with detached='error')."""
 
 
 @dataclass(frozen=True)

@@ -16,12 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .assembly import StiffnessPattern
+from .errors import SingularSystemError
 
-__all__ = ["SingularSystemError", "SolveStats", "CholmodSolver", "ScipySolver", "WarpCGSolver", "SOLVERS", "make_solver"]
-
-
-class SingularSystemError(ValueError):
-    """The stiffness system cannot be solved (a piece is not held, or K is not positive definite)."""
+__all__ = ["SolveStats", "CholmodSolver", "ScipySolver", "WarpCGSolver", "SOLVERS", "make_solver"]
 
 
 @dataclass

@@ -34,7 +34,7 @@ import sys
 from pathlib import Path
 from typing import Optional
 
-from .model import InputError
+from .errors import InputError
 
 __all__ = ["add_sweep_options", "require_dask", "parse_vary", "expand", "config_hash", "read_summary", "is_finished",
            "run_sweep"]

@@ -22,7 +22,7 @@ import uuid
 from pathlib import Path
 from typing import Iterator, Optional
 
-from .model import InputError
+from .errors import InputError
 
 __all__ = ["check_jobs", "local_gpus", "connect", "execute", "run_point", "run_env", "STDERR_TAIL_LINES"]
 

@@ -18,17 +18,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import RebuildError
 from .mesh import signed_areas
 from .model import CrackEdges, Model
 
-__all__ = ["Topology", "RebuildError", "half_edge", "tri_quality", "boundary_half_edges", "check_t_junctions",
+__all__ = ["Topology", "half_edge", "tri_quality", "boundary_half_edges", "check_t_junctions",
            "check_crack_edges"]
 
 NO_TRI = -1
-
-
-class RebuildError(ValueError):
-    """A model, event or rebuilt mesh that breaks a rebuild invariant; the message names it."""
 
 
 def half_edge(u: int, w: int) -> int:

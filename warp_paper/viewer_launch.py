@@ -7,7 +7,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from .model import InputError
+from .errors import InputError
 
 __all__ = ["launch", "demo", "has_display", "OVERLAYS", "parse_overlays"]
 
@@ -54,7 +54,7 @@ def launch(args) -> int:
     if args.headless:
         return _render_headless(scenario, Path(args.out), args.frames, args.steps_per_frame,
                                 claim_args=("view", getattr(args, "argv", ()), args.overwrite), overlays=overlays)
-    from warp_paper.viewer.gpu import GLUnavailable
+    from .errors import GLUnavailable
 
     try:
         return _open_window(scenario, args.steps_per_frame, overlays)
@@ -70,7 +70,7 @@ def demo(args) -> int:
     overlays = parse_overlays(args.overlay)
     scenario = build(*load_config(DEMO_SCENARIO))
     if not args.headless and has_display():
-        from warp_paper.viewer.gpu import GLUnavailable
+        from .errors import GLUnavailable
 
         try:
             return _open_window(scenario, 1, overlays)
@@ -96,7 +96,7 @@ def _open_window(scenario, steps_per_frame: int, overlays: tuple = ()) -> int:
 def _render_headless(scenario, out: Path, frames: int, steps_per_frame: int, claim_args: tuple,
                      overlays: tuple = ()) -> int:
     """Render to ``out``, claimed (outdir.claim) with claim_args = (command, argv, overwrite)."""
-    from warp_paper.viewer.gpu import GLUnavailable
+    from .errors import GLUnavailable
     from warp_paper.viewer.headless import render_frames
     from warp_paper.viewer.session import SimSession
 
