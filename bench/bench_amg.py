@@ -23,7 +23,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench.bench_analysis import simulator  # noqa: E402
 from bench.common import add_results_option, machine, print_table, write_results  # noqa: E402
-from warp_paper.amg import rigid_body_modes  # noqa: E402
+from warp_paper.solvers.amg.solver import rigid_body_modes  # noqa: E402
 
 
 def jacobi(fine: int = 1, coarse: int = 1) -> dict:
@@ -77,7 +77,7 @@ def warp_amg_precision(grid: int, device: str) -> list:
     iterations to 1e-9 on the paper scene after one step, and the stored bytes of its matrices."""
     import warp as wp
 
-    from warp_paper.amg import WarpAMGSolver
+    from warp_paper.solvers.amg.solver import WarpAMGSolver
 
     sim = simulator(grid, "paper", device, "cholmod")
     sim.step()

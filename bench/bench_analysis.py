@@ -25,7 +25,7 @@ GOALS_MS = {24: 1.0, 317: 250.0}
 
 def simulator(grid: int, mode: str, device: str, solver: str | None = None, dtype: str = "float64"):
     """The paper's scene (paper-fig1b) on a grid x grid mesh, toughness out of reach."""
-    from warp_paper.config import apply_overrides, build, load_config
+    from warp_paper.app.config import apply_overrides, build, load_config
 
     name, cfg = load_config("paper-fig1b")
     sets = [f"mesh.grid={grid}", "material.tau=1e30", f'run.mode="{mode}"', f'run.device="{device}"',

@@ -1,4 +1,4 @@
-"""The per-step finiteness check (kernels/finite.py) against the analysis and the step it guards.
+"""The per-step finiteness check (kernels/fracture/finite.py) against the analysis and the step it guards.
 
 For each size: the paper's scene (paper-fig1b, toughness out of reach so nothing tears) stepped
 once to warm up, then the median of the check alone on that step's analysis (as the step runs
@@ -22,8 +22,8 @@ from bench.common import grid_side, machine, median_time, print_table, write_res
 def measure(triangles: float, device: str, repeat: int) -> dict:
     import warp as wp
 
-    from warp_paper.config import apply_overrides, build, load_config
-    from warp_paper.kernels import finite
+    from warp_paper.app.config import apply_overrides, build, load_config
+    from warp_paper.kernels.fracture import finite
 
     n = grid_side(triangles)
     name, cfg = load_config("paper-fig1b")

@@ -46,10 +46,12 @@ def setup(tris: int, device: str, dtype: str):
     import warp as wp
 
     from warp_paper import grid_mesh
-    from warp_paper.analysis import FractureAnalysis
-    from warp_paper.assembly import StiffnessPattern
-    from warp_paper.kernels import forces, krylov, selection, separation, split, stiffness, stress
-    from warp_paper.kernels.material import make_material_params
+    from warp_paper.fracture.analysis import FractureAnalysis
+    from warp_paper.fem.pattern import StiffnessPattern
+    from warp_paper.kernels.fracture import forces, selection, separation, split
+    from warp_paper.kernels.solvers import krylov
+    from warp_paper.kernels.fem import stiffness, stress
+    from warp_paper.kernels.fem.material import make_material_params
     from warp_paper.model import Material
 
     n = grid_side(tris)

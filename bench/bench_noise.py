@@ -71,7 +71,7 @@ def throughput_rows(what: str, texels: int, calls: dict, repeat: int) -> list:
 
 def bench_noise(backends: dict, points: int, repeat: int) -> list:
     """Turbulence (n = 5) at random points: points per second per backend."""
-    from warp_paper.kernels.noise import NoiseSpec
+    from warp_paper.kernels.texture.noise import NoiseSpec
 
     p = np.random.default_rng(0).uniform(-5.0, 5.0, (points, 2))
     spec = NoiseSpec("turbulence", 10.0, 1.0, 5, 0)
@@ -81,7 +81,7 @@ def bench_noise(backends: dict, points: int, repeat: int) -> list:
 
 def bench_mask(backends: dict, columns: int, repeat: int) -> list:
     """Torn-mask columns (default style at 1 mm texels: profile plus fibre turbulence): texels/s."""
-    from warp_paper.texture import TornEdgeStyle, crack_noise_row
+    from warp_paper.texture.atlas import TornEdgeStyle, crack_noise_row
 
     spec = TornEdgeStyle(texel_world_size=TEXEL).mask_spec
     s = (np.arange(columns) + 0.5) * TEXEL
@@ -95,8 +95,8 @@ def bench_event(backends: dict, events: int) -> list:
     """Atlas update after one fracture event (one crack grows by one edge pair) at 1000 crack
     edges, and the per-frame strip geometry + texture coordinates for the same scene. The first
     event is the warm-up."""
-    from warp_paper.crack_geometry import crack_strips
-    from warp_paper.texture import TornEdgeAtlas, TornEdgeStyle
+    from warp_paper.texture.crack_geometry import crack_strips
+    from warp_paper.texture.atlas import TornEdgeAtlas, TornEdgeStyle
 
     style = TornEdgeStyle(texel_world_size=TEXEL)
     rows = []
@@ -144,7 +144,7 @@ def main(argv=None) -> int:
     add_results_option(parser)
     args = parser.parse_args(argv)
     from warp_paper.errors import OpenCLUnavailable
-    from warp_paper.kernels.noise import NumpyNoise, noise_backend
+    from warp_paper.kernels.texture.noise import NumpyNoise, noise_backend
 
     backends = {}
     try:

@@ -1,4 +1,4 @@
-"""Time per fracture event of the mesh rebuild (PAPER.md section 7) against mesh size.
+"""Time per fracture event of the mesh rebuild (docs/method.md section 7) against mesh size.
 
     python bench/bench_rebuild.py [--quick] [--out PATH]
 
@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench.common import add_results_option, grid_side, machine, print_table, write_results  # noqa: E402
 from warp_paper.mesh import grid_mesh
 from warp_paper.model import FractureEvent, Model
-from warp_paper.rebuild import copy_model, rebuild, validate
+from warp_paper.fracture.rebuild import copy_model, rebuild, validate
 
 SIZES = (1_000, 10_000, 100_000, 1_000_000)
 

@@ -25,8 +25,8 @@ from bench.common import add_results_option, grid_side, machine, median_time, pr
 
 def system(tris: int, device: str):
     from warp_paper import grid_mesh
-    from warp_paper.analysis import FractureAnalysis
-    from warp_paper.assembly import StiffnessPattern
+    from warp_paper.fracture.analysis import FractureAnalysis
+    from warp_paper.fem.pattern import StiffnessPattern
     from warp_paper.model import Material
 
     n = grid_side(tris)
@@ -41,7 +41,7 @@ def system(tris: int, device: str):
 
 
 def main(argv=None) -> None:
-    from warp_paper.solver import CholmodSolver, ScipySolver, WarpCGSolver
+    from warp_paper.solvers import CholmodSolver, ScipySolver, WarpCGSolver
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")

@@ -27,7 +27,7 @@ sys.path.insert(0, str(ROOT))
 from bench.common import SizeMemory, add_results_option, machine, print_table, write_results  # noqa: E402
 
 GRIDS = [8, 12, 16, 20, 24, 100, 317, 708, 1000]
-PAPER_SECONDS = {8: 0.7, 12: 1.8, 16: 4.9, 20: 12.2, 24: 22.2}  # PAPER.md section 9
+PAPER_SECONDS = {8: 0.7, 12: 1.8, 16: 4.9, 20: 12.2, 24: 22.2}  # docs/method.md section 9
 LOOP_PEER_MAX, VECTOR_PEER_MAX = 24, 317
 
 

@@ -32,7 +32,7 @@ def torn_sheet(triangles: int):
     left edge along the middle row to 60 % of the width, and opened into a wedge."""
     from warp_paper.mesh import grid_mesh
     from warp_paper.model import FractureEvent, Model
-    from warp_paper.rebuild import rebuild
+    from warp_paper.fracture.rebuild import rebuild
 
     n = grid_side(triangles)
     model = Model.from_mesh(grid_mesh(0.2, 0.2, n, n))

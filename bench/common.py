@@ -1,6 +1,6 @@
 """Shared benchmark helpers: machine description, warmed-up median timing, tables and JSON.
 
-Every benchmark imports this module first, so Warp starts quietly (warp_paper.warp_init)."""
+Every benchmark imports this module first, so Warp starts quietly (warp_paper.app.warp_init)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from warp_paper.warp_init import init_warp
+from warp_paper.app.warp_init import init_warp
 
 init_warp()
 

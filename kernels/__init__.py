@@ -1,7 +1,13 @@
-"""Warp kernels of warp-paper, one module per concern, each with a typed launch wrapper.
+"""Warp kernels of warp-paper, organised by the concern they serve, each with a typed launch
+wrapper beside it. ``types``: the scalar-generic vector and matrix types and the small linear
+algebra every kernel shares.
 
-stiffness: element stiffness as COO values, and K u without forming K. stress: element stress.
-split: tensile/compressive decomposition. forces: nodal f+/f- and their accumulation.
-separation: the separation tensor and its largest eigenpair. selection: fracture scores.
-noise: Perlin / turbulence noise for the torn-edge textures (OpenCL, with a NumPy reference).
+- ``fem``: material parameters, element stiffness (COO values, K u without forming K), element
+  stress and the inverted-triangle test;
+- ``fracture``: the tensile / compressive split, nodal forces, the separation tensor, fracture
+  scores and the finiteness check of an analysis;
+- ``solvers``: the device Krylov kernels of warp-amg (matrix-free fine level, sparse products,
+  CG updates);
+- ``texture``: Perlin / turbulence noise for the torn-edge textures (OpenCL, with a NumPy
+  reference).
 """

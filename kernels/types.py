@@ -1,7 +1,7 @@
 """Scalar-generic Warp types and the small linear-algebra functions every kernel shares.
 
 Kernels are built per scalar type (float32 or float64) by factories cached here, so precision is a
-parameter and never a fork of the code (STYLE.md).
+parameter and never a fork of the code.
 """
 
 
@@ -14,7 +14,7 @@ import warp as wp
 __all__ = ["scalar_type", "linalg", "TRUSS", "CST"]
 
 TRUSS = 0
-"""Element model id: the paper's truss triangle, three bars of stiffness E A / l (PAPER.md 2)."""
+"""Element model id: the paper's truss triangle, three bars of stiffness E A / l (docs/method.md section 2)."""
 CST = 1
 """Element model id: linear elastic constant-strain triangle in plane stress."""
 
@@ -40,11 +40,11 @@ def linalg(scalar) -> SimpleNamespace:
     """Types and ``wp.func`` helpers for one scalar type: vec2, mat22 and
 
     shape_gradients(x0, x1, x2) -> (g0, g1, g2, area): linear shape-function gradients of a
-        triangle (the rows of beta in PAPER.md section 5) and its signed area;
+        triangle (the rows of beta in docs/method.md section 5) and its signed area;
     eig_sym2(m) -> (l1, l2, n1, n2): closed-form eigenpairs of a symmetric 2x2, l1 >= l2, unit
         eigenvectors (wp.svd2 returns |eigenvalues| and cannot be used);
-    split_sym2(m) -> (m+, m-): the tensile / compressive parts of a symmetric 2x2 (PAPER.md 4);
-    outer_over_norm(a) -> a a^T / |a|, zero for a = 0 (the m(a) of PAPER.md section 4).
+    split_sym2(m) -> (m+, m-): the tensile / compressive parts of a symmetric 2x2 (docs/method.md section 4);
+    outer_over_norm(a) -> a a^T / |a|, zero for a = 0 (the m(a) of docs/method.md section 4).
     """
     vec2 = wp.types.vector(2, dtype=scalar)
     mat22 = wp.types.matrix((2, 2), dtype=scalar)

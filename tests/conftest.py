@@ -10,7 +10,7 @@ import warp as wp
 
 sys.path.insert(0, os.path.dirname(__file__))
 
-from warp_paper.warp_init import init_warp  # noqa: E402
+from warp_paper.app.warp_init import init_warp  # noqa: E402
 
 init_warp()  # Warp's greeting and, on a CPU machine, its no-driver line are noise in test logs
 

@@ -1,4 +1,4 @@
-"""Float64 NumPy references of every kernel, written from PAPER.md sections 2-6 independently of
+"""Float64 NumPy references of every kernel, written from docs/method.md sections 2-6 independently of
 the Warp code (loops over triangles, explicit formulas), and helpers for random test meshes."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import numpy as np
 
 
 def shape_gradients(x: np.ndarray):
-    """x: (3, 2) -> (grads (3, 2), area) via beta = [X; 1 1 1]^-1 (PAPER.md section 5)."""
+    """x: (3, 2) -> (grads (3, 2), area) via beta = [X; 1 1 1]^-1 (docs/method.md section 5)."""
     beta = np.linalg.inv(np.vstack([x.T, np.ones(3)]))
     area = 0.5 * np.linalg.det(np.vstack([x.T, np.ones(3)]))
     return beta[:, :2], area

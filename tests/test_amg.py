@@ -7,14 +7,14 @@ import warp as wp
 
 import reference as ref
 from warp_paper import Material
-from warp_paper.amg import WarpAMGSolver
-from warp_paper.analysis import FractureAnalysis
-from warp_paper.assembly import StiffnessPattern
-from warp_paper.kernels import krylov
-from warp_paper.kernels.material import make_material_params
+from warp_paper.solvers.amg.solver import WarpAMGSolver
+from warp_paper.fracture.analysis import FractureAnalysis
+from warp_paper.fem.pattern import StiffnessPattern
+from warp_paper.kernels.solvers import krylov
+from warp_paper.kernels.fem.material import make_material_params
 from warp_paper.simulation import SimConfig, Simulator
 from warp_paper.errors import SingularSystemError
-from warp_paper.solver import CholmodSolver
+from warp_paper.solvers import CholmodSolver
 
 MATERIAL = Material(E=3.0e9, A=1.0e-6, t=1.0e-4, nu=0.3, tau=1e30)
 
@@ -240,7 +240,7 @@ def test_cg_graph_is_replayed_until_a_rebuild_and_then_recaptured_without_an_eag
     """The GPU's graph path, run on the CPU (Warp captures CPU graphs too): the same results as
     eager iterations, one capture while nothing changes, and after each rebuild a capture
     without an eager iteration once the kernels are loaded."""
-    from warp_paper.config import apply_overrides, build, load_config
+    from warp_paper.app.config import apply_overrides, build, load_config
 
     name, cfg = load_config("pull-apart")
     sc = build(name, apply_overrides(cfg, ["mesh.grid=16", 'run.device="cpu"']))
@@ -380,7 +380,7 @@ def test_operator_is_required(rng):
 
 @pytest.mark.parametrize("mode", ["paper", "elastic"])
 def test_tearing_run_matches_cholmod_and_keeps_its_hierarchy(device, mode):
-    from warp_paper.config import apply_overrides, build, load_config
+    from warp_paper.app.config import apply_overrides, build, load_config
 
     name, cfg = load_config("pull-apart" if mode == "paper" else "edge-notch")
     sets = ["mesh.grid=16"] if mode == "paper" else ["run.dt=0.3"]
@@ -413,7 +413,7 @@ def test_tearing_run_matches_cholmod_and_keeps_its_hierarchy(device, mode):
 
 def test_default_solver_is_warp_amg_for_large_sheets_on_a_gpu():
     from warp_paper import Control, Model, grid_mesh
-    from warp_paper.simulation import GPU_SOLVER_FROM
+    from warp_paper.simulation.simulator import GPU_SOLVER_FROM
 
     small, large = (Model.from_mesh(grid_mesh(1.0, 1.0, n, n), MATERIAL) for n in (8, 101))
     assert 2 * small.node_count < GPU_SOLVER_FROM <= 2 * large.node_count

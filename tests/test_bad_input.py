@@ -1,4 +1,4 @@
-"""The bad-input table: one row per bad input, run through ``warp_paper.cli.main`` in-process.
+"""The bad-input table: one row per bad input, run through ``warp_paper.app.cli.main`` in-process.
 
 Each row gives the command line (with the files it needs), the exit code, and a piece of the one
 line the command must print. Every row checks: that exit code; exactly one line on stderr, no
@@ -24,8 +24,8 @@ from typing import Callable, Optional
 import numpy as np
 import pytest
 
-from warp_paper.cli import main
-from warp_paper.outdir import MARKER, claim
+from warp_paper.app.cli import main
+from warp_paper.app.outdir import MARKER, claim
 
 
 @dataclass

@@ -1,4 +1,4 @@
-"""Checkpoint validation (warp_paper/checkpoint.py): a real checkpoint loads; each corruption of one
+"""Checkpoint validation (warp_paper/app/checkpoint.py): a real checkpoint loads; each corruption of one
 is refused by name; the bad-input table (test_bad_input.py) runs them all through the CLI."""
 
 import json
@@ -6,8 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from warp_paper.checkpoint import CHECKPOINT_ARRAYS, CHECKPOINT_META, load_checkpoint
-from warp_paper.cli import main
+from warp_paper.app.checkpoint import CHECKPOINT_ARRAYS, CHECKPOINT_META, load_checkpoint
+from warp_paper.app.cli import main
 from warp_paper.errors import InputError
 
 

@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from warp_paper.cli import main
-from warp_paper.config import build, dump_config, list_presets, load_config
-from warp_paper.io import STATE_ARRAYS, read_state
+from warp_paper.app.cli import main
+from warp_paper.app.config import build, dump_config, list_presets, load_config
+from warp_paper.app.state_files import STATE_ARRAYS, read_state
 
 PRESETS = ["paper-fig1b", "pull-apart", "edge-notch", "center-crack", "inclined-crack", "hole"]
 SMALL = {"paper-fig1b": ["--grid", "10"], "pull-apart": ["--grid", "10"],

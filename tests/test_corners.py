@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from warp_paper.corners import NodeCorners
+from warp_paper.mesh.corners import NodeCorners
 
 
 def _fresh_lists(tri_nodes, node_count):
@@ -14,7 +14,7 @@ def _fresh_lists(tri_nodes, node_count):
 
 
 def test_table_follows_rebuilds_incrementally(device):
-    from warp_paper.config import apply_overrides, build, load_config
+    from warp_paper.app.config import apply_overrides, build, load_config
 
     name, cfg = load_config("pull-apart")
     sc = build(name, apply_overrides(cfg, ["mesh.grid=14", f'run.device="{device}"', "run.deterministic=true"]))
@@ -51,8 +51,8 @@ def _same_partition(a, b):
 
 
 def test_pieces_followed_through_rebuilds_until_the_sheet_separates(monkeypatch):
-    from warp_paper import pieces
-    from warp_paper.config import apply_overrides, build, load_config
+    from warp_paper.mesh import pieces
+    from warp_paper.app.config import apply_overrides, build, load_config
 
     name, cfg = load_config("pull-apart")
     sc = build(name, apply_overrides(cfg, ["mesh.grid=10", 'run.device="cpu"']))
@@ -80,8 +80,8 @@ def test_pieces_followed_through_rebuilds_until_the_sheet_separates(monkeypatch)
 
 
 def test_follow_rebuild_finds_a_cut_that_separates():
-    from warp_paper.corners import NodeCorners
-    from warp_paper.pieces import follow_rebuild
+    from warp_paper.mesh.corners import NodeCorners
+    from warp_paper.mesh.pieces import follow_rebuild
 
     # two triangles sharing edge (1, 2), then "cut": the second triangle gets copies 4, 5 of 1, 2
     tri = np.array([[0, 1, 2], [4, 3, 5]], dtype=np.int32)

@@ -1,12 +1,12 @@
-"""Crack polylines and torn-edge strips (warp_paper/crack_geometry.py, PAPER.md 8): shared arc
+"""Crack polylines and torn-edge strips (warp_paper/texture/crack_geometry.py, docs/method.md section 8): shared arc
 length on both sides, and mitred joints with neither gap nor overlap at any corner angle."""
 
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from warp_paper.crack_geometry import CrackPolylines, crack_polylines, crack_strips, strip_mesh
-from warp_paper.figures import straight_tear
+from warp_paper.texture.crack_geometry import CrackPolylines, crack_polylines, crack_strips, strip_mesh
+from warp_paper.texture.figures import straight_tear
 from warp_paper.model import CrackEdges
 
 MITER_LIMIT = 4.0

@@ -8,11 +8,11 @@ import sys
 import numpy as np
 import pytest
 
-from warp_paper import export_usd
-from warp_paper.cli import main
-from warp_paper.config import apply_overrides, build, load_config
-from warp_paper.io import read_state
-from warp_paper.runner import Run, RunOptions
+from warp_paper.app import export_usd
+from warp_paper.app.cli import main
+from warp_paper.app.config import apply_overrides, build, load_config
+from warp_paper.app.state_files import read_state
+from warp_paper.app.runner import Run, RunOptions
 
 pxr = pytest.importorskip("pxr", reason="the usd extra (usd-core) is not installed")
 from pxr import Usd, UsdGeom  # noqa: E402

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from warp_paper.cli import main
-from warp_paper.figures_cli import figure_files
+from warp_paper.app.cli import main
+from warp_paper.app.figures_cli import figure_files
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -1,12 +1,12 @@
-"""The per-step finiteness check (kernels/finite.py, Simulator._check_finite): the first bad row of
+"""The per-step finiteness check (kernels/fracture/finite.py, Simulator._check_finite): the first bad row of
 every analysed field, against a NumPy reference; a run whose results overflow stops naming it."""
 
 import numpy as np
 import pytest
 import warp as wp
 
-from warp_paper.config import apply_overrides, build, load_config
-from warp_paper.kernels import finite
+from warp_paper.app.config import apply_overrides, build, load_config
+from warp_paper.kernels.fracture import finite
 from warp_paper.kernels.types import linalg, scalar_type
 from warp_paper.errors import SimulationError
 

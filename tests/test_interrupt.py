@@ -1,4 +1,4 @@
-"""Ctrl-C / SIGTERM during run and resume (warp_paper/interrupt.py), and a disk that fills up
+"""Ctrl-C / SIGTERM during run and resume (warp_paper/app/interrupt.py), and a disk that fills up
 during a run: a clean stop, a summary that says so, the last checkpoint intact."""
 
 import errno
@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from warp_paper.checkpoint import load_checkpoint
-from warp_paper.cli import main
-from warp_paper.io import atomic_write_text
-from warp_paper.outdir import is_temporary
+from warp_paper.app.checkpoint import load_checkpoint
+from warp_paper.app.cli import main
+from warp_paper.files import atomic_write_text
+from warp_paper.app.outdir import is_temporary
 
 # tau out of reach: nothing tears, so the run cannot end before it is interrupted.
 ENDLESS = ["--scenario", "pull-apart", "--grid", "12", "--steps", "1000000", "--set", "material.tau=1e30",

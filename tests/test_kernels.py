@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import reference as ref
-from warp_paper.analysis import FractureAnalysis
-from warp_paper.assembly import StiffnessPattern
+from warp_paper.fracture.analysis import FractureAnalysis
+from warp_paper.fem.pattern import StiffnessPattern
 from warp_paper.model import Material
 
 RTOL = {"float64": 1e-9, "float32": 1e-4}
@@ -58,7 +58,7 @@ def test_stiffness_kernel_matches_reference(device, dtype, element, rng):
 def test_stiffness_kernel_variants_write_the_same_entries(device, element, rng):
     import warp as wp
 
-    from warp_paper.kernels.stiffness import TILE_BLOCK, VARIANTS, eval_tri_stiffness
+    from warp_paper.kernels.fem.stiffness import TILE_BLOCK, VARIANTS, eval_tri_stiffness
 
     mesh = ref.random_mesh(rng, "polygon", 12)
     assert mesh.tri_count > TILE_BLOCK and mesh.tri_count % TILE_BLOCK  # a GPU's last tile is partial
@@ -170,7 +170,7 @@ def test_stress_split_sums_to_stress(device, rng):
 
 @pytest.mark.parametrize("dtype", ["float64", "float32"])
 def test_first_inverted_triangle_matches_signed_areas(device, dtype, rng):
-    from warp_paper.mesh import signed_areas
+    from warp_paper.geometry import signed_areas
 
     mesh = ref.random_mesh(rng, "polygon", 8)
     an = FractureAnalysis(device, dtype)

@@ -1,13 +1,12 @@
-"""Polygon layouts checked before Triangle runs (warp_paper/layout.py), and the mesh-size estimates
-that refuse a mesh before it is made (warp_paper/mesh.py, config.build_mesh)."""
+"""Polygon layouts checked before Triangle runs (warp_paper/mesh/layout.py), and the mesh-size estimates
+that refuse a mesh before it is made (warp_paper/mesh/generators.py, config.build_mesh)."""
 
 import numpy as np
 import pytest
 
-from warp_paper.layout import check_layout
+from warp_paper.mesh.layout import check_layout
 from warp_paper.errors import MeshError
-from warp_paper.mesh import (equilateral_mesh, equilateral_node_count, grid_mesh, grid_node_count,
-                             polygon_mesh, polygon_node_count)
+from warp_paper.mesh import equilateral_mesh, equilateral_node_count, grid_mesh, grid_node_count, polygon_mesh, polygon_node_count
 
 SQUARE = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
 # A U shape: the notch between x = 0.4 and 0.6 reaches down to y = 0.3.

@@ -4,8 +4,9 @@ is written in positional notation: it stops reading a number at an exponent's 'e
 import numpy as np
 import pytest
 
-from warp_paper.config import build, load_config
-from warp_paper.mesh import polygon_mesh, unique_edges
+from warp_paper.app.config import build, load_config
+from warp_paper.mesh import polygon_mesh
+from warp_paper.geometry import unique_edges
 
 
 def mean_edge_length(node_position: np.ndarray, tri_nodes: np.ndarray) -> float:

@@ -1,4 +1,4 @@
-"""Noise kernels (kernels/noise.py, PAPER.md 8): the OpenCL kernel against the NumPy reference,
+"""Noise kernels (kernels/texture/noise.py, docs/method.md section 8): the OpenCL kernel against the NumPy reference,
 the turbulence identity, determinism, and the fallback when OpenCL is missing."""
 
 import sys
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from warp_paper.errors import OpenCLUnavailable
-from warp_paper.kernels import noise
-from warp_paper.kernels.noise import NoiseSpec, TornMaskSpec
+from warp_paper.kernels.texture import noise
+from warp_paper.kernels.texture.noise import NoiseSpec, TornMaskSpec
 
 PRECISIONS = [np.float32, np.float64]
 

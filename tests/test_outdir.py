@@ -1,5 +1,5 @@
 """Output directories: the marker, --overwrite of warp-paper's own files only, refused places,
-the lock, stale temporary files and the umask (warp_paper/outdir.py)."""
+the lock, stale temporary files and the umask (warp_paper/app/outdir.py)."""
 
 import errno
 import json
@@ -13,9 +13,9 @@ import time
 import numpy as np
 import pytest
 
-from warp_paper.cli import main
-from warp_paper.io import atomic_write_text
-from warp_paper.outdir import LOCK, MARKER, claim
+from warp_paper.app.cli import main
+from warp_paper.files import atomic_write_text
+from warp_paper.app.outdir import LOCK, MARKER, claim
 from warp_paper.errors import InputError
 
 SMALL = ["--grid", "6", "--steps", "2", "--quiet"]

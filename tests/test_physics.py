@@ -1,11 +1,11 @@
-"""Physical identities of the analysis (PAPER.md sections 2-6) and hand-computed stiffness."""
+"""Physical identities of the analysis (docs/method.md sections 2-6) and hand-computed stiffness."""
 
 import numpy as np
 import pytest
 
 import reference as ref
 from warp_paper import Control, Material, Model, polygon_mesh
-from warp_paper.analysis import FractureAnalysis
+from warp_paper.fracture.analysis import FractureAnalysis
 from warp_paper.simulation import SimConfig, Simulator
 
 MATERIAL = Material(E=3.0e9, A=1.0e-6, t=1.0e-4, nu=0.3, tau=1e30)

@@ -8,7 +8,7 @@ from pathlib import Path
 from golden.harness import cholmod_options
 from golden.presets import run_cases
 
-from warp_paper.cli import main
+from warp_paper.app.cli import main
 
 GOLDEN = Path(__file__).parent / "golden" / "presets.json"
 

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 
 import warp_paper
-from warp_paper import provenance as prov
-from warp_paper.cli import main
+from warp_paper.app import provenance as prov
+from warp_paper.app.cli import main
 
 KEYS = {"warp_paper", "git_commit", "git_dirty", "python", "numpy", "scipy", "warp", "cholespy", "pyamg",
         "device", "device_name", "host"}

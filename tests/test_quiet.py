@@ -25,7 +25,7 @@ def test_a_small_run_with_exports_writes_nothing_to_stderr(tmp_path):
 
 
 def test_the_start_up_filter_drops_only_the_no_driver_line(capfd):
-    from warp_paper.warp_init import NO_DRIVER_LINE, _native_stderr_without
+    from warp_paper.app.warp_init import NO_DRIVER_LINE, _native_stderr_without
 
     capfd.readouterr()
     with _native_stderr_without(NO_DRIVER_LINE):
@@ -35,7 +35,7 @@ def test_the_start_up_filter_drops_only_the_no_driver_line(capfd):
 
 
 def test_the_filter_passes_the_output_on_when_start_up_fails(capfd):
-    from warp_paper.warp_init import _native_stderr_without
+    from warp_paper.app.warp_init import _native_stderr_without
 
     capfd.readouterr()
     with pytest.raises(RuntimeError, match="no start"):

@@ -1,9 +1,9 @@
-"""The mesh rebuild (PAPER.md section 7) on hand-checked cases.
+"""The mesh rebuild (docs/method.md section 7) on hand-checked cases.
 
 Most cases use the paper's grid with 5 x 5 nodes on a 4 x 4 square, so node (i, j) sits at
 (i, j) with index 5 j + i, and square s = 4 j + i holds triangles 2 s = (n00, n10, n11) and
 2 s + 1 = (n00, n11, n01). The expected triangles below were worked out by hand from the rules in
-the docstring of :mod:`warp_paper.rebuild`.
+the docstring of :mod:`warp_paper.fracture.rebuild`.
 """
 
 import math
@@ -14,8 +14,8 @@ import pytest
 from warp_paper.mesh import grid_mesh, polygon_mesh
 from warp_paper.model import Control, CrackEdges, FractureEvent, Model, State
 from warp_paper.errors import RebuildError
-from warp_paper.rebuild import ANGLE_SNAP, QUALITY_FLOOR, T_SNAP, copy_model, rebuild, validate
-from warp_paper.topology import tri_quality
+from warp_paper.fracture.rebuild import ANGLE_SNAP, QUALITY_FLOOR, T_SNAP, copy_model, rebuild, validate
+from warp_paper.mesh.topology import tri_quality
 
 S = math.sqrt(1.25)  # length of the half-diagonal cuts (0.5, 1) on the grid
 

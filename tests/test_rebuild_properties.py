@@ -1,6 +1,6 @@
-"""Property-based tests of the mesh rebuild (PAPER.md section 7): on meshes of every kind, with
+"""Property-based tests of the mesh rebuild (docs/method.md section 7): on meshes of every kind, with
 fracture events at random, boundary, crack and crack-tip nodes in random and nearly-edge-aligned
-directions, every rebuild keeps the invariants :func:`warp_paper.rebuild.validate` checks, conserves
+directions, every rebuild keeps the invariants :func:`warp_paper.fracture.rebuild.validate` checks, conserves
 the rest area, and returns a NodeMap that reproduces the new rest positions and remaps Control."""
 
 import functools
@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from warp_paper.mesh import equilateral_mesh, grid_mesh, polygon_mesh
 from warp_paper.model import Control, FractureEvent, Model
-from warp_paper.rebuild import copy_model, rebuild, validate
+from warp_paper.fracture.rebuild import copy_model, rebuild, validate
 
 
 @functools.lru_cache(maxsize=None)

@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from warp_paper.config import apply_overrides, build, load_config
+from warp_paper.app.config import apply_overrides, build, load_config
 
 STEPS = 14
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from warp_paper.config import apply_overrides, build, load_config
-from warp_paper.fracture import select_events
+from warp_paper.app.config import apply_overrides, build, load_config
+from warp_paper.fracture.selection import select_events
 from warp_paper.simulation import SimConfig
 
 
@@ -30,7 +30,7 @@ def test_tearing_run_matches_cpu(device):
 def test_kept_records_hold_their_own_analysis(device):
     """Records kept over later steps (whose analyses reuse the device buffers) still give their
     own step's stresses and separation: those of a fresh analysis of the recorded configuration."""
-    from warp_paper.analysis import FractureAnalysis
+    from warp_paper.fracture.analysis import FractureAnalysis
 
     sim = _sim("pull-apart", device, "mesh.grid=8")
     records = [sim.step(keep_model=True) for _ in range(6)]

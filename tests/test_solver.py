@@ -5,11 +5,11 @@ import pytest
 
 import reference as ref
 from warp_paper import Control, Material, Model, grid_mesh
-from warp_paper.analysis import FractureAnalysis
-from warp_paper.assembly import StiffnessPattern
+from warp_paper.fracture.analysis import FractureAnalysis
+from warp_paper.fem.pattern import StiffnessPattern
 from warp_paper.simulation import SimConfig, Simulator
 from warp_paper.errors import SingularSystemError
-from warp_paper.solver import CholmodSolver, ScipySolver, WarpCGSolver
+from warp_paper.solvers import CholmodSolver, ScipySolver, WarpCGSolver
 
 MATERIAL = Material(E=3.0e9, A=1.0e-6, t=1.0e-4, nu=0.3, tau=1e30)
 
@@ -100,7 +100,7 @@ def test_unheld_piece_is_removed_from_the_solve():
 
 @pytest.mark.parametrize("mode", ["elastic", "paper"])
 def test_low_rank_correction_after_rebuilds_matches_a_fresh_solve(mode):
-    from warp_paper.config import apply_overrides, build, load_config
+    from warp_paper.app.config import apply_overrides, build, load_config
 
     name, cfg = load_config("pull-apart" if mode == "paper" else "edge-notch")
     sets = ["mesh.grid=12"] if mode == "paper" else ["mesh.edge_length=0.02", "run.dt=0.3"]
@@ -139,7 +139,7 @@ def test_submatrix_from_incident_triangles_equals_the_full_pass(rng):
 def test_pattern_followed_through_rebuilds_equals_a_fresh_build():
     """The stiffness pattern the simulator updates incrementally after each rebuild is the one a
     fresh build of the rebuilt mesh gives: the same reduced numbering and the same entries."""
-    from warp_paper.config import apply_overrides, build, load_config
+    from warp_paper.app.config import apply_overrides, build, load_config
 
     name, cfg = load_config("pull-apart")
     sim = build(name, apply_overrides(cfg, ["mesh.grid=12", 'run.device="cpu"'])).simulator()

@@ -11,11 +11,11 @@ import time
 import numpy as np
 import pytest
 
-from warp_paper import sweep_cluster
-from warp_paper.cli import main
-from warp_paper.config import load_config, tomllib
-from warp_paper.sweep import config_hash, expand, is_finished, parse_vary
-from warp_paper.sweep_table import _arrow_column, summary_row
+from warp_paper.app import sweep_cluster
+from warp_paper.app.cli import main
+from warp_paper.app.config import load_config, tomllib
+from warp_paper.app.sweep import config_hash, expand, is_finished, parse_vary
+from warp_paper.app.sweep_table import _arrow_column, summary_row
 
 distributed = pytest.importorskip("distributed", reason="the sweep extra (dask distributed) is not installed")
 

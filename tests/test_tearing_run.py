@@ -5,8 +5,8 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from warp_paper.config import apply_overrides, build, load_config
-from warp_paper.rebuild import validate
+from warp_paper.app.config import apply_overrides, build, load_config
+from warp_paper.fracture.rebuild import validate
 
 
 def test_paper_scene_tears_a_connected_crack_from_the_top_edge():

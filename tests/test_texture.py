@@ -1,16 +1,16 @@
-"""Torn-edge mask atlas (warp_paper/texture.py, PAPER.md 8): matching halves, octave choice,
+"""Torn-edge mask atlas (warp_paper/texture/atlas.py, docs/method.md section 8): matching halves, octave choice,
 incremental updates, and the torn edge's independence of the mesh."""
 
 import numpy as np
 import pytest
 from hypothesis import given, strategies as st
 
-from warp_paper.crack_geometry import StripMesh, crack_strips
+from warp_paper.texture.crack_geometry import StripMesh, crack_strips
 from warp_paper.errors import OpenCLUnavailable
-from warp_paper.figures import figure_noise, figure_prescribed_cut, straight_tear
-from warp_paper.kernels import noise
+from warp_paper.texture.figures import figure_noise, figure_prescribed_cut, straight_tear
+from warp_paper.kernels.texture import noise
 from warp_paper.model import CrackEdges
-from warp_paper.texture import TornEdgeAtlas, TornEdgeStyle, octaves_for
+from warp_paper.texture.atlas import TornEdgeAtlas, TornEdgeStyle, octaves_for
 
 
 @pytest.fixture(scope="module")
@@ -201,7 +201,7 @@ def test_strip_texcoords_land_inside_their_band(opencl):
 
 
 def test_torn_edge_roughness_does_not_depend_on_the_mesh(tmp_path):
-    """PAPER.md 8: the same tear, drawn from an 8 x 8 and a 24 x 24 grid (bent by the same smooth
+    """docs/method.md section 8: the same tear, drawn from an 8 x 8 and a 24 x 24 grid (bent by the same smooth
     field, so the coarse crack is visibly polygonal), rendered at one texel per pixel: the RMS
     deviation of the torn boundary from the drawn crack and the slope of its power spectrum agree
     within 10 %."""
@@ -231,7 +231,7 @@ def test_figure_noise_writes_one_panel_per_noise(tmp_path):
 def test_a_closed_tear_renders_as_whole_paper(end, opencl):
     """The halves fit: with the crack closed, erasing one side's torn-off paper and adding the
     other side's leaves full coverage at every pixel of the sheet (no seam, no gap)."""
-    from warp_paper.figures import Frame, render_tear
+    from warp_paper.texture.figures import Frame, render_tear
 
     model, drawn = straight_tear(8, (0.0, 0.0), end, opening=0.0)
     frame = Frame(-0.05, 1.05, STYLE.texel_world_size, (550, 550))

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from warp_paper.cli import build_parser, main
-from warp_paper.config import apply_overrides, build, list_presets, load_config
+from warp_paper.app.cli import build_parser, main
+from warp_paper.app.config import apply_overrides, build, list_presets, load_config
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -93,7 +93,7 @@ def test_the_window_gets_the_runs_steps_until_and_overlays(monkeypatch):
     monkeypatch.setenv("DISPLAY", ":99")
     args = build_parser().parse_args(["view", "--grid", "6", "--steps", "7", "--until", "events",
                                       "--overlay", "stress,nodes"])
-    from warp_paper.viewer_launch import launch
+    from warp_paper.app.viewer_launch import launch
 
     assert launch(args) == 0
     assert seen["steps"] == 7 and seen["until"] == "events"
@@ -194,7 +194,7 @@ def test_a_fractional_grid_is_reported_as_mesh_grid(tmp_path, capsys):
     assert main(["run", "--set", "mesh.grid=24.5", "--out", str(tmp_path / "a")]) == 2
     assert "mesh.grid must be an integer, got 24.5" in capsys.readouterr().err
     config = tmp_path / "c.toml"
-    config.write_text((ROOT / "warp_paper/scenarios/pull-apart.toml").read_text().replace("grid = 24", "grid = 24.5"))
+    config.write_text((ROOT / "warp_paper/app/scenarios/pull-apart.toml").read_text().replace("grid = 24", "grid = 24.5"))
     assert main(["run", "--config", str(config), "--out", str(tmp_path / "b")]) == 2
     assert "mesh.grid must be an integer, got 24.5" in capsys.readouterr().err
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()

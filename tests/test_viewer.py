@@ -44,7 +44,7 @@ CRACK_Y = 0.1  # the middle row of a 9 x 9 grid on 0.2 m
 
 def torn_model() -> Model:
     """A 9 x 9 sheet (0.2 m) torn by the rebuild from its left edge along y = 0.1 to x = 0.125."""
-    from warp_paper.rebuild import rebuild
+    from warp_paper.fracture.rebuild import rebuild
 
     model = grid_model(9)
     for col in range(0, 5):
@@ -174,7 +174,7 @@ def background_rgb():
 
 def torn_builder(cam):
     """Torn edges at the camera's pixel size, on the NumPy noise (deterministic, no OpenCL build)."""
-    from warp_paper.kernels.noise import NumpyNoise
+    from warp_paper.kernels.texture.noise import NumpyNoise
     from warp_paper.viewer.torn import TornEdgeBuilder
 
     return TornEdgeBuilder(cam.pixel_size(), backend=NumpyNoise())
@@ -215,7 +215,7 @@ def test_camera_round_trip_and_zoom_anchor():
 
 
 def small_simulator(*overrides):
-    from warp_paper.config import apply_overrides, build, load_config
+    from warp_paper.app.config import apply_overrides, build, load_config
 
     name, config = load_config("paper-fig1b")
     scenario = build(name, apply_overrides(config, ["mesh.grid=8", *overrides]))
@@ -261,16 +261,16 @@ def test_session_halts_when_the_simulation_cannot_go_on(monkeypatch):
 
 
 def test_the_core_never_imports_moderngl_or_glfw():
-    code = ("import sys, warp_paper, warp_paper.cli, warp_paper.simulation, warp_paper.runner, "
-            "warp_paper.viewer_launch, warp_paper.viewer.snapshot, warp_paper.viewer.session; "
+    code = ("import sys, warp_paper, warp_paper.app.cli, warp_paper.simulation, warp_paper.app.runner, "
+            "warp_paper.app.viewer_launch, warp_paper.viewer.snapshot, warp_paper.viewer.session; "
             "print(sorted({'moderngl', 'glfw'} & set(sys.modules)))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
 
 
 def test_view_needs_a_display_or_headless(monkeypatch):
-    from warp_paper.cli import build_parser
-    from warp_paper.viewer_launch import launch
+    from warp_paper.app.cli import build_parser
+    from warp_paper.app.viewer_launch import launch
 
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
@@ -413,7 +413,7 @@ def test_torn_edges_change_the_crack_outline(renderer):
 @pytest.mark.gl
 def test_a_closed_crack_is_seamless(renderer):
     """Both sides read the same noise and keep complementary coverage, so a crack at rest looks
-    like uncut paper (PAPER.md 8: matching halves)."""
+    like uncut paper (docs/method.md section 8: matching halves)."""
     model, cam = torn_model(), fit_camera()
     snap = snapshot_of(model)
     closed = draw(renderer, snap, cam, torn=torn_builder(cam).build(snap), grain=False)
@@ -425,7 +425,7 @@ def test_a_closed_crack_is_seamless(renderer):
 def test_view_headless_writes_frames_and_a_video(gl, tmp_path):
     from PIL import Image
 
-    from warp_paper.cli import main
+    from warp_paper.app.cli import main
 
     out = tmp_path / "frames"
     assert main(["view", "--headless", "--frames", "3", "--out", str(out), "--grid", "6",
@@ -441,7 +441,7 @@ def test_view_headless_writes_frames_and_a_video(gl, tmp_path):
 
 @pytest.mark.gl
 def test_demo_renders_frames_without_a_display(gl, tmp_path, monkeypatch, capsys):
-    from warp_paper.cli import main
+    from warp_paper.app.cli import main
 
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)

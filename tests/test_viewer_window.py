@@ -151,7 +151,7 @@ def try_keys(window, report):
 
 def drive(out_dir: Path) -> int:
     """An unloaded 12 x 12 sheet, bottom edge fixed, in a 640 x 480 window driven by drag_script."""
-    from warp_paper.config import apply_overrides, build, load_config
+    from warp_paper.app.config import apply_overrides, build, load_config
     from warp_paper.viewer.window import ViewerWindow
 
     name, config = load_config("paper-fig1b")

@@ -6,8 +6,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Optional
 
-from .headless import FrameRenderer, write_video
-from .snapshot import SceneSnapshot
+from warp_paper.viewer.headless import FrameRenderer, write_video
+from warp_paper.viewer.snapshot import SceneSnapshot
 
 __all__ = ["FrameWriter"]
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .snapshot import SceneSnapshot, sym2_max_eig
+from warp_paper.viewer.snapshot import SceneSnapshot, sym2_max_eig
 
 __all__ = ["DOUBLE_ARROW", "ARROW", "SQUARE", "DIAMOND", "INSTANCE_FLOATS", "separation_glyphs",
            "fixed_node_markers", "load_arrows", "crack_tip_markers", "drag_markers"]

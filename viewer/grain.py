@@ -1,8 +1,8 @@
-"""Procedural paper grain: a tileable turbulence texture (PAPER.md 8's n_t on a periodic lattice).
+"""Procedural paper grain: a tileable turbulence texture (docs/method.md section 8's n_t on a periodic lattice).
 
 The torn-edge mask is the texture module's; this is only the sheet's surface. It must tile (the
 sheet samples it with GL_REPEAT in material coordinates), so it uses its own periodic gradient
-lattice instead of the 256-cell Perlin table of :mod:`warp_paper.kernels.noise`.
+lattice instead of the 256-cell Perlin table of :mod:`warp_paper.kernels.texture.noise`.
 """
 
 from __future__ import annotations

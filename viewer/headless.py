@@ -8,12 +8,12 @@ from importlib.util import find_spec
 from pathlib import Path
 from typing import Optional
 
-from .camera import Camera
-from .gpu import headless_context
-from .renderer import Renderer, RenderOptions
-from .session import SimSession
-from .snapshot import SceneSnapshot
-from .torn import TornEdgeBuilder
+from warp_paper.viewer.camera import Camera
+from warp_paper.viewer.gpu import headless_context
+from warp_paper.viewer.renderer import Renderer, RenderOptions
+from warp_paper.viewer.session import SimSession
+from warp_paper.viewer.snapshot import SceneSnapshot
+from warp_paper.viewer.torn import TornEdgeBuilder
 
 __all__ = ["HeadlessResult", "FrameRenderer", "render_frames", "write_video"]
 

@@ -6,7 +6,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .snapshot import sym2_max_eigenvalue
+from warp_paper.viewer.snapshot import sym2_max_eigenvalue
 
 __all__ = ["colormap", "stress_range", "legend_image", "max_principal_stress"]
 

@@ -3,7 +3,7 @@
 Passes, in order, into an offscreen target cleared to (0, 0, 0, 0):
 
 1. sheet: premultiplied paper (colour, coverage 1), with procedural grain or the stress map;
-2. torn edges (PAPER.md 8, :mod:`warp_paper.texture`): inner-half strips scale the coverage by
+2. torn edges (docs/method.md section 8, :mod:`warp_paper.texture.atlas`): inner-half strips scale the coverage by
    the mask (blend dst *= src), outer-half strips add it (dst += src, clamped at 1), so the two
    halves of a closed crack sum to full paper and an open crack shows its torn fibres;
 3. background under the result (dst += background * (1 - coverage)): the crack shows it;
@@ -26,13 +26,13 @@ from typing import Optional
 import moderngl
 import numpy as np
 
-from . import glyphs, shaders
-from .camera import Camera
-from .gpu import Stream, texture_from_array
-from .grain import paper_grain
-from .legend import colormap, legend_image, max_principal_stress, stress_range
-from .snapshot import SceneSnapshot
-from .torn import TornEdges
+from warp_paper.viewer import glyphs, shaders
+from warp_paper.viewer.camera import Camera
+from warp_paper.viewer.gpu import Stream, texture_from_array
+from warp_paper.viewer.grain import paper_grain
+from warp_paper.viewer.legend import colormap, legend_image, max_principal_stress, stress_range
+from warp_paper.viewer.snapshot import SceneSnapshot
+from warp_paper.viewer.torn import TornEdges
 
 __all__ = ["RenderOptions", "Renderer", "BACKGROUND", "PAPER"]
 

@@ -9,7 +9,7 @@ from typing import Optional
 from warp_paper.errors import SimulationError
 from warp_paper.simulation import Simulator, StepRecord
 
-from .snapshot import SceneSnapshot, SnapshotTaker
+from warp_paper.viewer.snapshot import SceneSnapshot, SnapshotTaker
 
 __all__ = ["SimSession", "default_drag_stiffness", "describe_step"]
 

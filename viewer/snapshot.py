@@ -17,7 +17,7 @@ from typing import Optional
 
 import numpy as np
 
-from warp_paper.mesh import unique_edges
+from warp_paper.geometry import unique_edges
 from warp_paper.model import CrackEdges, Model
 
 __all__ = ["SceneSnapshot", "SnapshotTaker", "sym2_max_eig", "sym2_max_eigenvalue", "crack_tip_nodes",
@@ -36,7 +36,7 @@ class SceneSnapshot:
     of one topology, so a renderer can tell a topology change by their identity (a
     SnapshotTaker also shares node_rest_position, node_toughness, node_fixed and node_load).
     tri_stress: (M, 2, 2) float64 Cauchy stress [Pa], NaN where not analysed yet.
-    node_separation: (N, 2, 2) float64 separation tensor zeta [N] (PAPER.md 6), zero where unknown.
+    node_separation: (N, 2, 2) float64 separation tensor zeta [N] (docs/method.md section 6), zero where unknown.
     node_toughness: (N,) float64 fracture threshold tau_i [N].
     node_fixed: (N,) bool. node_load: (N, 2) float64 applied load [N].
     crack_tips: (K,) int32 nodes where a crack ends inside the sheet.
@@ -151,7 +151,7 @@ def crack_tip_nodes(cracks: CrackEdges) -> np.ndarray:
     """(K,) int32 crack-tip nodes: a node shared by a crack edge and its partner.
 
     Along a crack the two sides have separate copies of every node; only at a tip inside the sheet
-    does one node still belong to both sides (PAPER.md 7: q stays one node).
+    does one node still belong to both sides (docs/method.md section 7: q stays one node).
     """
     if cracks.count == 0:
         return np.zeros(0, np.int32)

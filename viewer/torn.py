@@ -1,8 +1,8 @@
-"""Torn-edge strips and their mask texture for the renderer (PAPER.md 8).
+"""Torn-edge strips and their mask texture for the renderer (docs/method.md section 8).
 
-The geometry is :func:`warp_paper.crack_geometry.crack_strips` (mitred strips straddling each
+The geometry is :func:`warp_paper.texture.crack_geometry.crack_strips` (mitred strips straddling each
 crack side; the crack polylines are chained once per change of the cracks and only moved to each
-snapshot's positions) and the mask is :class:`warp_paper.texture.TornEdgeAtlas` (turbulence
+snapshot's positions) and the mask is :class:`warp_paper.texture.atlas.TornEdgeAtlas` (turbulence
 coverage that both sides of a crack share). This module only hands their arrays to the renderer
 as a :class:`TornEdges`, which a test can also build by hand.
 """
@@ -15,10 +15,10 @@ from typing import Optional
 
 import numpy as np
 
-from warp_paper.crack_geometry import crack_polylines, strip_mesh
-from warp_paper.texture import TornEdgeAtlas, TornEdgeStyle
+from warp_paper.texture.crack_geometry import crack_polylines, strip_mesh
+from warp_paper.texture.atlas import TornEdgeAtlas, TornEdgeStyle
 
-from .snapshot import SceneSnapshot
+from warp_paper.viewer.snapshot import SceneSnapshot
 
 __all__ = ["TornEdges", "TornEdgeBuilder"]
 

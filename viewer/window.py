@@ -15,11 +15,11 @@ import numpy as np
 
 from warp_paper.errors import GLUnavailable
 
-from .camera import Camera
-from .renderer import Renderer, RenderOptions
-from .session import SimSession, default_drag_stiffness
-from .torn import TornEdgeBuilder
-from .worker import SimThread
+from warp_paper.viewer.camera import Camera
+from warp_paper.viewer.renderer import Renderer, RenderOptions
+from warp_paper.viewer.session import SimSession, default_drag_stiffness
+from warp_paper.viewer.torn import TornEdgeBuilder
+from warp_paper.viewer.worker import SimThread
 
 __all__ = ["ViewerWindow", "KEYS", "help_text"]
 
@@ -126,7 +126,7 @@ class ViewerWindow:
 
     def _match_texels_to_pixels(self) -> None:
         """After zooming by more than TEXEL_RETUNE, rebuild the torn-edge mask at the new pixel
-        size (PAPER.md 8: detail finer than a pixel is wasted, coarser looks blocky)."""
+        size (docs/method.md section 8: detail finer than a pixel is wasted, coarser looks blocky)."""
         texel = max(self.camera.pixel_size(), self._min_texel)
         if not 1.0 / TEXEL_RETUNE < texel / self.torn.texel_world_size < TEXEL_RETUNE:
             self.torn.set_texel_world_size(texel)
@@ -166,7 +166,7 @@ class ViewerWindow:
         return path
 
     def change_octaves(self, delta: int) -> None:
-        """More or fewer turbulence octaves n in the torn edges (PAPER.md 8, the paper's Fig. 12)."""
+        """More or fewer turbulence octaves n in the torn edges (docs/method.md section 8, the paper's Fig. 12)."""
         n = int(np.clip(self.torn.octaves + delta, 1, 10))
         self.torn.set_octaves(n)
         self._drawn = (None, None)

@@ -12,8 +12,8 @@ from __future__ import annotations
 import threading
 from typing import Callable, Optional
 
-from .session import SimSession
-from .snapshot import SceneSnapshot
+from warp_paper.viewer.session import SimSession
+from warp_paper.viewer.snapshot import SceneSnapshot
 
 __all__ = ["SimThread"]
 

@@ -1,21 +1,34 @@
 """warp-paper: paper tearing by FEM, a separation tensor and a crack-following mesh rebuild.
 
-The core (this package) never imports moderngl or glfw; the Warp kernels live in
-``warp_paper.kernels`` and the display in ``warp_paper.viewer``.
+The public API (docs/method.md describes what it computes):
+
+- scenarios: :class:`Scenario` (a built preset or TOML file), :func:`load_config`,
+  :func:`build`, :func:`list_presets`;
+- simulation: :class:`Simulator` (steps a model), :class:`SimConfig`, :class:`StepRecord`;
+- data: :class:`Model`, :class:`Control`, :class:`State`, :class:`Material`,
+  :class:`CrackEdges`, :class:`NodeMap`, :class:`FractureEvent`;
+- meshes: :class:`Mesh`, :func:`grid_mesh`, :func:`equilateral_mesh`, :func:`polygon_mesh`;
+- errors: :class:`WarpPaperError` and its kinds (:mod:`warp_paper.errors`).
+
+The packages, each above the ones it imports: ``model`` (with ``errors``, ``geometry``,
+``files``), ``mesh``, ``fem``, then ``solvers``, ``fracture`` and ``texture``, ``simulation``,
+and ``app`` (configuration, runs, outputs, the CLI). The Warp kernels live in
+``warp_paper.kernels`` and the display in ``warp_paper.viewer``; the core never imports the viewer,
+moderngl or glfw.
 """
 
-from importlib.metadata import PackageNotFoundError, version
-
-from .errors import InputError, MeshError
+from .app.config import Scenario, build, list_presets, load_config
+from .errors import InputError, MeshError, SimulationError, SingularSystemError, WarpPaperError
 from .mesh import Mesh, equilateral_mesh, grid_mesh, polygon_mesh
 from .model import Control, CrackEdges, FractureEvent, Material, Model, NodeMap, State
-
-try:
-    __version__ = version("warp-paper")  # the one version: pyproject.toml's, as installed
-except PackageNotFoundError:  # the sources without an installation
-    __version__ = "unknown"
+from .simulation import SimConfig, Simulator, StepRecord
+from .version import __version__
 
 __all__ = [
-    "Mesh", "MeshError", "grid_mesh", "equilateral_mesh", "polygon_mesh",
-    "Model", "Control", "State", "Material", "CrackEdges", "NodeMap", "FractureEvent", "InputError",
+    "__version__",
+    "Scenario", "build", "load_config", "list_presets",
+    "Simulator", "SimConfig", "StepRecord",
+    "Model", "Control", "State", "Material", "CrackEdges", "NodeMap", "FractureEvent",
+    "Mesh", "grid_mesh", "equilateral_mesh", "polygon_mesh",
+    "WarpPaperError", "InputError", "MeshError", "SimulationError", "SingularSystemError",
 ]

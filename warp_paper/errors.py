@@ -44,7 +44,7 @@ class MeshError(WarpPaperError, ValueError):
 
 class CheckpointError(InputError):
     """A checkpoint file that is damaged, crafted or not a checkpoint: what is wrong with it
-    (warp_paper.checkpoint.load_checkpoint names the file)."""
+    (warp_paper.app.checkpoint.load_checkpoint names the file)."""
 
 
 class SimulationError(WarpPaperError, RuntimeError):

@@ -1,8 +1,8 @@
 """The one data path: Model (topology, rest data, material), Control (loads, fixed nodes), State
 (positions, displacement, analysis outputs), and the NodeMap a rebuild returns.
 
-Arrays live on the host as NumPy; :mod:`warp_paper.analysis` mirrors what the kernels need on the
-device. Only :func:`warp_paper.rebuild.rebuild` changes topology.
+Arrays live on the host as NumPy; :mod:`warp_paper.fracture.analysis` mirrors what the kernels need on the
+device. Only :func:`warp_paper.fracture.rebuild.rebuild` changes topology.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from typing import Optional
 import numpy as np
 
 from .errors import InputError
-from .mesh import Mesh, signed_areas, unique_edges
+from .geometry import signed_areas, unique_edges
 
 __all__ = ["Material", "CrackEdges", "Model", "Control", "State", "NodeMap", "FractureEvent"]
 
@@ -24,7 +24,7 @@ UNTIL = ("steps", "separated", "events")
 
 @dataclass(frozen=True)
 class FractureEvent:
-    """A node that fractures: the crack runs through it perpendicular to ``normal`` (PAPER.md 6).
+    """A node that fractures: the crack runs through it perpendicular to ``normal`` (docs/method.md section 6).
 
     node: node index. normal: (2,) unit crack normal (the separation tensor's eigenvector).
     eigenvalue: the separation tensor's largest eigenvalue there [N].
@@ -37,7 +37,7 @@ class FractureEvent:
 
 @dataclass(frozen=True)
 class Material:
-    """Sheet material (PAPER.md section 2); SI units.
+    """Sheet material (docs/method.md section 2); SI units.
 
     E: Young's modulus [Pa]. A: cross-section of every truss bar [m^2]. t: sheet thickness [m].
     nu: Poisson ratio (CST model only). tau: toughness, the separation-eigenvalue threshold [N].
@@ -100,7 +100,9 @@ class Model:
     topology: Optional[object] = None
 
     @classmethod
-    def from_mesh(cls, mesh: Mesh, material: Material | None = None) -> "Model":
+    def from_mesh(cls, mesh, material: Material | None = None) -> "Model":
+        """The model of a :class:`~warp_paper.mesh.Mesh` (its positions as the rest positions)
+        with ``material`` (the default one when None)."""
         return cls(mesh.node_position.copy(), mesh.tri_nodes.copy(), material or Material())
 
     @property
@@ -251,7 +253,7 @@ class State:
     time: simulated time [s]; step: step counter.
     node_position: (N, 2) float64, the configuration K is assembled on [m].
     node_displacement: (N, 2) float64, the last solve's displacement [m].
-    analysis: the step's analysis (an :class:`~warp_paper.analysis.AnalysisResult`, or anything
+    analysis: the step's analysis (an :class:`~warp_paper.fracture.analysis.AnalysisResult`, or anything
     with its fields), None before one ran. It gives tri_stress, tri_stress_tensile,
     tri_stress_compressive ((M, 2, 2) [Pa]), node_force_tensile, node_force_compressive
     ((N, 2) [N]) and node_separation ((N, 2, 2) [N]), read from the device on first access.

@@ -19,7 +19,7 @@ import warp as wp
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from bench.common import add_results_option, machine, median_time, write_results  # noqa: E402
-from warp_paper.kernels import split  # noqa: E402
+from warp_paper.kernels.fracture import split  # noqa: E402
 from warp_paper.kernels.types import linalg  # noqa: E402
 
 la = linalg(wp.float64)

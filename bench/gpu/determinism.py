@@ -16,7 +16,7 @@ import warp as wp
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from bench.common import add_results_option, median_time, write_results  # noqa: E402
 from warp_paper import grid_mesh  # noqa: E402
-from warp_paper.analysis import FractureAnalysis  # noqa: E402
+from warp_paper.fracture.analysis import FractureAnalysis  # noqa: E402
 from warp_paper.model import Material  # noqa: E402
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

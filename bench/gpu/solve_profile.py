@@ -18,7 +18,7 @@ import warp as wp
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from bench.bench_analysis import simulator  # noqa: E402
 from bench.common import add_results_option, machine, median_time, write_results  # noqa: E402
-from warp_paper.kernels import krylov  # noqa: E402
+from warp_paper.kernels.solvers import krylov  # noqa: E402
 
 
 def main(argv=None):

@@ -9,15 +9,16 @@ import contextlib
 @contextlib.contextmanager
 def cholmod_options(options: dict):
     """CHOLMOD with ``options``: the Simulator's solver factory, wrapped for the block."""
-    from warp_paper import simulation, solver
+    from warp_paper.simulation import simulator
+    from warp_paper.solvers import CholmodSolver
 
-    made = simulation.make_solver
+    made = simulator.make_solver
 
     def make(name, *args, **kwargs):
-        return solver.CholmodSolver(**options) if name == "cholmod" else made(name, *args, **kwargs)
+        return CholmodSolver(**options) if name == "cholmod" else made(name, *args, **kwargs)
 
-    simulation.make_solver = make
+    simulator.make_solver = make
     try:
         yield
     finally:
-        simulation.make_solver = made
+        simulator.make_solver = made

@@ -21,8 +21,8 @@ from presets import run_cases  # noqa: E402
 
 
 def main() -> int:
-    from warp_paper.cli import main as cli_main
-    from warp_paper.warp_init import init_warp
+    from warp_paper.app.cli import main as cli_main
+    from warp_paper.app.warp_init import init_warp
 
     init_warp()
     import numpy as np

@@ -1,0 +1,1 @@
+"""Texture kernels: Perlin and turbulence noise for the torn edges (docs/method.md section 8)."""

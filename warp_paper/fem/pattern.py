@@ -1,0 +1,174 @@
+"""The reduced stiffness system K_ff u_f = F_f - K_fp u_p (docs/method.md section 2).
+
+Layout: every triangle owns 24 consecutive COO entries, entry 24 t + 4 b + 2 r + c holding
+(r, c) of its block b (:data:`~warp_paper.kernels.fem.stiffness.BLOCK_PAIRS`), stored in the lower
+triangle (row >= col) of K_ff. An entry that is dropped (an eliminated DOF, or the upper half of
+a diagonal block) points at (0, 0) and the kernel writes 0 there. Duplicate (row, col) pairs
+(an edge shared by two triangles) are summed by the solver, as the paper's double-counted bars
+are. Because a triangle's entries depend only on its own nodes, a rebuild that keeps the reduced
+numbering of the old DOFs updates just the triangles it changed or appended (:meth:`updated`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from warp_paper.kernels.fem.stiffness import BLOCK_PAIRS
+
+__all__ = ["StiffnessPattern", "ENTRIES_PER_TRI"]
+
+ENTRIES_PER_TRI = 24
+_R = np.array([0, 0, 1, 1])
+_C = np.array([0, 1, 0, 1])
+_UPPER_OF_DIAGONAL = ((BLOCK_PAIRS[:, 0] == BLOCK_PAIRS[:, 1])[:, None] & (_R < _C)[None, :]).reshape(-1)
+
+
+@dataclass(eq=False)
+class StiffnessPattern:
+    """COO pattern of the reduced stiffness matrix.
+
+    node_count: N. dof_free: (2N,) int32, the reduced index of each DOF or -1 when eliminated
+    (fixed, or a node of a piece removed from the solve). free_count: reduced system size.
+    rows, cols: (24 M,) int32 reduced indices, rows >= cols ((0, 0) for dropped entries).
+    solved: (2N,) bool, dof_free >= 0; the reduced indices ascend with the full ones, so the
+    reduced vector is the full one at these DOFs, in order. All four are views of buffers with
+    spare capacity, so :meth:`updated` appends without copying.
+    """
+
+    node_count: int
+    dof_free: np.ndarray
+    free_count: int
+    rows: np.ndarray
+    cols: np.ndarray
+    buffers: tuple = field(default=None, repr=False)  # (rows, cols, dof_free, solved) with capacity
+    solved: np.ndarray = field(default=None, repr=False)
+
+    def __post_init__(self):
+        if self.solved is None:
+            self.solved = self.dof_free >= 0
+
+    @staticmethod
+    def _dofs(node_solved: np.ndarray, capacity: int):
+        """(dof_free, solved) buffers of ``capacity`` DOFs with the first 2N filled, and the free count."""
+        n = 2 * node_solved.shape[0]
+        solved = np.zeros(capacity, dtype=bool)
+        solved[:n] = np.repeat(node_solved, 2)
+        free = int(np.count_nonzero(solved[:n]))
+        dof_free = np.full(capacity, -1, dtype=np.int32)
+        dof_free[:n][solved[:n]] = np.arange(free, dtype=np.int32)
+        return dof_free, solved, free
+
+    @classmethod
+    def build(cls, tri_nodes: np.ndarray, node_solved: np.ndarray) -> "StiffnessPattern":
+        """Pattern for triangles (M, 3) and the (N,) bool mask of nodes whose DOFs are solved for."""
+        n_dofs = 2 * len(node_solved)
+        dof_free, solved, free = cls._dofs(node_solved, max(16, n_dofs * 5 // 4))
+        capacity = max(16, len(tri_nodes) * 5 // 4) * ENTRIES_PER_TRI
+        rows, cols = np.zeros(capacity, np.int32), np.zeros(capacity, np.int32)
+        n = len(tri_nodes) * ENTRIES_PER_TRI
+        pattern = cls(len(node_solved), dof_free[:n_dofs], free, rows[:n], cols[:n], (rows, cols, dof_free, solved),
+                      solved[:n_dofs])
+        pattern._fill(tri_nodes, np.arange(len(tri_nodes)))
+        return pattern
+
+    def updated(self, tri_nodes: np.ndarray, node_solved: np.ndarray, changed: np.ndarray) -> "StiffnessPattern":
+        """The pattern after a rebuild that changed or appended the triangles ``changed``.
+
+        Incremental (the cost of the change) when every old node keeps its solved flag, as when a
+        rebuild only appends nodes: the old DOFs keep their reduced indices and the appended ones
+        number on from free_count. A full build otherwise. This pattern's buffers are reused (a
+        pattern has one successor).
+        """
+        n_old, n_new = self.node_count, len(node_solved)
+        if n_new < n_old or not np.array_equal(node_solved[:n_old], self.solved[0: 2 * n_old: 2]):
+            return self.build(tri_nodes, node_solved)
+        rows, cols, dof_buf, solved_buf = self.buffers
+        if dof_buf.shape[0] < 2 * n_new:
+            grow = max(2 * n_new, dof_buf.shape[0] * 3 // 2)
+            dof_buf, solved_buf = np.resize(dof_buf, grow), np.resize(solved_buf, grow)
+        tail = np.repeat(node_solved[n_old:], 2)
+        k = int(np.count_nonzero(tail))
+        solved_buf[2 * n_old: 2 * n_new] = tail
+        dof_buf[2 * n_old: 2 * n_new] = -1
+        dof_buf[2 * n_old: 2 * n_new][tail] = np.arange(self.free_count, self.free_count + k, dtype=np.int32)
+        n = len(tri_nodes) * ENTRIES_PER_TRI
+        if rows.shape[0] < n:
+            grow = max(n, rows.shape[0] * 3 // 2)
+            rows, cols = np.resize(rows, grow), np.resize(cols, grow)
+        pattern = StiffnessPattern(n_new, dof_buf[: 2 * n_new], self.free_count + k, rows[:n], cols[:n],
+                                   (rows, cols, dof_buf, solved_buf), solved_buf[: 2 * n_new])
+        pattern._fill(tri_nodes, np.asarray(changed, dtype=np.int64))
+        return pattern
+
+    def _fill(self, tri_nodes: np.ndarray, tris: np.ndarray) -> None:
+        if tris.size == 0:
+            return
+        t = tri_nodes[tris]
+        ni, nj = t[:, BLOCK_PAIRS[:, 0]], t[:, BLOCK_PAIRS[:, 1]]  # (k, 6)
+        grow = self.dof_free[2 * ni[:, :, None] + _R].reshape(-1, ENTRIES_PER_TRI)
+        gcol = self.dof_free[2 * nj[:, :, None] + _C].reshape(-1, ENTRIES_PER_TRI)
+        keep = (grow >= 0) & (gcol >= 0) & ~_UPPER_OF_DIAGONAL
+        at = (tris[:, None] * ENTRIES_PER_TRI + np.arange(ENTRIES_PER_TRI)).reshape(-1)
+        self.rows[at] = np.where(keep, np.maximum(grow, gcol), 0).reshape(-1)
+        self.cols[at] = np.where(keep, np.minimum(grow, gcol), 0).reshape(-1)
+
+    @property
+    def nnz(self) -> int:
+        return int(self.rows.shape[0])
+
+    def reduce(self, node_vector: np.ndarray) -> np.ndarray:
+        """(N, 2) per-node vector -> (free_count,) reduced vector (a copy)."""
+        return node_vector.reshape(-1)[self.solved]
+
+    def expand(self, reduced: np.ndarray, fill: np.ndarray | None = None) -> np.ndarray:
+        """(free_count,) reduced vector -> (N, 2), eliminated DOFs taken from ``fill`` (or 0)."""
+        flat = np.zeros(2 * self.node_count) if fill is None else fill.reshape(-1).astype(np.float64)
+        flat[self.solved] = reduced
+        return flat.reshape(-1, 2)
+
+    def submatrix(self, values: np.ndarray, dofs: np.ndarray, tris: np.ndarray | None = None) -> np.ndarray:
+        """Dense symmetric K_ff[dofs, dofs] for a small index set: one pass over the entries, or
+        over the entries of ``tris`` alone when given (they must hold every triangle of the dofs'
+        nodes, e.g. :meth:`incident_triangles`)."""
+        rows, cols, vals = self.rows, self.cols, values
+        if tris is not None:
+            at = (np.asarray(tris, dtype=np.int64)[:, None] * ENTRIES_PER_TRI + np.arange(ENTRIES_PER_TRI)).reshape(-1)
+            rows, cols, vals = rows[at], cols[at], values[at]
+        where = np.full(self.free_count, -1, dtype=np.int64)
+        where[dofs] = np.arange(len(dofs))
+        r, c = where[rows], where[cols]
+        m = (r >= 0) & (c >= 0)
+        out = np.zeros((len(dofs), len(dofs)))
+        np.add.at(out, (r[m], c[m]), vals[m])
+        off = m & (rows != cols)
+        np.add.at(out, (c[off], r[off]), vals[off])
+        return out
+
+    def incident_triangles(self, tri_nodes: np.ndarray, dofs: np.ndarray) -> np.ndarray:
+        """Triangles with a node that owns one of the reduced ``dofs`` (one gather over the triangles)."""
+        node = np.zeros(self.node_count, dtype=bool)
+        full = np.flatnonzero(self.dof_free >= 0)[np.asarray(dofs, dtype=np.int64)]
+        node[full // 2] = True
+        return np.flatnonzero(node[tri_nodes].any(axis=1))
+
+    def to_scipy(self, values: np.ndarray):
+        """The full symmetric reduced matrix as scipy CSR (duplicates kept as separate entries,
+        which products and ``toarray`` sum). The CSR structure is computed once per pattern, so
+        a later call costs one gather of the values."""
+        import scipy.sparse as sp
+
+        if getattr(self, "_csr", None) is None:
+            off = np.flatnonzero(self.rows != self.cols)
+            rows = np.concatenate([self.rows, self.cols[off]])
+            order = np.argsort(rows, kind="stable")  # a radix sort; column order within a row is free
+            self._csr_source = np.concatenate([np.arange(self.nnz), off])[order]
+            indices = np.concatenate([self.cols, self.rows[off]])[order]
+            indptr = np.zeros(self.free_count + 1, dtype=np.int64)
+            np.cumsum(np.bincount(rows, minlength=self.free_count), out=indptr[1:])
+            n = self.free_count
+            self._csr = sp.csr_matrix((values[self._csr_source], indices, indptr), shape=(n, n))
+        else:
+            np.take(values, self._csr_source, out=self._csr.data)
+        return self._csr

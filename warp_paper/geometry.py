@@ -1,0 +1,49 @@
+"""Plane geometry of triangle lists, shared by every layer: signed areas, orientation, edges.
+
+The bottom of the package (it imports only NumPy), so that the model, the meshes and the
+rebuild use one definition of each.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["signed_areas", "orient_ccw", "edge_key", "directed_edges", "unique_edges"]
+
+
+def signed_areas(node_position: np.ndarray, tri_nodes: np.ndarray) -> np.ndarray:
+    """Signed area of each triangle (positive when counter-clockwise), shape (M,)."""
+    a, b, c = (node_position[tri_nodes[:, k]] for k in range(3))
+    return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+
+
+def edge_key(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Order-independent int64 key of the undirected edges (a, b)."""
+    lo = np.minimum(a, b).astype(np.int64)
+    hi = np.maximum(a, b).astype(np.int64)
+    return (hi << 32) | lo
+
+
+def unique_edges(tri_nodes: np.ndarray) -> np.ndarray:
+    """(E, 2) int32 undirected edges of a triangle list, each once: sorted pairs (lo, hi) in
+    lexicographic order."""
+    a, b = directed_edges(np.asarray(tri_nodes))
+    lo = np.minimum(a, b).astype(np.int64)
+    hi = np.maximum(a, b).astype(np.int64)
+    key = np.unique((lo << 32) | hi)
+    return np.stack([key >> 32, key & 0xFFFFFFFF], axis=1).astype(np.int32)
+
+
+def directed_edges(tri_nodes: np.ndarray):
+    """(a, b): the directed edges a -> b of every triangle, three per triangle in triangle order."""
+    a = tri_nodes.reshape(-1)
+    b = tri_nodes[:, [1, 2, 0]].reshape(-1)
+    return a, b
+
+
+def orient_ccw(pos: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """A copy of the triangles ``tri`` with each clockwise one reversed (counter-clockwise at ``pos``)."""
+    tri = np.array(tri, dtype=np.int32)
+    neg = signed_areas(pos, tri) < 0
+    tri[neg] = tri[neg][:, [0, 2, 1]]
+    return tri

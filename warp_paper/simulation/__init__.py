@@ -1,0 +1,5 @@
+"""The step and the run: :class:`Simulator` owns a model, its control and state, and steps them."""
+
+from .simulator import SimConfig, Simulator, StepRecord
+
+__all__ = ["SimConfig", "Simulator", "StepRecord"]

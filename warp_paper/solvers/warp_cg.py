@@ -1,0 +1,58 @@
+"""warp-cg: Warp's Jacobi-preconditioned conjugate gradient on the Warp device
+(docs/method.md section 13)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import SingularSystemError
+from ..fem.pattern import StiffnessPattern
+from .base import SolveStats
+
+__all__ = ["WarpCGSolver"]
+
+
+class WarpCGSolver:
+    """Jacobi-preconditioned conjugate gradient in Warp, on the solver's device, warm-started
+    from the previous solution when the size is unchanged."""
+
+    name = "warp-cg"
+
+    def __init__(self, device: str = "cuda", rtol: float = 1e-10, max_iterations: int = 20000):
+        self.device = device
+        self.rtol = rtol
+        self.max_iterations = max_iterations
+        self.stats = SolveStats()
+        self._previous = None
+
+    def solve(self, pattern: StiffnessPattern, values: np.ndarray, rhs: np.ndarray, key=None,
+              touched_nodes=None, matvec=None, operator=None) -> np.ndarray:
+        import warp as wp
+        import warp.sparse as wps
+        from warp.optim.linear import cg, preconditioner
+
+        n = pattern.free_count
+        if n == 0:
+            return np.zeros(0)
+        off = pattern.rows != pattern.cols
+        rows = np.concatenate([pattern.rows, pattern.cols[off]])
+        cols = np.concatenate([pattern.cols, pattern.rows[off]])
+        vals = np.concatenate([values, values[off]]).astype(np.float64)
+        A = wps.bsr_from_triplets(n, n, wp.array(rows, dtype=wp.int32, device=self.device),
+                                  wp.array(cols, dtype=wp.int32, device=self.device),
+                                  wp.array(vals, dtype=wp.float64, device=self.device))
+        b = wp.array(rhs, dtype=wp.float64, device=self.device)
+        start = self._previous if self._previous is not None and self._previous.shape[0] == n else np.zeros(n)
+        x = wp.array(start, dtype=wp.float64, device=self.device)
+        M = preconditioner(A, "diag")
+        iters, residual, atol = cg(A, b, x, tol=self.rtol, maxiter=self.max_iterations, M=M, use_cuda_graph=False)
+        x_host = x.numpy()
+        if not np.all(np.isfinite(x_host)):
+            raise SingularSystemError("CG diverged: the stiffness matrix is singular or indefinite")
+        iters, residual, atol = (float(v.numpy()[0]) if hasattr(v, "numpy") else float(v) for v in (iters, residual, atol))
+        self.stats.last_iterations = int(iters)
+        if residual > atol:
+            raise SingularSystemError(f"warp-cg did not converge: residual {residual:.3g} > {atol:.3g} after "
+                                      f"{int(iters)} iterations (raise max_iterations or use --solver cholmod)")
+        self._previous = x_host
+        return x_host
