@@ -23,7 +23,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench.bench_analysis import simulator  # noqa: E402
 from bench.common import add_results_option, machine, print_table, write_results  # noqa: E402
-from warp_paper.solvers.amg.solver import rigid_body_modes  # noqa: E402
+from warp_paper.solvers.amg import rigid_body_modes  # noqa: E402
 
 
 def jacobi(fine: int = 1, coarse: int = 1) -> dict:
@@ -47,13 +47,10 @@ def system(grid: int):
     """The reduced K of the paper scene after one step, with its rigid-body modes."""
     sim = simulator(grid, "paper", "cpu", "cholmod")
     sim.step()
-    node_solved, _ = sim._solved_nodes()
-    pattern = sim._pattern(node_solved)
-    x = sim.state.node_position
-    K = pattern.to_scipy(sim.analysis.stiffness_values(x, sim.model.tri_nodes, sim.model.material,
-                                                       sim.config.element, pattern)).tocsr()
+    system = sim.next_system()
+    K = system.matrix().copy()  # a copy: the pattern keeps its CSR
     K.sum_duplicates()
-    return K, rigid_body_modes(x)[pattern.dof_free >= 0]
+    return K, rigid_body_modes(system.node_position)[system.pattern.dof_free >= 0]
 
 
 def measure(grid: int, name: str, options: dict, K, B) -> dict:
@@ -77,23 +74,21 @@ def warp_amg_precision(grid: int, device: str) -> list:
     iterations to 1e-9 on the paper scene after one step, and the stored bytes of its matrices."""
     import warp as wp
 
-    from warp_paper.solvers.amg.solver import WarpAMGSolver
+    from warp_paper.solvers import WarpAMGSolver
 
     sim = simulator(grid, "paper", device, "cholmod")
     sim.step()
-    node_solved, _ = sim._solved_nodes()
-    pattern = sim._pattern(node_solved)
-    x, model = sim.state.node_position, sim.model
-    values = sim.analysis.stiffness_values(x, model.tri_nodes, model.material, sim.config.element, pattern)
-    rhs = pattern.reduce(sim.control.node_load)
+    system = sim.next_system()
+    pattern = system.pattern
+    system.values  # noqa: B018  (assembled once, outside the timings)
     rows, solutions = [], {}
     for precision in ("float64", "float32"):
-        solver = WarpAMGSolver(sim.analysis, precision=precision)
+        solver = WarpAMGSolver(sim.device, precision=precision)
         t0 = time.perf_counter()
-        solutions[precision] = solver.solve(pattern, values, rhs, operator=(x, model.tri_nodes, model.material,
-                                                                            sim.config.element))
-        wp.synchronize_device(device)
-        mats = [m for lv in solver._levels for m in (lv.A, lv.P, lv.R) if m is not None] + [solver._P0_device]
+        solutions[precision] = solver.solve(system).node_displacement
+        wp.synchronize_device(sim.device)
+        hierarchy = solver.hierarchy
+        mats = [m for lv in hierarchy.levels for m in (lv.A, lv.P, lv.R) if m is not None] + [hierarchy.P0_device]
         stored = sum(m.data.shape[0] * (4 if precision == "float32" else 8) + 4 * m.indices.shape[0] for m in mats)
         rows.append({"grid": grid, "dofs": pattern.free_count, "precision": precision,
                      "iterations": solver.stats.last_iterations, "residual": solver.stats.last_residual,

@@ -36,13 +36,19 @@ def simulator(grid: int, mode: str, device: str, solver: str | None = None, dtyp
     return sc.simulator()
 
 
+def solver_phases(stats) -> dict:
+    """Seconds of the last solve's phases where the solver times them (warp-amg), else none."""
+    from warp_paper.solvers.amg import AMGStats
+
+    return stats.last_phases if isinstance(stats, AMGStats) else {}
+
+
 def tear_every_step(sim, first) -> tuple[int, float]:
     """Set the toughness to 0.9 of the largest separation eigenvalue of ``first`` (the record of
     ``sim``'s first step), so that the sheet tears every step; returns that node and eigenvalue."""
     value = np.linalg.eigvalsh(first.state.node_separation)[:, 1]
     node, largest = int(np.argmax(value)), float(value.max())
-    sim.model.material = dataclasses.replace(sim.model.material, tau=0.9 * largest)
-    sim._toughness = None  # the per-node toughness is cached per topology version
+    sim.model.material = dataclasses.replace(sim.model.material, tau=0.9 * largest)  # the toughness follows it
     return node, largest
 
 
@@ -58,7 +64,7 @@ def measure(grid: int, mode: str, device: str, steps: int) -> dict:
     return {"grid": grid, "mode": mode, "nodes": sim.model.node_count, "triangles": sim.model.tri_count,
             "analysis_ms": 1e3 * statistics.median(total),
             **{f"{k}_ms": 1e3 * statistics.median(v) for k, v in phases.items()},
-            "goal_ms": GOALS_MS.get(grid), "factorizations": sim.solver.stats.factorizations}
+            "goal_ms": GOALS_MS.get(grid), "factorizations": sim.solver.stats.factorizations}  # CHOLMOD's
 
 
 def main(argv=None) -> None:

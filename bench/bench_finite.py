@@ -30,13 +30,13 @@ def measure(triangles: float, device: str, repeat: int) -> dict:
     sc = build(name, apply_overrides(cfg, [f"mesh.grid={n}", "material.tau=1e30", f'run.device="{device}"']))
     sim = sc.simulator()
     sim.step()
-    model, an = sim.model, sim.analysis
+    model, an, dev = sim.model, sim.analysis, sim.device
     x, u = sim.state.node_position, sim.state.node_displacement
     result = an.evaluate(x, model.tri_nodes, u, model.material, "truss")
     fields = {f: result.device_array(f) for f in finite.FIELDS}
     sync = wp.synchronize_device if device.startswith("cuda") else None
-    check = median_time(lambda: finite.first_nonfinite_rows(fields, an.device), repeat=repeat, sync=sync)
-    kernel = median_time(lambda: finite.first_nonfinite_rows(fields, an.device, kernel=True), repeat=repeat,
+    check = median_time(lambda: finite.first_nonfinite_rows(fields, dev), repeat=repeat, sync=sync)
+    kernel = median_time(lambda: finite.first_nonfinite_rows(fields, dev, kernel=True), repeat=repeat,
                          sync=sync)
     del result  # else each evaluate below would first copy it to the host (AnalysisResult.materialize)
     evaluate = median_time(lambda: an.evaluate(x, model.tri_nodes, u, model.material, "truss"), repeat=repeat,

@@ -46,7 +46,8 @@ def setup(tris: int, device: str, dtype: str):
     import warp as wp
 
     from warp_paper import grid_mesh
-    from warp_paper.fracture.analysis import FractureAnalysis
+    from warp_paper.fem.device import resolve_device
+    from warp_paper.fem.device_mesh import DeviceMesh
     from warp_paper.fem.pattern import StiffnessPattern
     from warp_paper.kernels.fracture import forces, selection, separation, split
     from warp_paper.kernels.solvers import krylov
@@ -56,7 +57,7 @@ def setup(tris: int, device: str, dtype: str):
 
     n = grid_side(tris)
     mesh = grid_mesh(1.0, 1.0, n, n)
-    an = FractureAnalysis(device, dtype)
+    an = DeviceMesh(resolve_device(device), dtype)
     rng = np.random.default_rng(0)
     N, M = mesh.node_count, mesh.tri_count
     x = wp.array(mesh.node_position.astype(dtype), dtype=an.vec2, device=device)
@@ -72,7 +73,7 @@ def setup(tris: int, device: str, dtype: str):
     fp, fm, op, om = z(an.vec2, N), z(an.vec2, N), z(an.mat22, N), z(an.mat22, N)
     zeta, value, normal = z(an.mat22, N), z(an.scalar, N), z(an.vec2, N)
     tau, eligible, score = wp.full(N, 1.0, dtype=an.scalar, device=device), wp.ones(N, dtype=wp.int32, device=device), z(an.scalar, N)
-    offset, corner = an._node_corners(mesh.tri_nodes, N)
+    offset, corner = an.corners(mesh.tri_nodes, N).arrays()
     # the solver's matrix-free K v (float64 whatever the analysis precision)
     x64 = wp.array(mesh.node_position, dtype=krylov.vec2d, device=device)
     p64 = make_material_params(wp.float64, 3e9, 1e-6, 1e-4, 0.3, "truss")
@@ -89,7 +90,8 @@ def setup(tris: int, device: str, dtype: str):
         "split_tri_stress": lambda: split.split_tri_stress(s, sp, sm),
         "accumulate_node_forces": lambda: forces.accumulate_node_forces(x, tri, params, sp, sm, fp, fm, op, om),
         "gather_node_forces": lambda: forces.gather_node_forces(x, tri, params, sp, sm, offset, corner, fp, fm, op, om),
-        "stiffness_product": lambda: krylov.fine_apply(x64, tri, p64, offset, corner, mask, v64, v64, v64, 0, kv),
+        "stiffness_product": lambda: krylov.fine_apply(x64, tri, p64, offset, corner, mask, v64, v64, v64,
+                                                              krylov.Product.MULTIPLY, kv),
         "eval_node_separation": lambda: separation.eval_node_separation(fp, fm, op, om, zeta, value, normal),
         "score_fracture_nodes": lambda: selection.score_fracture_nodes(value, tau, eligible, score),
     }

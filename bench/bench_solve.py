@@ -24,23 +24,39 @@ from bench.common import add_results_option, grid_side, machine, median_time, pr
 
 
 def system(tris: int, device: str):
+    """A grid held at its bottom under a random load: (the mesh, its linear system, a function
+    assembling the values at given positions)."""
     from warp_paper import grid_mesh
-    from warp_paper.fracture.analysis import FractureAnalysis
+    from warp_paper.fem.assembly import stiffness_values
+    from warp_paper.fem.device import resolve_device
+    from warp_paper.fem.device_mesh import DeviceMesh
     from warp_paper.fem.pattern import StiffnessPattern
     from warp_paper.model import Material
+    from warp_paper.solvers import LinearSystem
 
     n = grid_side(tris)
     mesh = grid_mesh(1.0, 1.0, n, n)
     fixed = mesh.node_position[:, 1] <= 1e-12
     pattern = StiffnessPattern.build(mesh.tri_nodes, ~fixed)
-    an = FractureAnalysis(device)
+    dm = DeviceMesh(resolve_device(device))
     mat = Material()
-    assemble = lambda pos: an.stiffness_values(pos, mesh.tri_nodes, mat, "truss", pattern)  # noqa: E731
-    rhs = np.random.default_rng(0).normal(size=pattern.free_count)
-    return mesh, pattern, assemble, rhs
+    assemble = lambda pos: stiffness_values(dm, pos, mesh.tri_nodes, mat, "truss", pattern)  # noqa: E731
+    load = pattern.expand(np.random.default_rng(0).normal(size=pattern.free_count))
+    linear = LinearSystem(pattern, dm, mesh.node_position, mesh.tri_nodes, mat, "truss", load, None,
+                          np.ones(mesh.node_count, bool), None)
+    return mesh, linear, assemble
+
+
+def _ready(system):
+    """``system`` with its values and right-hand side assembled (kept by it: not timed again)."""
+    system.values, system.rhs  # noqa: B018
+    return system
 
 
 def main(argv=None) -> None:
+    from dataclasses import replace
+
+    from warp_paper.fem.device import resolve_device
     from warp_paper.solvers import CholmodSolver, ScipySolver, WarpCGSolver
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -51,35 +67,36 @@ def main(argv=None) -> None:
     sizes = [10 ** k for k in range(3, 6 if args.quick else 7)]
     rows = []
     for size in sizes:
-        mesh, pattern, assemble, rhs = system(size, args.device)
+        mesh, linear, assemble = system(size, args.device)
+        device = resolve_device(args.device)
         pos = mesh.node_position
-        moved = pos * (1 + 1e-4 * np.random.default_rng(1).normal(size=pos.shape))
-        values, values_moved = assemble(pos), assemble(moved)
+        moved = _ready(replace(linear, node_position=pos * (1 + 1e-4 * np.random.default_rng(1).normal(size=pos.shape))))
+        linear, kept = _ready(linear), _ready(replace(linear, version=("k",)))
         reps = 3 if size >= 1e5 else 7
-        row = {"triangles": mesh.tri_count, "dofs": pattern.free_count,
+        row = {"triangles": mesh.tri_count, "dofs": linear.pattern.free_count,
                "assemble_ms": 1e3 * median_time(lambda: assemble(pos), repeat=reps)}
-        fresh = CholmodSolver(refactor_below=0)
-        row["cholmod_factor_solve_ms"] = 1e3 * median_time(lambda: CholmodSolver().solve(pattern, values, rhs), repeat=reps)
-        fresh.solve(pattern, values, rhs, key="k")
-        row["cholmod_reuse_ms"] = 1e3 * median_time(lambda: fresh.solve(pattern, values, rhs, key="k"), repeat=reps)
+        fresh = CholmodSolver(device, refactor_below=0)
+        row["cholmod_factor_solve_ms"] = 1e3 * median_time(lambda: CholmodSolver(device).solve(linear), repeat=reps)
+        fresh.solve(kept)
+        row["cholmod_reuse_ms"] = 1e3 * median_time(lambda: fresh.solve(kept), repeat=reps)
 
         def stale():
-            s = CholmodSolver(refactor_below=0)
-            s.solve(pattern, values, rhs)
+            s = CholmodSolver(device, refactor_below=0)
+            s.solve(linear)
             t0 = time.perf_counter()
-            s.solve(pattern, values_moved, rhs)
+            s.solve(moved)
             stale.iterations = s.stats.last_iterations
             return time.perf_counter() - t0
 
         row["cholmod_stale_cg_ms"] = 1e3 * float(np.median([stale() for _ in range(reps)]))
         row["stale_cg_iterations"] = stale.iterations
         if size <= 2e5:  # SuperLU on 1e6 triangles (1e6 DOFs) takes many minutes
-            row["scipy_spsolve_ms"] = 1e3 * median_time(lambda: ScipySolver().solve(pattern, values, rhs), repeat=1, warmup=0)
-        if args.device.startswith("cuda") or size <= 1e4:
-            cg = WarpCGSolver(device=args.device, rtol=1e-8)
-            row["warp_cg_ms"] = 1e3 * median_time(lambda: WarpCGSolver(device=args.device, rtol=1e-8).solve(pattern, values, rhs),
+            row["scipy_spsolve_ms"] = 1e3 * median_time(lambda: ScipySolver(device).solve(linear), repeat=1, warmup=0)
+        if device.is_cuda or size <= 1e4:
+            cg = WarpCGSolver(device, rtol=1e-8)
+            row["warp_cg_ms"] = 1e3 * median_time(lambda: WarpCGSolver(device, rtol=1e-8).solve(linear),
                                                   repeat=3, warmup=1)
-            cg.solve(pattern, values, rhs)
+            cg.solve(linear)
             row["warp_cg_iterations"] = cg.stats.last_iterations
         rows.append(row)
         print(f"  {mesh.tri_count} triangles done", file=sys.stderr, flush=True)

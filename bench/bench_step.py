@@ -35,17 +35,19 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
            sweeps: int | None = None, dtype: str = "float64", amg_precision: str | None = None) -> dict:
     import warp as wp
 
+    from bench.bench_analysis import simulator, solver_phases, tear_every_step
     from bench.peers import loop_analysis, vectorised_analysis
-    from bench.bench_analysis import simulator, tear_every_step
+    from warp_paper.solvers.amg import AMGStats
     import warp_paper.simulation  # noqa: F401  (loaded before the baseline, as are NumPy and Warp)
 
     wp.init()
     memory = SizeMemory()
     sim = simulator(grid, "paper", device, solver, dtype)
-    if sweeps is not None:
-        sim.solver.sweeps = sweeps  # before the first solve: nothing is captured yet
-    if amg_precision is not None:
-        sim.solver.precision = amg_precision  # before the first set-up
+    options = {k: v for k, v in (("sweeps", sweeps), ("precision", amg_precision)) if v is not None}
+    if options:  # warp-amg's, before the first solve
+        from warp_paper.solvers import WarpAMGSolver
+
+        sim.solver = WarpAMGSolver(sim.device, **options)
     t0 = time.perf_counter()
     first = sim.step()
     first_s = time.perf_counter() - t0
@@ -57,7 +59,7 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
         times.append(time.perf_counter() - t0)
         events += len(rec.events)
         iterations.append(sim.solver.stats.last_iterations)
-        for k, v in (getattr(sim.solver.stats, "last_phases", None) or {}).items():
+        for k, v in solver_phases(sim.solver.stats).items():
             phases.setdefault(f"solve_{k}", []).append(v)
         for k, v in rec.timings.items():
             phases.setdefault(k, []).append(v)
@@ -67,15 +69,15 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
            **{f"{k}_ms": 1e3 * statistics.median(v) for k, v in phases.items()},
            **memory.row(first.tri_count), "paper_s": PAPER_SECONDS.get(grid), "solver": sim.solver.name,
            "iterations": statistics.median(iterations), "iterations_max": max(iterations)}
-    if hasattr(sim.solver.stats, "setups"):
+    if isinstance(sim.solver.stats, AMGStats):
         row.update(setups=sim.solver.stats.setups, setup_s=sim.solver.stats.setup_seconds,
                    levels=list(sim.solver.stats.level_sizes))
     if row["paper_s"]:
         row["vs_paper"] = row["paper_s"] / (row["step_ms"] / 1e3)
     if peers:
-        m, model = sim.model.material, sim._initial[0]
-        args = (model.node_rest_position, model.tri_nodes, sim._initial[1].node_fixed, sim._initial[1].node_load,
-                m.E, m.A, m.t)
+        sim.reset()  # the initial model and control
+        m, model, control = sim.model.material, sim.model, sim.control
+        args = (model.node_rest_position, model.tri_nodes, control.node_fixed, control.node_load, m.E, m.A, m.t)
         for name, fn, limit in (("loop", loop_analysis, LOOP_PEER_MAX), ("scipy", vectorised_analysis, VECTOR_PEER_MAX)):
             if grid > limit:
                 continue

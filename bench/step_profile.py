@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from bench.bench_analysis import simulator, tear_every_step  # noqa: E402
+from bench.bench_analysis import simulator, solver_phases, tear_every_step  # noqa: E402
 from bench.common import add_results_option, machine, write_results  # noqa: E402
 
 
@@ -37,7 +37,7 @@ def profile(grid: int, steps: int, device: str, solver: str | None, top: int) ->
         times.append(time.perf_counter() - t0)
         for k, v in rec.timings.items():
             phases.setdefault(k, []).append(v)
-        for k, v in (getattr(sim.solver.stats, "last_phases", None) or {}).items():
+        for k, v in solver_phases(sim.solver.stats).items():
             phases.setdefault(f"solve_{k}", []).append(v)
         del rec  # as the runner does: an unread record copies nothing to the host
     stats = pstats.Stats(prof)

@@ -5,34 +5,52 @@ import numpy as np
 import pytest
 import warp as wp
 
+from dataclasses import replace
+
 import reference as ref
+from helpers import analysis, device_mesh, linear_system
 from warp_paper import Material
-from warp_paper.solvers.amg.solver import WarpAMGSolver
-from warp_paper.fracture.analysis import FractureAnalysis
-from warp_paper.fem.pattern import StiffnessPattern
-from warp_paper.kernels.solvers import krylov
-from warp_paper.kernels.fem.material import make_material_params
-from warp_paper.simulation import SimConfig, Simulator
 from warp_paper.errors import SingularSystemError
-from warp_paper.solvers import CholmodSolver
+from warp_paper.fem.assembly import apply_stiffness
+from warp_paper.fem.pattern import StiffnessPattern
+from warp_paper.kernels.fem.material import make_material_params
+from warp_paper.kernels.solvers import krylov
+from warp_paper.kernels.solvers.krylov import Product
+from warp_paper.simulation import SimConfig, Simulator
+from warp_paper.simulation.simulator import GPU_SOLVER_FROM, default_solver
+from warp_paper.solvers import CholmodSolver, WarpAMGSolver
 
 MATERIAL = Material(E=3.0e9, A=1.0e-6, t=1.0e-4, nu=0.3, tau=1e30)
 
 
-def _system(rng, device, n=20, element="truss", kind="grid"):
+def _system(rng, device, n=20, element="truss", kind="grid", rhs=None):
+    """A random mesh held at its bottom, and the system of a random reduced right-hand side on it
+    (or of ``rhs``)."""
     mesh = ref.random_mesh(rng, kind, n)
     pos = mesh.node_position
     fixed = pos[:, 1] <= pos[:, 1].min() + 1e-9
     pattern = StiffnessPattern.build(mesh.tri_nodes, ~fixed)
-    analysis = FractureAnalysis(device)
-    values = analysis.stiffness_values(pos, mesh.tri_nodes, MATERIAL, element, pattern)
-    return mesh, pattern, analysis, values
+    rhs = rng.normal(size=pattern.free_count) if rhs is None else rhs
+    return mesh, linear_system(device_mesh(device), pattern, pos, mesh.tri_nodes, MATERIAL, element, rhs=rhs)
+
+
+def _amg(system, **options):
+    return WarpAMGSolver(system.mesh.device, **options)
+
+
+def _cholmod(system):
+    return system.pattern.reduce(CholmodSolver(system.mesh.device).solve(system).node_displacement)
+
+
+def _reduced(system, solver):
+    return system.pattern.reduce(solver.solve(system).node_displacement)
 
 
 @pytest.mark.parametrize("element", ["truss", "cst"])
 @pytest.mark.parametrize("kind", ["grid", "equilateral", "polygon"])
 def test_matrix_free_product_matches_the_reference(device, element, kind, rng):
-    mesh, pattern, analysis, _ = _system(rng, device, n=6, element=element, kind=kind)
+    mesh, system = _system(rng, device, n=6, element=element, kind=kind)
+    pattern, dm = system.pattern, system.mesh
     pos, tri = mesh.node_position, mesh.tri_nodes
     K = ref.global_stiffness(pos, tri, MATERIAL.E, MATERIAL.A, MATERIAL.t, MATERIAL.nu, element)
     mask = (pattern.dof_free >= 0).astype(np.int32)
@@ -40,12 +58,12 @@ def test_matrix_free_product_matches_the_reference(device, element, kind, rng):
     full = np.where(m[:, None] & m[None, :], K, 0.0) + np.diag((~m).astype(float))  # blockdiag(K_ff, I)
     v, b, w = (rng.normal(size=2 * len(pos)) for _ in range(3))
     dev = lambda a: wp.array(a, dtype=wp.float64, device=device)  # noqa: E731
-    offset, corners = analysis._node_corners(tri, len(pos))
-    args = (wp.array(pos, dtype=krylov.vec2d, device=device), analysis._tri_nodes(tri),
+    offset, corners = dm.corners(tri, len(pos)).arrays()
+    args = (wp.array(pos, dtype=krylov.vec2d, device=device), dm.triangles(tri),
             make_material_params(wp.float64, MATERIAL.E, MATERIAL.A, MATERIAL.t, MATERIAL.nu, element),
             offset, corners, wp.array(mask, dtype=wp.int32, device=device))
     Av = full @ v
-    expected = {0: Av, 1: b - Av, 2: v + w * (b - Av), 3: b + Av}
+    expected = {Product.MULTIPLY: Av, Product.RESIDUAL: b - Av, Product.SWEEP: v + w * (b - Av), Product.ADD: b + Av}
     for mode, want in expected.items():
         out = wp.zeros(2 * len(pos), dtype=wp.float64, device=device)
         krylov.fine_apply(*args, dev(v), dev(b), dev(w), mode, out)
@@ -65,7 +83,7 @@ def test_csr_dot_and_cg_kernels_match_numpy(device, rng):
            wp.array(A.indices.astype(np.int32), dtype=wp.int32, device=device), dev(A.data))
     Av = A @ v
     for lanes in (False, True):  # a thread per row, a block of lanes per row
-        for mode, want in ((0, Av), (1, b - Av), (3, b + Av)):
+        for mode, want in ((Product.MULTIPLY, Av), (Product.RESIDUAL, b - Av), (Product.ADD, b + Av)):
             out = wp.zeros(300, dtype=wp.float64, device=device)
             krylov.csr_apply(*csr, dev(v), dev(b), dev(w), mode, out, lanes=lanes)
             np.testing.assert_allclose(out.numpy(), want, rtol=1e-12, atol=1e-12)
@@ -75,7 +93,7 @@ def test_csr_dot_and_cg_kernels_match_numpy(device, rng):
     x = rng.normal(size=300)
     for lanes in (False, True):
         out = wp.zeros(300, dtype=wp.float64, device=device)
-        krylov.csr_apply(*sq, dev(x), dev(b), dev(w), 2, out, lanes=lanes)
+        krylov.csr_apply(*sq, dev(x), dev(b), dev(w), Product.SWEEP, out, lanes=lanes)
         np.testing.assert_allclose(out.numpy(), x + w * (b - S @ x), rtol=1e-12, atol=1e-12)
     n = 1000 + krylov.CHUNK // 3  # not a multiple of the chunk
     a, c = rng.normal(size=n), rng.normal(size=n)
@@ -108,7 +126,7 @@ def test_device_matrix_products_match_numpy(device, layout, dtype, rng):
     assert M.layout == layout and M.nnz == A.nnz and M.stored >= A.nnz
     v, b, w = rng.normal(size=150), rng.normal(size=203), rng.normal(size=203)
     Av = stored @ v
-    for mode, want in ((0, Av), (1, b - Av), (3, b + Av)):
+    for mode, want in ((Product.MULTIPLY, Av), (Product.RESIDUAL, b - Av), (Product.ADD, b + Av)):
         out = wp.zeros(203, dtype=wp.float64, device=device)
         M.apply(dev(v), dev(b), dev(w), mode, out)
         np.testing.assert_allclose(out.numpy(), want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
@@ -117,7 +135,7 @@ def test_device_matrix_products_match_numpy(device, layout, dtype, rng):
     S.data = S.data.astype(dtype).astype(np.float64)
     x, b, w = rng.normal(size=150), rng.normal(size=150), rng.normal(size=150)
     out = wp.zeros(150, dtype=wp.float64, device=device)
-    square.apply(dev(x), dev(b), dev(w), 2, out)
+    square.apply(dev(x), dev(b), dev(w), Product.SWEEP, out)
     want = x + w * (b - S @ x)
     np.testing.assert_allclose(out.numpy(), want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
 
@@ -136,11 +154,11 @@ def test_compressed_rows_add_the_product_into_the_output(device, dtype, rng):
     assert M.rows.shape[0] == len(np.unique(rows[P.row])) and M.nnz == A.nnz
     v, b = rng.normal(size=60), rng.normal(size=5000)
     out = wp.array(b, dtype=wp.float64, device=device)
-    M.apply(wp.array(v, dtype=wp.float64, device=device), out, out, 3, out)
+    M.apply(wp.array(v, dtype=wp.float64, device=device), out, out, Product.ADD, out)
     want = b + stored @ v
     np.testing.assert_allclose(out.numpy(), want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
     other = wp.zeros(5000, dtype=wp.float64, device=device)
-    for mode, target in ((0, out), (3, other)):
+    for mode, target in ((Product.MULTIPLY, out), (Product.ADD, other)):
         with pytest.raises(ValueError, match="only adds"):
             M.apply(out, out, out, mode, target)
 
@@ -177,61 +195,63 @@ def test_default_layout_gives_lanes_to_small_levels_of_long_rows_on_a_gpu():
 @pytest.mark.parametrize("element", ["truss", "cst"])
 @pytest.mark.parametrize("n", [4, 24])
 def test_solve_matches_cholmod(device, element, n, rng):
-    mesh, pattern, analysis, values = _system(rng, device, n=n, element=element)
-    rhs = rng.normal(size=pattern.free_count)
-    expected = CholmodSolver().solve(pattern, values, rhs)
-    solver = WarpAMGSolver(analysis, rtol=1e-11)
-    x = solver.solve(pattern, lambda: values, rhs, operator=(mesh.node_position, mesh.tri_nodes, MATERIAL, element))
+    mesh, system = _system(rng, device, n=n, element=element)
+    expected = _cholmod(system)
+    solver = _amg(system, rtol=1e-11)
+    x = _reduced(system, solver)
     np.testing.assert_allclose(x, expected, rtol=1e-8, atol=1e-8 * np.abs(expected).max())
     assert solver.stats.setups == 1 and solver.stats.last_residual <= 1e-11
     assert (len(solver.stats.level_sizes) > 1) == (n == 24)  # n = 4 is a single (dense) level
     # A second, nearby right-hand side starts from the first solution: fewer iterations.
     first, kept = solver.stats.last_iterations, x.copy()
-    solver.solve(pattern, values, rhs * 1.001, operator=(mesh.node_position, mesh.tri_nodes, MATERIAL, element))
+    solver.solve(replace(system, node_load=system.node_load * 1.001))
     np.testing.assert_array_equal(x, kept)  # a returned solution is the caller's: later solves leave it
     again = solver.stats.last_iterations  # counted in steps of check_every on a GPU
-    assert solver.stats.setups == 1 and (again < first or again <= solver.check_every)
+    assert solver.stats.setups == 1 and (again < first or again <= solver.cg.settings.check_every)
 
 
 def test_full_solve_equals_the_reduced_one_expanded(device, rng):
-    """solve_full takes the (N, 2) load whole (the load on fixed DOFs ignored) and returns every
-    DOF: the reduced solve's solution at the solved DOFs, exactly 0 at the others."""
-    mesh, pattern, analysis, values = _system(rng, device, n=24)
-    op = (mesh.node_position, mesh.tri_nodes, MATERIAL, "truss")
+    """Without prescribed displacements the (N, 2) load goes to the device whole (the load on fixed
+    DOFs ignored) and the solution comes back over every DOF: the reduced solve's solution at the
+    solved DOFs, exactly 0 at the others."""
+    mesh, system = _system(rng, device, n=24)
+    pattern = system.pattern
     load = rng.normal(size=(pattern.node_count, 2))  # nonzero on the fixed nodes too
-    reduced = WarpAMGSolver(analysis, rtol=1e-11).solve(pattern, values, pattern.reduce(load), operator=op)
-    full = WarpAMGSolver(analysis, rtol=1e-11).solve_full(pattern, values, load, operator=op)
-    assert full.shape == (pattern.node_count, 2)
+    full_system = replace(system, node_load=load)
+    # Any prescribed displacement takes the reduced path; zero ones leave the system the same.
+    reduced_system = replace(full_system, prescribed=np.zeros_like(load))
+    reduced = pattern.reduce(_amg(system, rtol=1e-11).solve(reduced_system).node_displacement)
+    result = _amg(system, rtol=1e-11).solve(full_system)
+    full = result.node_displacement
+    assert full.shape == (pattern.node_count, 2) and result.device_displacement is not None
     np.testing.assert_array_equal(full.reshape(-1)[~pattern.solved], 0.0)
     np.testing.assert_allclose(full.reshape(-1)[pattern.solved], reduced, rtol=1e-9,
                                atol=1e-9 * np.abs(reduced).max())
-    solver = WarpAMGSolver(analysis)
+    solver = _amg(system)
     only_fixed = np.where(pattern.solved.reshape(-1, 2), 0.0, 1.0)  # loads nothing that is solved
-    np.testing.assert_array_equal(solver.solve_full(pattern, values, only_fixed, operator=op), 0.0)
+    np.testing.assert_array_equal(solver.solve(replace(system, node_load=only_fixed)).node_displacement, 0.0)
     assert solver.stats.last_iterations == 0
     # That solve took no iteration, so it set no baseline for the re-set-up rule: the next two
     # solves (about 20 iterations, then fewer) keep the first hierarchy.
-    solver.solve_full(pattern, values, load, operator=op)
-    solver.solve_full(pattern, values, load * 1.001, operator=op)
-    solver.solve_full(pattern, values, load, operator=op)
+    for factor in (1.0, 1.001, 1.0):
+        solver.solve(replace(system, node_load=load * factor))
     assert solver.stats.setups == 1
     with pytest.raises(ValueError, match="load"):
-        solver.solve_full(pattern, values, load[:-1], operator=op)
+        solver.solve(replace(system, node_load=load[:-1]))
 
 
 def test_a_zero_load_keeps_the_warm_start_and_sets_nothing_up(rng):
-    mesh, pattern, analysis, values = _system(rng, "cpu", n=24)
-    op = (mesh.node_position, mesh.tri_nodes, MATERIAL, "truss")
-    load = rng.normal(size=(pattern.node_count, 2))
+    mesh, system = _system(rng, "cpu", n=24)
+    load = rng.normal(size=(system.pattern.node_count, 2))
     zero = np.zeros_like(load)
-    solver, plain = WarpAMGSolver(analysis), WarpAMGSolver(analysis)
-    np.testing.assert_array_equal(solver.solve_full(pattern, values, zero, operator=op), 0.0)
+    solver, plain = _amg(system), _amg(system)
+    np.testing.assert_array_equal(solver.solve(replace(system, node_load=zero)).node_displacement, 0.0)
     assert solver.stats.setups == 0  # nothing to solve: no hierarchy either
     for s in (solver, plain):
         np.random.seed(0)  # PyAMG's spectral radius estimate starts from a random vector
-        s.solve_full(pattern, values, load, operator=op)
-    solver.solve_full(pattern, values, zero, operator=op)  # e.g. a drag released on an unloaded sheet
-    got, want = (s.solve_full(pattern, values, load * 1.001, operator=op) for s in (solver, plain))
+        s.solve(replace(system, node_load=load))
+    solver.solve(replace(system, node_load=zero))  # e.g. a drag released on an unloaded sheet
+    got, want = (s.solve(replace(system, node_load=load * 1.001)).node_displacement for s in (solver, plain))
     np.testing.assert_array_equal(got, want)  # the same warm start, so the same iterations
     assert solver.stats.last_iterations == plain.stats.last_iterations
 
@@ -249,7 +269,7 @@ def test_cg_graph_is_replayed_until_a_rebuild_and_then_recaptured_without_an_eag
         np.random.seed(0)  # PyAMG's spectral radius estimate starts from a random vector
         sim = Simulator(sc.model, sc.control, SimConfig(**{**sc.sim_config.__dict__, "solver": "warp-amg",
                                                           "device": "cpu"}))
-        sim.solver.use_graph = use_graph
+        sim.solver.cg.settings.use_graph = use_graph
         runs[use_graph] = (sim, [sim.step() for _ in range(6)])
     (_, eager), (sim, graphed) = runs[False], runs[True]
     assert sum(bool(r.events) for r in graphed) >= 4
@@ -259,37 +279,30 @@ def test_cg_graph_is_replayed_until_a_rebuild_and_then_recaptured_without_an_eag
     assert stats.eager_iterations <= 2  # the first solve, and the first with appended DOFs
     # No rebuild: the same arrays (the corner table sliced anew, the same memory), the same
     # graph, only new values in them.
-    pattern = sim._pattern(sim._solved_nodes()[0])
-    x, model = sim.state.node_position, sim.model
-    op = (x, model.tri_nodes, model.material, sim.config.element)
-
-    def values():
-        return sim.analysis.stiffness_values(x, model.tri_nodes, model.material, sim.config.element, pattern)
-
-    sim.solver.solve_full(pattern, values, sim.control.node_load, operator=op)  # the last rebuild's arrays
+    system = sim.next_system()
+    sim.solver.solve(system)  # the last rebuild's arrays
     held = stats.captures
     for factor in (1.5, -0.5):
-        load = sim.control.node_load * factor
-        u = sim.solver.solve_full(pattern, values, load, operator=op)
-        residual = (pattern.reduce(load) - pattern.reduce(sim.analysis.apply_stiffness(
-            x, model.tri_nodes, model.material, sim.config.element, u)))
-        assert np.linalg.norm(residual) <= 1e-8 * np.linalg.norm(pattern.reduce(load))
+        loaded = replace(system, node_load=system.node_load * factor)
+        u = sim.solver.solve(loaded).node_displacement
+        residual = loaded.rhs - system.pattern.reduce(apply_stiffness(
+            sim.mesh, system.node_position, system.tri_nodes, system.material, system.element, u))
+        assert np.linalg.norm(residual) <= 1e-8 * np.linalg.norm(loaded.rhs)
     assert stats.captures == held
 
 
 @pytest.mark.parametrize("sweeps,precision", [(1, "float32"), (3, "float32"), (1, "float64")])
 def test_vcycle_is_a_symmetric_positive_preconditioner(rng, sweeps, precision):
-    mesh, pattern, analysis, values = _system(rng, "cpu", n=24)
-    solver = WarpAMGSolver(analysis, sweeps=sweeps, precision=precision)
-    op = (mesh.node_position, mesh.tri_nodes, MATERIAL, "truss")
-    solver.solve(pattern, values, rng.normal(size=pattern.free_count), operator=op)
-    mask = (pattern.dof_free >= 0).astype(np.int32)
-    fine = solver._fine(*op, mask)
+    mesh, system = _system(rng, "cpu", n=24)
+    solver = _amg(system, sweeps=sweeps, precision=precision)
+    solver.solve(system)
+    mask = system.pattern.solved.astype(np.int32)
+    fine = solver.fine_level(system, mask)
     n = mask.shape[0]
 
     def M(v):
         z = wp.zeros(n, dtype=wp.float64, device="cpu")
-        solver._vcycle(fine, wp.array(v, dtype=wp.float64, device="cpu"), z, None)
+        solver.hierarchy.vcycle(fine, wp.array(v, dtype=wp.float64, device="cpu"), z, None, solver.vectors, sweeps)
         return z.numpy()
 
     a, b = rng.normal(size=n), rng.normal(size=n)
@@ -298,84 +311,66 @@ def test_vcycle_is_a_symmetric_positive_preconditioner(rng, sweeps, precision):
 
 
 def test_more_sweeps_converge_in_fewer_iterations_to_the_same_solution(rng):
-    mesh, pattern, analysis, values = _system(rng, "cpu", n=24)
-    op = (mesh.node_position, mesh.tri_nodes, MATERIAL, "truss")
-    rhs = rng.normal(size=pattern.free_count)
-    expected = CholmodSolver().solve(pattern, values, rhs)
+    mesh, system = _system(rng, "cpu", n=24)
+    expected = _cholmod(system)
     iterations = []
     for sweeps in (1, 2, 3):
-        solver = WarpAMGSolver(analysis, rtol=1e-11, sweeps=sweeps)
-        x = solver.solve(pattern, values, rhs, operator=op)
+        solver = _amg(system, rtol=1e-11, sweeps=sweeps)
+        x = _reduced(system, solver)
         np.testing.assert_allclose(x, expected, rtol=1e-8, atol=1e-8 * np.abs(expected).max())
         iterations.append(solver.stats.last_iterations)
     assert iterations[2] < iterations[0], iterations
     with pytest.raises(ValueError, match="sweeps"):
-        WarpAMGSolver(analysis, sweeps=0)
+        _amg(system, sweeps=0)
 
 
 def test_strength_threshold_keeps_weak_connections_out_of_the_aggregates(rng):
-    mesh, pattern, analysis, values = _system(rng, "cpu", n=24)
-    rhs = rng.normal(size=pattern.free_count)
-    expected = CholmodSolver().solve(pattern, values, rhs)
+    mesh, system = _system(rng, "cpu", n=24)
+    expected = _cholmod(system)
     runs = {}
     for theta in (0.0, 0.1):
-        solver = WarpAMGSolver(analysis, rtol=1e-11, theta=theta, max_coarse=50)
-        x = solver.solve(pattern, values, rhs, operator=(mesh.node_position, mesh.tri_nodes, MATERIAL, "truss"))
+        solver = _amg(system, rtol=1e-11, theta=theta, max_coarse=50)
+        x = _reduced(system, solver)
         np.testing.assert_allclose(x, expected, rtol=1e-8, atol=1e-8 * np.abs(expected).max())
         runs[theta] = (solver.stats.level_sizes, solver.stats.last_iterations)
     # smaller aggregates (a larger first coarse level), and a better preconditioner
     assert runs[0.1][0][1] > runs[0.0][0][1] and runs[0.1][1] < runs[0.0][1], runs
     for bad in (-0.1, 1.0, "0.1", True):
         with pytest.raises(ValueError, match="theta"):
-            WarpAMGSolver(analysis, theta=bad)
+            _amg(system, theta=bad)
 
 
 def test_float32_hierarchy_reaches_the_float64_solution(device, rng):
-    mesh, pattern, analysis, values = _system(rng, device, n=24)
-    op = (mesh.node_position, mesh.tri_nodes, MATERIAL, "truss")
-    rhs = rng.normal(size=pattern.free_count)
-    expected = CholmodSolver().solve(pattern, values, rhs)
+    mesh, system = _system(rng, device, n=24)
+    expected = _cholmod(system)
     iterations = {}
     for precision in ("float64", "float32"):
-        solver = WarpAMGSolver(analysis, rtol=1e-11, precision=precision, max_coarse=50)
-        x = solver.solve(pattern, values, rhs, operator=op)
+        solver = _amg(system, rtol=1e-11, precision=precision, max_coarse=50)
+        x = _reduced(system, solver)
         np.testing.assert_allclose(x, expected, rtol=1e-8, atol=1e-8 * np.abs(expected).max())
         assert solver.stats.last_residual <= 1e-11 and len(solver.stats.level_sizes) > 2
-        assert solver._levels[1].A.data.dtype == (wp.float32 if precision == "float32" else wp.float64)
+        assert solver.hierarchy.levels[1].A.data.dtype == (wp.float32 if precision == "float32" else wp.float64)
         iterations[precision] = solver.stats.last_iterations
     # rounding the hierarchy's values to float32 leaves the preconditioner as good
-    assert iterations["float32"] <= iterations["float64"] + (solver.check_every if device != "cpu" else 1)
+    assert iterations["float32"] <= iterations["float64"] + solver.cg.settings.check_every
     for bad in ("float16", "half", None):
         with pytest.raises(ValueError, match="precision"):
-            WarpAMGSolver(analysis, precision=bad)
+            _amg(system, precision=bad)
 
 
 def test_that_does_not_converge_raises(rng):
-    mesh, pattern, analysis, values = _system(rng, "cpu", n=24)
-    solver = WarpAMGSolver(analysis, rtol=1e-14, max_iterations=2)
+    mesh, system = _system(rng, "cpu", n=24)
     with pytest.raises(SingularSystemError, match="did not converge"):
-        solver.solve(pattern, values, rng.normal(size=pattern.free_count),
-                     operator=(mesh.node_position, mesh.tri_nodes, MATERIAL, "truss"))
+        _amg(system, rtol=1e-14, max_iterations=2).solve(system)
 
 
 def test_singular_system_is_reported(rng):
     mesh = ref.random_mesh(rng, "grid", 12)
     pattern = StiffnessPattern.build(mesh.tri_nodes, np.ones(mesh.node_count, bool))  # nothing fixed
-    analysis = FractureAnalysis("cpu")
-    values = analysis.stiffness_values(mesh.node_position, mesh.tri_nodes, MATERIAL, "truss", pattern)
+    system = linear_system(device_mesh(), pattern, mesh.node_position, mesh.tri_nodes, MATERIAL, "truss",
+                           rhs=rng.normal(size=pattern.free_count))
     with pytest.raises(SingularSystemError):
-        WarpAMGSolver(analysis, max_iterations=200).solve(
-            pattern, values, rng.normal(size=pattern.free_count),
-            operator=(mesh.node_position, mesh.tri_nodes, MATERIAL, "truss"))
-
-
-def test_operator_is_required(rng):
-    mesh, pattern, analysis, values = _system(rng, "cpu", n=4)
-    with pytest.raises(ValueError, match="operator"):
-        WarpAMGSolver(analysis).solve(pattern, values, np.ones(pattern.free_count))
-    with pytest.raises(ValueError, match="stiffness values"):
-        WarpAMGSolver(analysis).solve(pattern, None, np.ones(pattern.free_count),
-                                      operator=(mesh.node_position, mesh.tri_nodes, MATERIAL, "truss"))
+        _amg(system, max_iterations=200).solve(system)
 
 
 @pytest.mark.parametrize("mode", ["paper", "elastic"])
@@ -396,7 +391,7 @@ def test_tearing_run_matches_cholmod_and_keeps_its_hierarchy(device, mode):
         assert set(inputs) == ({wp.array} if solver == "warp-amg" else {np.ndarray}), inputs
     (_, ref_recs), (sim, recs) = runs["cholmod"], runs["warp-amg"]
     assert sum(len(r.events) for r in recs) >= 3
-    fresh = FractureAnalysis("cpu")
+    fresh = analysis("cpu")
     for a, b in zip(ref_recs, recs):
         assert [e.node for e in a.events] == [e.node for e in b.events]
         ua, ub = a.state.node_displacement, b.state.node_displacement
@@ -413,71 +408,69 @@ def test_tearing_run_matches_cholmod_and_keeps_its_hierarchy(device, mode):
 
 def test_default_solver_is_warp_amg_for_large_sheets_on_a_gpu():
     from warp_paper import Control, Model, grid_mesh
-    from warp_paper.simulation.simulator import GPU_SOLVER_FROM
 
     small, large = (Model.from_mesh(grid_mesh(1.0, 1.0, n, n), MATERIAL) for n in (8, 101))
     assert 2 * small.node_count < GPU_SOLVER_FROM <= 2 * large.node_count
     control = Control(node_fixed=small.node_rest_position[:, 1] <= 1e-9, node_load=np.zeros((small.node_count, 2)))
-    sim = Simulator(small, control, SimConfig(device="cpu"))
-    assert sim.solver.name == "cholmod"
-    assert sim._default_solver(large) == "cholmod"  # the CPU: CHOLMOD at every size
-    sim.analysis.device = "cuda"  # the choice on a GPU (no GPU needed to check it)
-    assert sim._default_solver(small) == "cholmod" and sim._default_solver(large) == "warp-amg"
+    assert Simulator(small, control, SimConfig(device="cpu")).solver.name == "cholmod"
+    assert default_solver(large.node_count, gpu=False) == "cholmod"  # the CPU: CHOLMOD at every size
+    # the choice on a GPU (no GPU needed to check it)
+    assert default_solver(small.node_count, gpu=True) == "cholmod"
+    assert default_solver(large.node_count, gpu=True) == "warp-amg"
 
 
 def test_analysis_reads_device_inputs_in_place_and_names_a_mismatch(rng):
     mesh = ref.random_mesh(rng, "grid", 5)
     x, tri = mesh.node_position, mesh.tri_nodes
     u = rng.normal(size=x.shape) * 1e-4
-    host = FractureAnalysis("cpu").evaluate(x, tri, u, MATERIAL, "truss")
+    host = analysis("cpu").evaluate(x, tri, u, MATERIAL, "truss")
     xd, ud = (wp.array(a, dtype=krylov.vec2d, device="cpu") for a in (x, u))
-    on_device = FractureAnalysis("cpu").evaluate(xd, tri, ud, MATERIAL, "truss")
+    on_device = analysis("cpu").evaluate(xd, tri, ud, MATERIAL, "truss")
     np.testing.assert_array_equal(on_device.node_separation, host.node_separation)
     with pytest.raises(ValueError, match=r"expected a 1-d one of float32 \(2,\)"):
-        FractureAnalysis("cpu", dtype="float32").evaluate(xd, tri, ud, MATERIAL, "truss")
+        analysis("cpu", dtype="float32").evaluate(xd, tri, ud, MATERIAL, "truss")
 
 
 def test_start_is_the_last_solution_grown_by_the_remapped_dofs(device, rng):
     from warp_paper.model import NodeMap
 
-    mesh, pattern, analysis, values = _system(rng, device, n=8)
-    op = (mesh.node_position, mesh.tri_nodes, MATERIAL, "truss")
-    solver = WarpAMGSolver(analysis)
-    solver.solve(pattern, values, rng.normal(size=pattern.free_count), operator=op)
-    prev = solver._previous.copy()
+    mesh, system = _system(rng, device, n=8)
+    solver = _amg(system)
+    solver.solve(system)
+    prev = solver.warm_start.previous.copy()
     n = mesh.node_count
     # two rebuilds before the next solve: a copy of node 5 and a node between 7 and 9, then a node
     # between node 5's copy (node n) and node 2
-    solver.remap(NodeMap(n, node_source=np.array([[5, 5], [7, 9]]), node_weight=np.array([0.0, 0.25])))
-    solver.remap(NodeMap(n + 2, node_source=np.array([[n, 2]]), node_weight=np.array([0.5])))
+    none = np.zeros(0, np.int64)
+    solver.notify_topology_changed(NodeMap(n, node_source=np.array([[5, 5], [7, 9]]),
+                                           node_weight=np.array([0.0, 0.25])), none)
+    solver.notify_topology_changed(NodeMap(n + 2, node_source=np.array([[n, 2]]), node_weight=np.array([0.5])), none)
     node = prev.reshape(-1, 2)
     grown = np.concatenate([node, [node[5], 0.75 * node[7] + 0.25 * node[9]]])
     grown = np.concatenate([grown, [0.5 * grown[n] + 0.5 * grown[2]]]).reshape(-1)
     mask = np.ones(2 * (n + 3), dtype=np.int32)
     mask[[1, 2 * n + 2]] = 0  # two DOFs out of the solve start at 0
-    x = solver._start(mask.shape[0], wp.array(mask, dtype=wp.int32, device=device))
+    x = solver.warm_start.iterate(solver.vectors, mask.shape[0], wp.array(mask, dtype=wp.int32, device=device))
     np.testing.assert_allclose(x.numpy(), grown * mask, rtol=1e-15)
 
 
 def test_a_solve_that_raises_midway_leaves_no_stale_start(rng):
-    mesh, pattern, analysis, values = _system(rng, "cpu", n=8)
-    op = (mesh.node_position, mesh.tri_nodes, MATERIAL, "truss")
-    rhs = rng.normal(size=pattern.free_count)
-    solver = WarpAMGSolver(analysis)
-    solver.solve(pattern, values, rhs, operator=op)
-    pcg = solver._pcg
+    mesh, system = _system(rng, "cpu", n=8)
+    solver = _amg(system)
+    solver.solve(system)
+    run = solver.cg.run
 
-    def broken(fine, b, x, ext):
+    def broken(hierarchy, vectors, fine, b, x, *args):
         x.fill_(float("nan"))  # CG's iterate is garbage when the failure comes
         raise RuntimeError("interrupted")
 
-    solver._pcg = broken
+    solver.cg.run = broken
     with pytest.raises(RuntimeError, match="interrupted"):
-        solver.solve(pattern, values, rhs, operator=op)
-    assert solver._previous is None  # the next solve starts from 0, not from the garbage
-    solver._pcg = pcg
-    x = solver.solve(pattern, values, rhs, operator=op)
-    np.testing.assert_allclose(x, CholmodSolver().solve(pattern, values, rhs), rtol=1e-7, atol=1e-9 * np.abs(x).max())
+        solver.solve(system)
+    assert solver.warm_start.previous is None  # the next solve starts from 0, not from the garbage
+    solver.cg.run = run
+    x = _reduced(system, solver)
+    np.testing.assert_allclose(x, _cholmod(system), rtol=1e-7, atol=1e-9 * np.abs(x).max())
 
 
 def test_shapes_are_checked_before_a_launch(rng):
@@ -485,10 +478,10 @@ def test_shapes_are_checked_before_a_launch(rng):
 
     M = krylov.DeviceMatrix(sp.random(20, 10, density=0.3, format="csr", random_state=np.random.RandomState(5)), "cpu")
     vec = lambda n: wp.zeros(n, dtype=wp.float64, device="cpu")  # noqa: E731
-    M.apply(vec(12), vec(20), vec(20), 0, vec(20))  # a longer input is read in its first 10 items
+    M.apply(vec(12), vec(20), vec(20), Product.MULTIPLY, vec(20))  # a longer input is read in its first 10 items
     for v, out in ((vec(9), vec(20)), (vec(10), vec(19))):
         with pytest.raises(ValueError, match=r"DeviceMatrix \(20, 10\)"):
-            M.apply(v, out, out, 0, out)
+            M.apply(v, out, out, Product.MULTIPLY, out)
     mesh = ref.random_mesh(rng, "grid", 5)
     with pytest.raises(ValueError, match=r"\d+ node positions but 3 displacements"):
-        FractureAnalysis("cpu").evaluate(mesh.node_position, mesh.tri_nodes, np.zeros((3, 2)), MATERIAL, "truss")
+        analysis("cpu").evaluate(mesh.node_position, mesh.tri_nodes, np.zeros((3, 2)), MATERIAL, "truss")

@@ -2,6 +2,7 @@
 
 import numpy as np
 
+from warp_paper.fem.device import resolve_device
 from warp_paper.mesh.corners import NodeCorners
 
 
@@ -22,11 +23,10 @@ def test_table_follows_rebuilds_incrementally(device):
     events, first = 0, None
     for _ in range(8):
         events += len(sim.step().events)
-        table = sim.analysis._buffers["node_corners"][1]
+        model = sim.model
+        table = sim.mesh.corners(model.tri_nodes, model.node_count)  # the table the next step uses
         first = first or table
         assert table is first  # updated in place, never dropped
-        model = sim.model
-        sim.analysis._node_corners(model.tri_nodes, model.node_count)  # the table the next step uses
         assert table.lists() == _fresh_lists(model.tri_nodes, model.node_count)
         count, rows = (a.numpy() for a in table.arrays())  # the device copy equals the host's
         np.testing.assert_array_equal(count, table.count[: model.node_count])
@@ -37,7 +37,7 @@ def test_table_follows_rebuilds_incrementally(device):
 
 def test_row_that_outgrows_the_width_rebuilds_the_table():
     tri = np.array([[0, 1, 2]], dtype=np.int32)
-    table = NodeCorners("cpu")
+    table = NodeCorners(resolve_device("cpu"))
     table.build(tri, 3)
     width = table.width
     fan = np.array([[0, 1 + k, 2 + k] for k in range(width + 2)], dtype=np.int32)  # node 0 in every one
@@ -51,28 +51,28 @@ def _same_partition(a, b):
 
 
 def test_pieces_followed_through_rebuilds_until_the_sheet_separates(monkeypatch):
-    from warp_paper.mesh import pieces
     from warp_paper.app.config import apply_overrides, build, load_config
+    from warp_paper.simulation import topology_cache
 
     name, cfg = load_config("pull-apart")
     sc = build(name, apply_overrides(cfg, ["mesh.grid=10", 'run.device="cpu"']))
     sim = sc.simulator()
     calls = {"followed": 0, "global": 0}
-    follow = pieces.follow_rebuild
+    follow = topology_cache.follow_rebuild
 
     def counted(*args, **kwargs):
         out = follow(*args, **kwargs)
         calls["followed" if out is not None else "global"] += 1
         return out
 
-    monkeypatch.setattr(pieces, "follow_rebuild", counted)
+    monkeypatch.setattr(topology_cache, "follow_rebuild", counted)
     for _ in range(60):
         sim.step()
-        labels = sim._piece_labels()
+        labels = sim.topology.piece_labels(sim.model)
         fresh = sim.model.pieces()
         assert _same_partition(labels, fresh)
         held = np.bincount(fresh, weights=sim.control.node_fixed) >= 2  # the solved flags, followed too
-        np.testing.assert_array_equal(sim._solved_nodes()[0], held[fresh])
+        np.testing.assert_array_equal(sim.next_system().node_solved, held[fresh])
         if sim.piece_count() > 1:
             break
     assert sim.piece_count() == 2  # the split was found ...
@@ -85,7 +85,7 @@ def test_follow_rebuild_finds_a_cut_that_separates():
 
     # two triangles sharing edge (1, 2), then "cut": the second triangle gets copies 4, 5 of 1, 2
     tri = np.array([[0, 1, 2], [4, 3, 5]], dtype=np.int32)
-    table = NodeCorners("cpu")
+    table = NodeCorners(resolve_device("cpu"))
     table.build(tri, 6)
     labels = follow_rebuild(np.zeros(4, np.int32), np.array([[1, 1], [2, 2]]), np.array([1, 2, 3, 4, 5]), tri,
                             table.count[:6], table.table[:6])

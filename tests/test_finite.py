@@ -1,4 +1,4 @@
-"""The per-step finiteness check (kernels/fracture/finite.py, Simulator._check_finite): the first bad row of
+"""The per-step finiteness check (kernels/fracture/finite.py, the step's analyse phase): the first bad row of
 every analysed field, against a NumPy reference; a run whose results overflow stops naming it."""
 
 import numpy as np

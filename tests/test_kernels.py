@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 import reference as ref
-from warp_paper.fracture.analysis import FractureAnalysis
+from warp_paper.fem.assembly import apply_stiffness, stiffness_values
+from helpers import analysis, device_mesh
 from warp_paper.fem.pattern import StiffnessPattern
 from warp_paper.model import Material
 
@@ -25,7 +26,7 @@ def test_analysis_kernels_match_reference(device, dtype, element, kind, rng):
     mesh = ref.random_mesh(rng, kind, 6)
     pos, tri = mesh.node_position, mesh.tri_nodes
     u = rng.normal(size=pos.shape) * 1e-2
-    result = FractureAnalysis(device, dtype).evaluate(pos, tri, u, MATERIAL, element)
+    result = analysis(device, dtype).evaluate(pos, tri, u, MATERIAL, element)
     expected = ref.analysis(pos, tri, u, MATERIAL.E, MATERIAL.A, MATERIAL.t, MATERIAL.nu, element)
     for key in ("tri_stress", "tri_stress_tensile", "tri_stress_compressive", "node_force_tensile",
                 "node_force_compressive", "node_separation", "node_separation_value"):
@@ -45,13 +46,13 @@ def test_stiffness_kernel_matches_reference(device, dtype, element, rng):
     pos, tri = mesh.node_position, mesh.tri_nodes
     solved = rng.random(len(pos)) > 0.2
     pattern = StiffnessPattern.build(tri, solved)
-    an = FractureAnalysis(device, dtype)
-    K = pattern.to_scipy(an.stiffness_values(pos, tri, MATERIAL, element, pattern)).toarray()
+    mesh_dev = device_mesh(device, dtype)
+    K = pattern.to_scipy(stiffness_values(mesh_dev, pos, tri, MATERIAL, element, pattern)).toarray()
     full = ref.global_stiffness(pos, tri, MATERIAL.E, MATERIAL.A, MATERIAL.t, MATERIAL.nu, element)
     keep = np.repeat(solved, 2)
     _close(K, full[np.ix_(keep, keep)], dtype, "K_ff")
     u = rng.normal(size=pos.shape)
-    _close(an.apply_stiffness(pos, tri, MATERIAL, element, u).ravel(), full @ u.ravel(), dtype, "K u")
+    _close(apply_stiffness(mesh_dev, pos, tri, MATERIAL, element, u).ravel(), full @ u.ravel(), dtype, "K u")
 
 
 @pytest.mark.parametrize("element", ["truss", "cst"])
@@ -63,28 +64,28 @@ def test_stiffness_kernel_variants_write_the_same_entries(device, element, rng):
     mesh = ref.random_mesh(rng, "polygon", 12)
     assert mesh.tri_count > TILE_BLOCK and mesh.tri_count % TILE_BLOCK  # a GPU's last tile is partial
     pattern = StiffnessPattern.build(mesh.tri_nodes, rng.random(mesh.node_count) > 0.2)
-    an = FractureAnalysis(device)
-    x = wp.array(mesh.node_position, dtype=an.vec2, device=device)
+    dm = device_mesh(device)
+    x = wp.array(mesh.node_position, dtype=dm.vec2, device=device)
     tri = wp.array(mesh.tri_nodes, dtype=wp.int32, device=device)
     free = wp.array(pattern.dof_free, dtype=wp.int32, device=device)
     out = {}
     for variant in VARIANTS:
         # one spare entry past the end: no variant writes beyond its 24 M entries
         values = wp.full(pattern.nnz + 1, 7.0, dtype=wp.float64, device=device)
-        eval_tri_stiffness(x, tri, an.params(MATERIAL, element), free, values[:pattern.nnz], variant=variant)
+        eval_tri_stiffness(x, tri, dm.params(MATERIAL, element), free, values[:pattern.nnz], variant=variant)
         out[variant] = values.numpy()
         assert out[variant][-1] == 7.0, variant
     for variant in ("block", "tiled"):  # the same per-triangle code, other stores: bitwise equal
         np.testing.assert_array_equal(out[variant], out["triangle"], err_msg=variant)
     with pytest.raises(ValueError, match="variant"):
-        eval_tri_stiffness(x, tri, an.params(MATERIAL, element), free, values, variant="row")
+        eval_tri_stiffness(x, tri, dm.params(MATERIAL, element), free, values, variant="row")
 
 
 @pytest.mark.parametrize("element", ["truss", "cst"])
 def test_fixed_order_force_sums_match_the_atomic_ones(device, element, rng):
     mesh = ref.random_mesh(rng, "polygon", 7)
     u = rng.normal(size=mesh.node_position.shape) * 1e-2
-    an = FractureAnalysis(device)
+    an = analysis(device)
     a = an.evaluate(mesh.node_position, mesh.tri_nodes, u, MATERIAL, element)
     b = an.evaluate(mesh.node_position, mesh.tri_nodes, u, MATERIAL, element, deterministic=True)
     c = an.evaluate(mesh.node_position, mesh.tri_nodes, u, MATERIAL, element, deterministic=True)
@@ -102,7 +103,7 @@ def test_results_are_fetched_lazily_and_kept_when_referenced(device, rng):
     mesh = ref.random_mesh(rng, "polygon", 6)
     pos, tri = mesh.node_position, mesh.tri_nodes
     u1, u2 = rng.normal(size=pos.shape) * 1e-2, rng.normal(size=pos.shape) * 1e-2
-    an = FractureAnalysis(device)
+    an = analysis(device)
     first = an.evaluate(pos, tri, u1, MATERIAL, "cst")
     early = first.node_separation_value  # read before the next evaluation
     assert set(first.on_device) == set(first.FIELDS) - {"node_separation_value"}
@@ -135,7 +136,7 @@ def test_results_are_fetched_lazily_and_kept_when_referenced(device, rng):
 def test_score_of_a_device_result_equals_the_host_score(device, rng):
     mesh = ref.random_mesh(rng, "grid", 6)
     u = rng.normal(size=mesh.node_position.shape) * 1e-2
-    an = FractureAnalysis(device)
+    an = analysis(device)
     result = an.evaluate(mesh.node_position, mesh.tri_nodes, u, MATERIAL, "truss")
     n = mesh.node_position.shape[0]
     tau, eligible = rng.uniform(0.5, 2.0, n), rng.random(n) > 0.3
@@ -152,14 +153,14 @@ def test_score_kernel(device, dtype, rng):
     value = rng.normal(size=n)
     tau = rng.uniform(0.5, 2.0, n)
     eligible = rng.random(n) > 0.3
-    score = FractureAnalysis(device, dtype).score(value, tau, eligible)
+    score = analysis(device, dtype).score(value, tau, eligible)
     _close(score, np.where(eligible, value / tau, 0.0), dtype, "score")
 
 
 def test_stress_split_sums_to_stress(device, rng):
     mesh = ref.random_mesh(rng, "polygon", 6)
     u = rng.normal(size=mesh.node_position.shape)
-    r = FractureAnalysis(device).evaluate(mesh.node_position, mesh.tri_nodes, u, MATERIAL, "cst")
+    r = analysis(device).evaluate(mesh.node_position, mesh.tri_nodes, u, MATERIAL, "cst")
     np.testing.assert_allclose(r.tri_stress_tensile + r.tri_stress_compressive, r.tri_stress,
                                rtol=1e-12, atol=1e-12 * np.abs(r.tri_stress).max())
     # sigma+ is positive semidefinite, sigma- negative semidefinite.
@@ -173,7 +174,7 @@ def test_first_inverted_triangle_matches_signed_areas(device, dtype, rng):
     from warp_paper.geometry import signed_areas
 
     mesh = ref.random_mesh(rng, "polygon", 8)
-    an = FractureAnalysis(device, dtype)
+    an = analysis(device, dtype)
     for scale in (1e-3, 0.2):  # small moves invert nothing; large random ones invert some
         u = rng.normal(size=mesh.node_position.shape) * scale
         got = an.evaluate(mesh.node_position, mesh.tri_nodes, u, MATERIAL, "truss").first_inverted

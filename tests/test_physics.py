@@ -5,7 +5,8 @@ import pytest
 
 import reference as ref
 from warp_paper import Control, Material, Model, polygon_mesh
-from warp_paper.fracture.analysis import FractureAnalysis
+from warp_paper.fem.assembly import apply_stiffness
+from helpers import analysis, device_mesh
 from warp_paper.simulation import SimConfig, Simulator
 
 MATERIAL = Material(E=3.0e9, A=1.0e-6, t=1.0e-4, nu=0.3, tau=1e30)
@@ -23,7 +24,11 @@ def test_bar_stiffness_hand_value():
     # One truss triangle (0,0), (L,0), (0,L): bar 0-1 along x has k = E A / L.
     L, E, A = 0.5, 2.0e9, 3.0e-6
     x = np.array([[0.0, 0.0], [L, 0.0], [0.0, L]])
-    K = FractureAnalysis("cpu").apply_stiffness
+    dm = device_mesh("cpu")
+
+    def K(*args):
+        return apply_stiffness(dm, *args)
+
     mat = Material(E=E, A=A, t=1e-4, nu=0.3)
     cols = np.stack([K(x, np.array([[0, 1, 2]]), mat, "truss", np.eye(6)[j].reshape(3, 2)).ravel() for j in range(6)], 1)
     k, kd = E * A / L, E * A / (np.sqrt(2) * L) / 2  # the diagonal bar: length sqrt(2) L, n n^T = 1/2 [[1,-1],[-1,1]]
@@ -42,7 +47,11 @@ def test_cst_stiffness_hand_value():
     # Unit right triangle, t = 1, E = 1, nu = 0: K = 1/2 B^T D B with D = diag(1, 1, 1/2).
     x = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
     mat = Material(E=1.0, A=1.0, t=1.0, nu=0.0)
-    K = FractureAnalysis("cpu").apply_stiffness
+    dm = device_mesh("cpu")
+
+    def K(*args):
+        return apply_stiffness(dm, *args)
+
     cols = np.stack([K(x, np.array([[0, 1, 2]]), mat, "cst", np.eye(6)[j].reshape(3, 2)).ravel() for j in range(6)], 1)
     expected = 0.25 * np.array([
         [3, 1, -2, -1, -1, 0],
@@ -62,7 +71,7 @@ def test_triangle_forces_sum_to_zero(device, element, rng):
     tri = np.arange(3 * base.tri_count).reshape(-1, 3)
     pos = base.node_position[base.tri_nodes.reshape(-1)]
     u = rng.normal(size=pos.shape) * 1e-3
-    r = FractureAnalysis(device).evaluate(pos, tri, u, MATERIAL, element)
+    r = analysis(device).evaluate(pos, tri, u, MATERIAL, element)
     f = (r.node_force_tensile + r.node_force_compressive)[tri]
     scale = np.abs(f).max()
     np.testing.assert_allclose(f.sum(axis=1), 0.0, atol=1e-12 * scale)
@@ -82,7 +91,7 @@ def test_forces_balance_loads_and_reactions(device, element, kind, rng):
     internal = s.node_force_tensile + s.node_force_compressive
     scale = np.abs(load).max()
     np.testing.assert_allclose(internal[~fixed], -load[~fixed], atol=1e-9 * scale)
-    reaction = sim.analysis.apply_stiffness(pos, mesh.tri_nodes, MATERIAL, element, s.node_displacement) - load
+    reaction = apply_stiffness(sim.mesh, pos, mesh.tri_nodes, MATERIAL, element, s.node_displacement) - load
     np.testing.assert_allclose(internal[fixed], -reaction[fixed] - load[fixed], atol=1e-9 * scale)
     # The reactions balance the applied load.
     np.testing.assert_allclose(reaction[fixed].sum(axis=0), -load.sum(axis=0), atol=1e-9 * np.abs(load).sum())

@@ -17,7 +17,7 @@ def _sim(preset, device, *sets):
 def test_tearing_run_matches_cpu(device):
     ref, sim = _sim("pull-apart", "cpu", "mesh.grid=10"), _sim("pull-apart", device, "mesh.grid=10")
     if device != "cpu":  # the CPU solver on both, so the comparison is of the kernels and the data path
-        sim.solver = type(ref.solver)()
+        sim.solver = type(ref.solver)(sim.device)
     for _ in range(12):
         a, b = ref.step(), sim.step()
         assert [e.node for e in a.events] == [e.node for e in b.events]
@@ -30,12 +30,12 @@ def test_tearing_run_matches_cpu(device):
 def test_kept_records_hold_their_own_analysis(device):
     """Records kept over later steps (whose analyses reuse the device buffers) still give their
     own step's stresses and separation: those of a fresh analysis of the recorded configuration."""
-    from warp_paper.fracture.analysis import FractureAnalysis
+    from helpers import analysis
 
     sim = _sim("pull-apart", device, "mesh.grid=8")
     records = [sim.step(keep_model=True) for _ in range(6)]
     assert sum(len(r.events) for r in records) > 0  # it tore, so the meshes differ between records
-    fresh = FractureAnalysis("cpu")
+    fresh = analysis("cpu")
     for rec in records:
         s = rec.state
         expected = fresh.evaluate(s.node_position, rec.model.tri_nodes, s.node_displacement, rec.model.material,
@@ -62,14 +62,21 @@ def test_paper_mode_accumulates_deformation():
     np.testing.assert_array_equal(r2.state.node_position, r1.state.node_position + r1.state.node_displacement)
 
 
-def test_torn_paper_step_moves_then_remaps_the_state():
+def test_torn_paper_step_moves_then_remaps_the_state(monkeypatch):
     """A paper-mode step that tears rebuilds first and moves the nodes at their new count: the
     state is, bit for bit, the moved state followed through the rebuild by State.remapped."""
     from warp_paper.model import State
+    from warp_paper.simulation import simulator
 
     sim = _sim("pull-apart", "cpu", "mesh.grid=10")
-    maps, rebuild = [], sim._rebuild
-    sim._rebuild = lambda *a, **k: maps.append(rebuild(*a, **k)) or maps[-1]
+    maps, rebuild = [], simulator.rebuild
+
+    def spy(model, events):
+        model, node_map = rebuild(model, events)
+        maps.append(node_map)
+        return model, node_map
+
+    monkeypatch.setattr(simulator, "rebuild", spy)
     torn = 0
     for _ in range(8):
         before, count = sim.state, len(maps)

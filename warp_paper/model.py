@@ -182,6 +182,11 @@ class Control:
     def node_count(self) -> int:
         return int(self.node_fixed.shape[0])
 
+    def copy(self) -> "Control":
+        """An independent copy (arrays copied)."""
+        return Control(self.node_fixed.copy(), self.node_load.copy(), self.node_fixed_displacement.copy(),
+                       self.load_rate)
+
     def remapped(self, node_map: "NodeMap") -> "Control":
         """The control after a rebuild: copies of a fixed node stay fixed (with its prescribed
         displacement); a node inserted on an edge between two fixed nodes is fixed; a loaded node's

@@ -16,6 +16,8 @@ import warp as wp
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from bench.common import add_results_option, median_time, write_results  # noqa: E402
 from warp_paper import grid_mesh  # noqa: E402
+from warp_paper.fem.device import resolve_device  # noqa: E402
+from warp_paper.fem.device_mesh import DeviceMesh  # noqa: E402
 from warp_paper.fracture.analysis import FractureAnalysis  # noqa: E402
 from warp_paper.model import Material  # noqa: E402
 
@@ -25,8 +27,8 @@ args = parser.parse_args()
 mesh = grid_mesh(1.0, 1.0, 708, 708)
 u = np.random.default_rng(0).normal(size=mesh.node_position.shape) * 1e-4
 mat = Material()
-cpu = FractureAnalysis("cpu").evaluate(mesh.node_position, mesh.tri_nodes, u, mat, "truss")
-gpu = FractureAnalysis("cuda")
+cpu = FractureAnalysis(DeviceMesh(resolve_device("cpu"))).evaluate(mesh.node_position, mesh.tri_nodes, u, mat, "truss")
+gpu = FractureAnalysis(DeviceMesh(resolve_device("cuda")))
 out = {"triangles": mesh.tri_count, "gpu": wp.get_device("cuda").name}
 for label, det in (("atomic", False), ("fixed_order", True)):
     run = lambda: gpu.evaluate(mesh.node_position, mesh.tri_nodes, u, mat, "truss", deterministic=det)  # noqa: E731

@@ -68,7 +68,7 @@ def first_nonfinite_rows(fields: dict, device, kernel: bool | None = None) -> np
     the lowest row holding a NaN or an inf, or :data:`NONE`. kernel: check with the Warp kernel
     (True) or NumPy on host copies (False; in place on the CPU); None: the kernel on a GPU, NumPy on the CPU."""
     if kernel is None:
-        kernel = str(device) != "cpu"
+        kernel = not wp.get_device(device).is_cpu
     if not kernel:
         return _host_rows([fields[name].numpy() for name in FIELDS])
     arrays = [fields[name] for name in FIELDS]

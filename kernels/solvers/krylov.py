@@ -9,10 +9,11 @@ triangle corners (the node-to-corner table the analysis keeps through rebuilds) 
 matrix, recomputed from the positions (no atomics, no assembled matrix to rebuild after a mesh
 change). The coarse levels are sparse matrices (:class:`DeviceMatrix`: sliced ELL, or CSR with a
 block of lanes per row on small levels) whose values may be stored in float32 while vectors and
-sums stay float64. Every product kernel has a ``mode``:
+sums stay float64. Every product kernel has a mode, a :class:`Product`:
 
-    0: out = A v        1: out = b - A v        2: out = v + w * (b - A v)  (a damped Jacobi sweep)
-    3: out = b + A v    (prolongation added to a level's iterate, b being that iterate)
+    MULTIPLY: out = A v        RESIDUAL: out = b - A v
+    SWEEP: out = v + w * (b - A v)  (a damped Jacobi sweep)
+    ADD: out = b + A v  (a prolongation added to a level's iterate, b being that iterate)
 
 The CG scalars (alpha, beta, the residual norm) stay on the device, so an iteration needs no host
 synchronisation and can be captured once as a CUDA graph and replayed.
@@ -20,6 +21,7 @@ synchronisation and can be captured once as a CUDA graph and replayed.
 
 
 import functools
+from enum import IntEnum
 
 import numpy as np
 import warp as wp
@@ -28,7 +30,7 @@ from ..fem.material import material_struct
 from ..fem.stiffness import tri_stiffness_func
 from ..types import linalg
 
-__all__ = ["CHUNK", "fine_apply", "fine_diagonal", "csr_apply", "sell_layout", "default_layout", "DeviceMatrix",
+__all__ = ["Product", "CHUNK", "fine_apply", "fine_diagonal", "csr_apply", "sell_layout", "default_layout", "DeviceMatrix",
            "dense_apply", "scale", "dot", "cg_step", "cg_direction", "zero_unmasked", "copy_scalar"]
 
 CHUNK = 1024
@@ -40,14 +42,29 @@ vec2d, mat22d = linalg(f64).vec2, linalg(f64).mat22
 Params = material_struct(f64)
 
 
+class Product(IntEnum):
+    """What a product kernel writes (module docstring), passed to the kernels as its int."""
+
+    MULTIPLY = 0
+    RESIDUAL = 1
+    SWEEP = 2
+    ADD = 3
+
+
+_MULTIPLY = wp.constant(int(Product.MULTIPLY))
+_RESIDUAL = wp.constant(int(Product.RESIDUAL))
+_SWEEP = wp.constant(int(Product.SWEEP))
+_ADD = wp.constant(int(Product.ADD))
+
+
 @wp.func
 def _combine(mode: int, av: f64, v: f64, b: f64, w: f64) -> f64:
     out = av
-    if mode == 1:
+    if mode == _RESIDUAL:
         out = b - av
-    elif mode == 2:
+    elif mode == _SWEEP:
         out = v + w * (b - av)
-    elif mode == 3:
+    elif mode == _ADD:
         out = b + av
     return out
 
@@ -59,11 +76,11 @@ def _row_result(mode: int, av: f64, v: wp.array(dtype=f64), b: wp.array(dtype=f6
     # (v and the output have different lengths in a restriction or prolongation).
     vi = f64(0.0)
     wi = f64(0.0)
-    if mode == 2:
+    if mode == _SWEEP:
         vi = v[i]
         wi = w[i]
     bi = f64(0.0)
-    if mode != 0:
+    if mode != _MULTIPLY:
         bi = b[i]
     return _combine(mode, av, vi, bi, wi)
 
@@ -275,12 +292,12 @@ def _copy_scalar_kernel(src: wp.array(dtype=f64), dst: wp.array(dtype=f64)):
     dst[0] = src[0]
 
 
-def fine_apply(x, tri, params, count, corners, mask, v, b, w, mode: int, out) -> None:
-    """The fine-level product (module docstring's modes) on (2N,) float64 vectors; x: (N,) vec2d
+def fine_apply(x, tri, params, count, corners, mask, v, b, w, mode: Product, out) -> None:
+    """The fine-level product (a :class:`Product`) on (2N,) float64 vectors; x: (N,) vec2d
     positions, tri: (M, 3), count/corners: the node-to-corner table (warp_paper.mesh.corners),
     mask: (2N,) int32."""
-    wp.launch(_fine_kernels()[0], dim=x.shape[0], inputs=[x, tri, params, count, corners, mask, v, b, w, mode, out],
-              device=out.device)
+    wp.launch(_fine_kernels()[0], dim=x.shape[0],
+              inputs=[x, tri, params, count, corners, mask, v, b, w, int(mode), out], device=out.device)
 
 
 def fine_diagonal(x, tri, params, count, corners, mask, weight: float, out) -> None:
@@ -303,16 +320,16 @@ the CSR lanes kernel, whose short loops suit a level too small to fill the GPU w
 row; larger ones take sliced ELL."""
 
 
-def csr_apply(indptr, indices, data, v, b, w, mode: int, out, lanes: bool = False) -> None:
-    """A CSR product (module docstring's modes): one thread per row of ``out``, or with ``lanes``
-    a block of :data:`LANES` lanes per row. ``data``: float64 or float32."""
+def csr_apply(indptr, indices, data, v, b, w, mode: Product, out, lanes: bool = False) -> None:
+    """A CSR product (a :class:`Product`): one thread per row of ``out``, or with ``lanes`` a
+    block of :data:`LANES` lanes per row. ``data``: float64 or float32."""
     rows = out.shape[0]
     kernels = _matrix_kernels(data.dtype)
     if lanes:
-        wp.launch_tiled(kernels[1], dim=[rows], inputs=[indptr, indices, data, v, b, w, mode, out],
+        wp.launch_tiled(kernels[1], dim=[rows], inputs=[indptr, indices, data, v, b, w, int(mode), out],
                         block_dim=LANES, device=out.device)
     else:
-        wp.launch(kernels[0], dim=rows, inputs=[indptr, indices, data, v, b, w, mode, out], device=out.device)
+        wp.launch(kernels[0], dim=rows, inputs=[indptr, indices, data, v, b, w, int(mode), out], device=out.device)
 
 
 def sell_layout(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, dtype=np.float64):
@@ -356,11 +373,11 @@ class DeviceMatrix:
     """A sparse matrix on the device for the V-cycle: sliced ELL (a thread per row, coalesced),
     or on a GPU CSR with a block of lanes per row for a small level of long rows
     (LANES_BELOW_ROWS). ``dtype``: the stored values, float64 or float32 (products accumulate in
-    float64). ``apply`` takes the module docstring's modes.
+    float64). ``apply`` takes a :class:`Product`.
 
     Layout 'rows' keeps only the nonempty rows (CSR plus their row numbers) of a matrix whose rows
     are mostly empty, as the restriction of the DOFs a rebuild appended is: its set-up and its
-    product cost the entries, not the rows. It only adds into its output: mode 3 with out = b.
+    product cost the entries, not the rows. It only adds into its output: Product.ADD with out = b.
     """
 
     def __init__(self, M, device, dtype=np.float64, layout: str | None = None):
@@ -389,21 +406,21 @@ class DeviceMatrix:
         self.data = wp.array(data, dtype=wdtype, device=device)
         self.stored = int(data.shape[0])  # entries held, padding included
 
-    def apply(self, v, b, w, mode: int, out) -> None:
+    def apply(self, v, b, w, mode: Product, out) -> None:
         rows = out.shape[0]
         if rows != self.shape[0] or v.shape[0] < self.shape[1]:
             raise ValueError(f"DeviceMatrix {self.shape}: output of {rows} rows, input of {v.shape[0]} items")
         if rows == 0:
             return
         if self.layout == "rows":
-            if mode != 3 or out.ptr != b.ptr:
-                raise ValueError("DeviceMatrix layout 'rows' only adds into its output (mode 3, out = b)")
+            if mode != Product.ADD or out.ptr != b.ptr:
+                raise ValueError("DeviceMatrix layout 'rows' only adds into its output (Product.ADD, out = b)")
             if self.rows.shape[0]:
                 wp.launch(_matrix_kernels(self.data.dtype)[3], dim=self.rows.shape[0],
                           inputs=[self.rows, self.ptr, self.indices, self.data, v, out], device=out.device)
         elif self.layout == "sell":
             wp.launch(_matrix_kernels(self.data.dtype)[2], dim=rows,
-                      inputs=[self.ptr, self.indices, self.data, v, b, w, mode, out], device=out.device)
+                      inputs=[self.ptr, self.indices, self.data, v, b, w, int(mode), out], device=out.device)
         else:
             csr_apply(self.ptr, self.indices, self.data, v, b, w, mode, out, lanes=self.layout == "lanes")
 

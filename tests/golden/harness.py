@@ -14,8 +14,8 @@ def cholmod_options(options: dict):
 
     made = simulator.make_solver
 
-    def make(name, *args, **kwargs):
-        return CholmodSolver(**options) if name == "cholmod" else made(name, *args, **kwargs)
+    def make(name, device, **kwargs):
+        return CholmodSolver(device, **options) if name == "cholmod" else made(name, device, **kwargs)
 
     simulator.make_solver = make
     try:

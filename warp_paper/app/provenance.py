@@ -25,17 +25,17 @@ GIT_TIMEOUT_S = 5.0
 """A git call slower than this (a hung network file system) gives no commit rather than a stall."""
 
 
-def provenance(device: Optional[str] = None) -> dict:
+def provenance(device=None) -> dict:
     """warp-paper's version and git commit, Python's and each dependency's version (None when not
-    installed), and the name of ``device`` (a Warp device alias, e.g. 'cpu' or 'cuda:0'; None
-    when not given)."""
+    installed), and ``device`` (a ``wp.Device``; None when not given) by its alias ('cpu',
+    'cuda:0') and the name of its hardware."""
     from ..version import __version__
 
     commit, dirty = git_commit()
     out = {"warp_paper": __version__, "git_commit": commit, "git_dirty": dirty,
            "python": platform.python_version()}
     out.update({key: _version(dist) for key, dist in DISTRIBUTIONS.items()})
-    out.update({"device": device, "device_name": device_name(device) if device else None,
+    out.update({"device": device.alias if device else None, "device_name": device_name(device) if device else None,
                 "host": platform.node() or None})
     return out
 
@@ -70,17 +70,13 @@ def _git(cwd: Path, *args: str) -> Optional[str]:
     return done.stdout.strip() if done.returncode == 0 else None
 
 
-@functools.lru_cache(maxsize=8)
-def device_name(device: str) -> str:
-    """The hardware behind a Warp device alias: the CPU model for 'cpu' (from /proc/cpuinfo where
+def device_name(device) -> str:
+    """The hardware behind a ``wp.Device``: the CPU model for the CPU (from /proc/cpuinfo where
     there is one), the GPU's name for a CUDA device."""
-    if device == "cpu":
-        return _cpu_model()
-    import warp as wp
-
-    return wp.get_device(device).name
+    return _cpu_model() if device.is_cpu else device.name
 
 
+@functools.lru_cache(maxsize=1)
 def _cpu_model() -> str:
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():

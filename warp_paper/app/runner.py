@@ -28,7 +28,7 @@ from .state_files import crack_edges_from_arrays, write_state
 from ..errors import InputError, SimulationError
 from ..model import Control, FractureEvent, Model, State
 from .provenance import provenance
-from ..simulation import Simulator, StepRecord
+from ..simulation import Simulator, SimulatorSnapshot, StepRecord
 
 __all__ = ["RunOptions", "Run", "resume", "resume_options", "load_checkpoint", "EXPORT_FORMATS"]
 
@@ -225,7 +225,7 @@ class Run:
             "scenario": self.scenario.name,
             "config": self.scenario.config,
             "params": self.params,
-            "device": sim.analysis.device,
+            "device": sim.device.alias,
             "solver": sim.solver.name,
             "steps_run": len(self.steps),
             "final": {"step": sim.state.step, "time": sim.state.time, "nodes": sim.model.node_count,
@@ -240,22 +240,22 @@ class Run:
             "interrupted": self.interrupted is not None,
             **({"signal": self.interrupted, "step_dropped": self.step_dropped} if self.interrupted else {}),
             "versions": {"warp_paper": __version__, "python": platform.python_version(), "numpy": np.__version__},
-            "provenance": provenance(sim.analysis.device),
+            "provenance": provenance(sim.device),
         }
 
     # -- checkpoints -------------------------------------------------------------------------
     def write_checkpoint(self) -> Path:
-        sim = self.simulator
-        arrays = checkpoint_arrays(sim.model, sim.control, sim.state)
+        snap = self.simulator.snapshot()
+        arrays = checkpoint_arrays(snap.model, snap.control, snap.state)
         meta = {"scenario": self.scenario.name, "config": self.scenario.config, "steps": self.steps,
-                "events": self.events, "sim_events": [(s, asdict(e)) for s, e in sim.events],
-                "detached": sim.detached, "state_time": sim.state.time, "state_step": sim.state.step,
+                "events": self.events, "sim_events": [(s, asdict(e)) for s, e in snap.events],
+                "detached": list(snap.detached), "state_time": snap.state.time, "state_step": snap.state.step,
                 "wall_seconds": self.wall_seconds, "options": {
                     "save_states": self.options.save_states, "save_every": self.options.save_every,
                     "checkpoint_every": self.options.checkpoint_every, "export": list(self.options.export)},
-                "topology_version": sim._topology_version, "stopped": self.stopped}
+                "topology_version": snap.topology_version, "stopped": self.stopped}
         arrays["meta"] = np.array(json.dumps(meta))
-        path = Path(self.options.out_dir) / "checkpoints" / f"step_{sim.state.step:05d}.npz"
+        path = Path(self.options.out_dir) / "checkpoints" / f"step_{snap.state.step:05d}.npz"
         write_npz(path, arrays)
         return path
 
@@ -291,14 +291,12 @@ def resume(checkpoint: dict, options: RunOptions) -> Run:
                   crack_edges_from_arrays(checkpoint))
     control = Control(checkpoint["node_fixed"], checkpoint["node_load"], checkpoint["node_fixed_displacement"],
                       float(checkpoint["load_rate"]))
+    state = State(checkpoint["node_position"], checkpoint["node_displacement"], time=meta["state_time"],
+                  step=meta["state_step"])
+    events = tuple((s, FractureEvent(e["node"], tuple(e["normal"]), e["eigenvalue"])) for s, e in meta["sim_events"])
     run = Run(scenario, options)
-    sim = run.simulator
-    sim.model, sim.control = model, control
-    sim.state = State(checkpoint["node_position"], checkpoint["node_displacement"], time=meta["state_time"],
-                      step=meta["state_step"])
-    sim.events = [(s, FractureEvent(e["node"], tuple(e["normal"]), e["eigenvalue"])) for s, e in meta["sim_events"]]
-    sim.detached = meta["detached"]
-    sim._topology_version = meta["topology_version"]
+    run.simulator.restore(SimulatorSnapshot(model, control, state, events, tuple(meta["detached"]),
+                                            meta["topology_version"]))
     run.steps, run.events, run.wall_seconds = meta["steps"], meta["events"], meta["wall_seconds"]
     run.stopped = bool(meta.get("stopped", False))
     return run

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Iterator, Optional
 
 from ..errors import InputError
+from ..fem.device import names_any_gpu
 
 __all__ = ["check_jobs", "local_gpus", "connect", "execute", "run_point", "run_env", "STDERR_TAIL_LINES"]
 
@@ -52,7 +53,7 @@ def local_gpus(device: Optional[str]) -> list[str]:
     """The GPUs to hand to the local workers, one each: those visible when the runs' device is
     'cuda' or unset (a GPU when present); none for 'cpu' or a numbered device 'cuda:k' (every run
     then uses that device)."""
-    if device not in (None, "cuda"):
+    if not names_any_gpu(device):
         return []
     visible = os.environ.get("CUDA_VISIBLE_DEVICES")
     if visible is not None:

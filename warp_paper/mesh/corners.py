@@ -13,28 +13,22 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from warp_paper.kernels.mesh.scatter import scatter_corner_rows
+
 __all__ = ["NodeCorners"]
 
 
-@wp.kernel
-def _scatter_table_rows(rows: wp.array(dtype=wp.int32), table_rows: wp.array2d(dtype=wp.int32),
-                        row_counts: wp.array(dtype=wp.int32), table: wp.array2d(dtype=wp.int32),
-                        count: wp.array(dtype=wp.int32)):
-    i = wp.tid()
-    r = rows[i]
-    for c in range(table.shape[1]):
-        table[r, c] = table_rows[i, c]
-    count[r] = row_counts[i]
-
-
 class NodeCorners:
-    """The corner table of one mesh on ``device``; :meth:`arrays` gives the device (count, table)."""
+    """The corner table of one mesh on ``device``; :meth:`arrays` gives the device (count, table).
 
-    def __init__(self, device: str):
+    count: host (capacity,) int32 corners per node; table: host (capacity, width) int32, row v
+    the corners of node v then -1 (both None until :meth:`build`)."""
+
+    def __init__(self, device: wp.Device):
         self.device = device
         self.node_count = 0
-        self.count = None  # host (capacity,) int32
-        self.table = None  # host (capacity, width) int32
+        self.count = None
+        self.table = None
         self._dev = None  # device (count, table) with the host's capacity
         self.full_builds = 0
 
@@ -108,17 +102,14 @@ class NodeCorners:
 
     # -- device mirror ------------------------------------------------------------------------
     def _upload_all(self) -> None:
-        copy = self.device != "cpu"  # on the CPU the device arrays wrap the host tables
+        copy = not self.device.is_cpu  # on the CPU the device arrays wrap the host tables
         self._dev = (wp.array(self.count, dtype=wp.int32, device=self.device, copy=copy),
                      wp.array(self.table, dtype=wp.int32, device=self.device, copy=copy))
 
     def _upload_rows(self, nodes, block, counts) -> None:
-        if self.device == "cpu":
+        if self.device.is_cpu:  # the device arrays are the host tables
             return
-        wp.launch(_scatter_table_rows, dim=nodes.size, device=self.device,
-                  inputs=[wp.array(nodes.astype(np.int32), dtype=wp.int32, device=self.device),
-                          wp.array(block, dtype=wp.int32, device=self.device),
-                          wp.array(counts, dtype=wp.int32, device=self.device), self._dev[1], self._dev[0]])
+        scatter_corner_rows(nodes, block, counts, self._dev[1], self._dev[0])
 
     def arrays(self) -> tuple:
         """Device (count (N,), table (N, width)) views of the current nodes."""

@@ -1,5 +1,5 @@
 """The step and the run: :class:`Simulator` owns a model, its control and state, and steps them."""
 
-from .simulator import SimConfig, Simulator, StepRecord
+from .simulator import SimConfig, Simulator, SimulatorSnapshot, StepRecord
 
-__all__ = ["SimConfig", "Simulator", "StepRecord"]
+__all__ = ["SimConfig", "Simulator", "SimulatorSnapshot", "StepRecord"]

@@ -8,23 +8,39 @@ get a Jacobi block), refactoring only when CG would take too long.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
+import warp as wp
 
 from ..errors import SingularSystemError
 from ..fem.pattern import StiffnessPattern
-from .base import SolveStats
+from ..model import NodeMap
+from .base import LinearSystem, SolveResult, SolveStats
 
-__all__ = ["CholmodSolver"]
+__all__ = ["CholmodSolver", "FactorStats", "MATRIX_FREE_ABOVE"]
+
+MATRIX_FREE_ABOVE = 50000
+"""Reduced systems of this many DOFs or more multiply by K matrix-free in CG (no CSR per rebuild)."""
+
+
+@dataclass
+class FactorStats(SolveStats):
+    """A factoring solver's counters: factorizations so far, whether the last solve factored, and
+    the seconds spent factoring."""
+
+    factorizations: int = 0
+    last_factored: bool = False
+    factor_seconds: float = 0.0
 
 
 class CholmodSolver:
     """Sparse Cholesky (CHOLMOD via cholespy) that keeps its factor across steps and rebuilds.
 
-    The factor F of a reference matrix K_ref is kept. A solve with the same ``key`` reuses it
-    directly (elastic mode between rebuilds). Any other solve runs CG on the new matrix K with a
-    preconditioner built from F: the rows a rebuild changed since the factor (``touched_nodes``)
-    and the DOFs it added form a small set S, and M = blockdiag(K_ref, diag) + U E U^T with
+    The factor F of a reference matrix K_ref is kept. A solve of a system with the factored
+    system's version reuses it directly (elastic mode between rebuilds). Any other solve runs CG on
+    the new matrix K with a preconditioner built from F: the rows rebuilds changed since the
+    factor (their touched nodes) and the DOFs they added form a small set S, and M = blockdiag(K_ref, diag) + U E U^T with
     E = (K - blockdiag(K_ref, diag))[S, S] is inverted exactly through the Woodbury identity,
     with W = M_0^-1 U cached per DOF. M equals K on every changed row, so in elastic mode CG
     converges at once after a rebuild, and in paper mode (nodes moved by small steps) in a few
@@ -32,23 +48,25 @@ class CholmodSolver:
     when S outgrows ``max_rank``, when the factor's DOFs are not a prefix of the new system's
     (a piece was removed from the solve), for systems below ``refactor_below`` DOFs, and after
     a rebuild of a system below ``refactor_after_rebuild_below`` DOFs, where CHOLMOD refactors
-    faster than the correction is built (measured: 1.7 ms at 1104 DOFs).
+    faster than the correction is built. ``device``: the step's Warp device (CHOLMOD runs on the
+    host).
     """
 
     name = "cholmod"
 
-    def __init__(self, refactor_below: int = 256, refactor_after: int = 12, max_iterations: int = 60,
-                 rtol: float = 1e-10, max_rank: int = 512, refactor_after_rebuild_below: int = 20000):
+    def __init__(self, device: wp.Device, refactor_below: int = 256, refactor_after: int = 12,
+                 max_iterations: int = 60, rtol: float = 1e-10, max_rank: int = 512,
+                 refactor_after_rebuild_below: int = 20000):
         self.refactor_below = refactor_below
         self.refactor_after_rebuild_below = refactor_after_rebuild_below
         self.refactor_after = refactor_after
         self.max_iterations = max_iterations
         self.rtol = rtol
         self.max_rank = max_rank
-        self.stats = SolveStats()
+        self.stats = FactorStats()
         self._factor = None
         self._factor_dofs = None  # dof_free of the factored pattern
-        self._factor_key = None
+        self._factor_version = None
         self._ref = None  # K_ref as scipy CSR
         self._touched_nodes: set = set()  # nodes whose rows changed since the factor
         self._columns: dict = {}  # reduced DOF d -> its column in _W
@@ -60,34 +78,38 @@ class CholmodSolver:
     def _factor_size(self) -> int:
         return 0 if self._factor_dofs is None else int((self._factor_dofs >= 0).sum())
 
-    def solve(self, pattern: StiffnessPattern, values: np.ndarray, rhs: np.ndarray, key=None,
-              touched_nodes=None, matvec=None, operator=None) -> np.ndarray:
-        """Solve for the reduced DOFs. ``key`` identifies the matrix (equal keys, equal values);
-        ``touched_nodes``: nodes whose rows a rebuild changed since the previous solve;
-        ``matvec``: x -> K_ff x without forming K (else a CSR matrix is built)."""
-        if touched_nodes is not None and self._factor is not None:
+    def notify_topology_changed(self, node_map: NodeMap, touched_nodes: np.ndarray) -> None:
+        """Remember the nodes whose rows changed since the factor (the low-rank set grows by them)."""
+        if self._factor is not None:
             self._touched_nodes.update(int(v) for v in touched_nodes)
+
+    def solve(self, system: LinearSystem) -> SolveResult:
+        """The reduced DOFs by the kept factor, CG preconditioned by it, or a new factor (class
+        docstring); systems of MATRIX_FREE_ABOVE DOFs or more multiply matrix-free in CG."""
+        return SolveResult(system.expand(self._solve_reduced(system)))
+
+    def _solve_reduced(self, system: LinearSystem) -> np.ndarray:
+        pattern, rhs = system.pattern, system.rhs
         if pattern.free_count == 0 or not np.any(rhs):
             return np.zeros(pattern.free_count)
         compatible = self._factor is not None and self._is_prefix(pattern)
-        same = compatible and key is not None and key == self._factor_key and not self._touched_nodes
+        same = (compatible and system.version is not None and system.version == self._factor_version
+                and not self._touched_nodes)
         if same and pattern.free_count == self._factor_size:
             self.stats.last_iterations, self.stats.last_factored = 0, False
             return self._apply_factor(rhs)
         changed = bool(self._touched_nodes) or pattern.free_count != self._factor_size
         if not compatible or pattern.free_count < self.refactor_below or (
                 changed and pattern.free_count < self.refactor_after_rebuild_below):
-            return self._factor_and_solve(pattern, values, rhs, key)
-        precondition = self._preconditioner(pattern, values, None if operator is None else operator[1])
+            return self._factor_and_solve(system)
+        precondition = self._preconditioner(pattern, system.values, system.tri_nodes)
         if precondition is None:
-            return self._factor_and_solve(pattern, values, rhs, key)
-        if matvec is None:
-            A = pattern.to_scipy(values)
-            matvec = A.__matmul__
+            return self._factor_and_solve(system)
+        matvec = system.apply if pattern.free_count >= MATRIX_FREE_ABOVE else system.matrix().__matmul__
         x, iters, ok = self._cg(matvec, rhs, precondition)
         self.stats.last_iterations, self.stats.last_factored = iters, False
         if not ok:
-            return self._factor_and_solve(pattern, values, rhs, key)
+            return self._factor_and_solve(system)
         if iters > self.refactor_after:
             self._factor = None  # the next solve refactors: K has drifted too far from K_ref
         return x
@@ -97,9 +119,10 @@ class CholmodSolver:
         old = self._factor_dofs
         return old.shape[0] <= pattern.dof_free.shape[0] and np.array_equal(old, pattern.dof_free[: old.shape[0]])
 
-    def _factor_and_solve(self, pattern, values, rhs, key):
+    def _factor_and_solve(self, system: LinearSystem) -> np.ndarray:
         from cholespy import CholeskySolverD, MatrixType
 
+        pattern, values = system.pattern, system.values
         t0 = time.perf_counter()
         try:
             self._factor = CholeskySolverD(pattern.free_count, pattern.rows, pattern.cols,
@@ -111,12 +134,12 @@ class CholmodSolver:
         self.stats.factor_seconds += time.perf_counter() - t0
         self.stats.factorizations += 1
         self.stats.last_iterations, self.stats.last_factored = 0, True
-        self._factor_dofs, self._factor_key = pattern.dof_free.copy(), key
+        self._factor_dofs, self._factor_version = pattern.dof_free.copy(), system.version
         # K_ref is only needed by the low-rank correction, used for systems that do not refactor.
         self._ref = (pattern.to_scipy(values).copy() if pattern.free_count >= self.refactor_after_rebuild_below
                      else None)
         self._touched_nodes, self._columns, self._W, self._W_count = set(), {}, None, 0
-        self._previous = self._apply_factor(rhs)
+        self._previous = self._apply_factor(system.rhs)
         return self._previous
 
     def _apply_factor(self, rhs):
@@ -154,9 +177,9 @@ class CholmodSolver:
             self._W_count = count + len(missing)
         return np.array([self._columns[int(d)] for d in dofs], dtype=np.int64)
 
-    def _preconditioner(self, pattern: StiffnessPattern, values: np.ndarray, tri_nodes=None):
-        """M^-1 as a function, or None when the changed set is too large (refactor instead).
-        With ``tri_nodes`` the entries of the changed set are read from its triangles alone."""
+    def _preconditioner(self, pattern: StiffnessPattern, values: np.ndarray, tri_nodes: np.ndarray):
+        """M^-1 as a function, or None when the changed set is too large (refactor instead). The
+        entries of the changed set are read from the triangles ``tri_nodes`` of its nodes alone."""
         import scipy.linalg as la
 
         n_old, n = self._factor_size, pattern.free_count
@@ -167,7 +190,7 @@ class CholmodSolver:
         S = np.concatenate([S_o, new])
         if S.size == 0:
             return self._apply_factor_block(np.zeros(0))
-        tris = None if tri_nodes is None else pattern.incident_triangles(tri_nodes, S)
+        tris = pattern.incident_triangles(tri_nodes, S)
         K_S = pattern.submatrix(values, S, tris)
         diag_new = np.diag(K_S)[S_o.size:].copy()
         ext = np.zeros((S.size, S.size))

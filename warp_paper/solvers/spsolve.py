@@ -3,31 +3,41 @@ docs/method.md section 13)."""
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
+import warp as wp
 
 from ..errors import SingularSystemError
-from ..fem.pattern import StiffnessPattern
-from .base import SolveStats
+from ..model import NodeMap
+from .base import LinearSystem, SolveResult
+from .cholmod import FactorStats
 
 __all__ = ["ScipySolver"]
 
 
 class ScipySolver:
-    """scipy.sparse.linalg.spsolve on the full symmetric matrix, fresh every call."""
+    """scipy.sparse.linalg.spsolve on the full symmetric matrix, fresh every call (it keeps
+    nothing between solves, so a rebuild is nothing to it). ``device``: the step's Warp device
+    (spsolve runs on the host)."""
 
     name = "scipy"
 
-    def __init__(self):
-        self.stats = SolveStats()
+    def __init__(self, device: wp.Device):
+        self.stats = FactorStats()
 
-    def solve(self, pattern: StiffnessPattern, values: np.ndarray, rhs: np.ndarray, key=None,
-              touched_nodes=None, matvec=None, operator=None) -> np.ndarray:
+    def notify_topology_changed(self, node_map: NodeMap, touched_nodes: np.ndarray) -> None:
+        """Nothing to follow: every solve starts afresh."""
+
+    def solve(self, system: LinearSystem) -> SolveResult:
         from scipy.sparse.linalg import spsolve
 
-        if pattern.free_count == 0:
-            return np.zeros(0)
-        x = spsolve(pattern.to_scipy(values).tocsc(), rhs)
+        if system.pattern.free_count == 0:
+            return SolveResult(system.expand(np.zeros(0)))
+        t0 = time.perf_counter()
+        x = spsolve(system.matrix().tocsc(), system.rhs)
         if not np.all(np.isfinite(x)):
             raise SingularSystemError("stiffness matrix is singular (spsolve returned non-finite values)")
         self.stats.factorizations += 1
-        return x
+        self.stats.last_factored, self.stats.factor_seconds = True, self.stats.factor_seconds + time.perf_counter() - t0
+        return SolveResult(system.expand(x))

@@ -4,10 +4,11 @@
 from __future__ import annotations
 
 import numpy as np
+import warp as wp
 
 from ..errors import SingularSystemError
-from ..fem.pattern import StiffnessPattern
-from .base import SolveStats
+from ..model import NodeMap
+from .base import LinearSystem, SolveResult, SolveStats
 
 __all__ = ["WarpCGSolver"]
 
@@ -18,22 +19,28 @@ class WarpCGSolver:
 
     name = "warp-cg"
 
-    def __init__(self, device: str = "cuda", rtol: float = 1e-10, max_iterations: int = 20000):
+    def __init__(self, device: wp.Device, rtol: float = 1e-10, max_iterations: int = 20000):
         self.device = device
         self.rtol = rtol
         self.max_iterations = max_iterations
         self.stats = SolveStats()
         self._previous = None
 
-    def solve(self, pattern: StiffnessPattern, values: np.ndarray, rhs: np.ndarray, key=None,
-              touched_nodes=None, matvec=None, operator=None) -> np.ndarray:
-        import warp as wp
+    def notify_topology_changed(self, node_map: NodeMap, touched_nodes: np.ndarray) -> None:
+        """Nothing to follow: the warm start is used only while the system keeps its size."""
+
+    def solve(self, system: LinearSystem) -> SolveResult:
+        return SolveResult(system.expand(self._solve_reduced(system)))
+
+    def _solve_reduced(self, system: LinearSystem) -> np.ndarray:
         import warp.sparse as wps
         from warp.optim.linear import cg, preconditioner
 
+        pattern = system.pattern
         n = pattern.free_count
         if n == 0:
             return np.zeros(0)
+        values, rhs = system.values, system.rhs
         off = pattern.rows != pattern.cols
         rows = np.concatenate([pattern.rows, pattern.cols[off]])
         cols = np.concatenate([pattern.cols, pattern.rows[off]])

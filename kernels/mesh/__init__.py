@@ -1,0 +1,2 @@
+"""Mesh-table kernels: rows of the device triangle list and node-to-corner table rewritten in
+place after a rebuild."""

@@ -1,0 +1,94 @@
+"""Everything the step derives from the mesh's topology, kept until a rebuild changes it.
+
+A step reuses the stiffness pattern, the per-node toughness, the pieces and the nodes in the
+solve while the topology stands. A rebuild (:meth:`TopologyCache.rebuilt`) clears what it
+invalidates and follows what it can: the pattern is updated for the triangles the rebuild changed
+(by the next step), and the pieces are followed through the cut without a global search
+(docs/method.md section 12).
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from ..fem.device_mesh import DeviceMesh
+from ..fem.pattern import StiffnessPattern
+from ..mesh.pieces import follow_rebuild
+from ..model import Control, Material, Model, NodeMap
+
+__all__ = ["TopologyCache"]
+
+
+class TopologyCache:
+    """The topology-derived data of one simulator.
+
+    version: rebuilds so far (checkpoints record it). stiffness_version: rebuilds that changed a
+    stiffness row (K at rest is the same between them). piece: (N,) piece labels; node_solved:
+    (N,) bool, the nodes of held pieces; node_toughness: (N,) the criterion's tau_i; each None
+    until computed for the current topology. new_pieces: the unheld pieces found with node_solved
+    that no step has recorded yet (:meth:`take_new_pieces`).
+    """
+
+    def __init__(self, version: int = 0):
+        self.version = version
+        self.stiffness_version = 0
+        self.piece: Optional[np.ndarray] = None
+        self.node_solved: Optional[np.ndarray] = None
+        self.node_toughness: Optional[np.ndarray] = None
+        self.toughness_material: Optional[Material] = None  # the material node_toughness is of
+        self.new_pieces: list = []
+        self._pattern: Optional[StiffnessPattern] = None  # the last pattern built
+        self._pattern_current = False
+        self._changed_tris: Optional[np.ndarray] = None  # triangles changed or appended since it was built
+
+    def piece_labels(self, model: Model) -> np.ndarray:
+        """(N,) piece of each node: followed through the last rebuild when possible, else from a
+        global connected-components pass."""
+        if self.piece is None:
+            self.piece = model.pieces()
+        return self.piece
+
+    def take_new_pieces(self) -> list:
+        """The newly unheld pieces, once: a step records them as detached."""
+        new, self.new_pieces = self.new_pieces, []
+        return new
+
+    def pattern(self, model: Model, control: Control, node_solved: np.ndarray) -> StiffnessPattern:
+        """The stiffness pattern of the nodes solved for, updated incrementally for the triangles
+        the rebuilds changed."""
+        if not self._pattern_current:
+            solve_mask = node_solved & ~control.node_fixed
+            if self._pattern is None or self._changed_tris is None:
+                self._pattern = StiffnessPattern.build(model.tri_nodes, solve_mask)
+            else:
+                self._pattern = self._pattern.updated(model.tri_nodes, solve_mask, self._changed_tris)
+            self._pattern_current, self._changed_tris = True, None
+        return self._pattern
+
+    def rebuilt(self, model: Model, node_map: NodeMap, changed: np.ndarray, touched: np.ndarray,
+                mesh: DeviceMesh) -> None:
+        """Follow a rebuild that made ``model``, changed (or appended) the triangles ``changed``
+        and touched the nodes ``touched``; ``mesh`` (brought up to date first) gives the corner
+        table the pieces are followed through."""
+        self.version += 1
+        if touched.size:
+            self.stiffness_version += 1
+        if self._pattern is not None:
+            self._changed_tris = changed if self._changed_tris is None else np.union1d(self._changed_tris, changed)
+        self._pattern_current = False
+        self.node_toughness = None
+        labels = None
+        if self.piece is not None:
+            n = model.node_count
+            table = mesh.corners(model.tri_nodes, n)
+            labels = follow_rebuild(self.piece, node_map.node_source, touched, model.tri_nodes, table.count[:n],
+                                    table.table[:n])
+        if labels is not None and self.node_solved is not None:
+            # No piece split, and the cut was in a held piece (only solved nodes fracture), whose
+            # fixed nodes only grew in number: every node keeps its flag, new ones their source's.
+            self.node_solved = np.concatenate([self.node_solved, self.node_solved[node_map.node_source[:, 0]]])
+        else:
+            self.node_solved = None
+        self.piece = labels
