@@ -74,7 +74,7 @@ def warp_amg_precision(grid: int, device: str) -> list:
     iterations to 1e-9 on the paper scene after one step, and the stored bytes of its matrices."""
     import warp as wp
 
-    from warp_paper.solvers import WarpAMGSolver
+    from warp_paper.solvers import SolverConfig, WarpAMGSolver
 
     sim = simulator(grid, "paper", device, "cholmod")
     sim.step()
@@ -83,7 +83,7 @@ def warp_amg_precision(grid: int, device: str) -> list:
     system.values  # noqa: B018  (assembled once, outside the timings)
     rows, solutions = [], {}
     for precision in ("float64", "float32"):
-        solver = WarpAMGSolver(sim.device, precision=precision)
+        solver = WarpAMGSolver(sim.device, SolverConfig(amg_precision=precision))
         t0 = time.perf_counter()
         solutions[precision] = solver.solve(system).node_displacement
         wp.synchronize_device(sim.device)

@@ -23,8 +23,9 @@ GRIDS = [8, 12, 16, 20, 24, 100, 317]
 GOALS_MS = {24: 1.0, 317: 250.0}
 
 
-def simulator(grid: int, mode: str, device: str, solver: str | None = None, dtype: str = "float64"):
-    """The paper's scene (paper-fig1b) on a grid x grid mesh, toughness out of reach."""
+def simulator(grid: int, mode: str, device: str, solver: str | None = None, dtype: str = "float64", extra=()):
+    """The paper's scene (paper-fig1b) on a grid x grid mesh, toughness out of reach, with the
+    further overrides ``extra`` ('table.key=value')."""
     from warp_paper.app.config import apply_overrides, build, load_config
 
     name, cfg = load_config("paper-fig1b")
@@ -32,7 +33,7 @@ def simulator(grid: int, mode: str, device: str, solver: str | None = None, dtyp
             f'run.dtype="{dtype}"']
     if solver:
         sets.append(f'run.solver="{solver}"')
-    sc = build(name, apply_overrides(cfg, sets))
+    sc = build(name, apply_overrides(cfg, [*sets, *extra]))
     return sc.simulator()
 
 

@@ -57,7 +57,7 @@ def main(argv=None) -> None:
     from dataclasses import replace
 
     from warp_paper.fem.device import resolve_device
-    from warp_paper.solvers import CholmodSolver, ScipySolver, WarpCGSolver
+    from warp_paper.solvers import CholmodSolver, ScipySolver, SolverConfig, WarpCGSolver
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
@@ -75,13 +75,13 @@ def main(argv=None) -> None:
         reps = 3 if size >= 1e5 else 7
         row = {"triangles": mesh.tri_count, "dofs": linear.pattern.free_count,
                "assemble_ms": 1e3 * median_time(lambda: assemble(pos), repeat=reps)}
-        fresh = CholmodSolver(device, refactor_below=0)
+        fresh = CholmodSolver(device, SolverConfig(cholmod_refactor_below=0))
         row["cholmod_factor_solve_ms"] = 1e3 * median_time(lambda: CholmodSolver(device).solve(linear), repeat=reps)
         fresh.solve(kept)
         row["cholmod_reuse_ms"] = 1e3 * median_time(lambda: fresh.solve(kept), repeat=reps)
 
         def stale():
-            s = CholmodSolver(device, refactor_below=0)
+            s = CholmodSolver(device, SolverConfig(cholmod_refactor_below=0))
             s.solve(linear)
             t0 = time.perf_counter()
             s.solve(moved)
@@ -93,8 +93,8 @@ def main(argv=None) -> None:
         if size <= 2e5:  # SuperLU on 1e6 triangles (1e6 DOFs) takes many minutes
             row["scipy_spsolve_ms"] = 1e3 * median_time(lambda: ScipySolver(device).solve(linear), repeat=1, warmup=0)
         if device.is_cuda or size <= 1e4:
-            cg = WarpCGSolver(device, rtol=1e-8)
-            row["warp_cg_ms"] = 1e3 * median_time(lambda: WarpCGSolver(device, rtol=1e-8).solve(linear),
+            cg = WarpCGSolver(device, SolverConfig(cg_rtol=1e-8))
+            row["warp_cg_ms"] = 1e3 * median_time(lambda: WarpCGSolver(device, SolverConfig(cg_rtol=1e-8)).solve(linear),
                                                   repeat=3, warmup=1)
             cg.solve(linear)
             row["warp_cg_iterations"] = cg.stats.last_iterations

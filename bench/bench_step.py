@@ -42,12 +42,9 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
 
     wp.init()
     memory = SizeMemory()
-    sim = simulator(grid, "paper", device, solver, dtype)
-    options = {k: v for k, v in (("sweeps", sweeps), ("precision", amg_precision)) if v is not None}
-    if options:  # warp-amg's, before the first solve
-        from warp_paper.solvers import WarpAMGSolver
-
-        sim.solver = WarpAMGSolver(sim.device, **options)
+    amg = [f"solver.amg_sweeps={sweeps}"] if sweeps is not None else []
+    amg += [f'solver.amg_precision="{amg_precision}"'] if amg_precision is not None else []
+    sim = simulator(grid, "paper", device, solver, dtype, amg)
     t0 = time.perf_counter()
     first = sim.step()
     first_s = time.perf_counter() - t0

@@ -16,9 +16,11 @@ from warp_paper.fem.pattern import StiffnessPattern
 from warp_paper.kernels.fem.material import make_material_params
 from warp_paper.kernels.solvers import krylov
 from warp_paper.kernels.solvers.krylov import Product
-from warp_paper.simulation import SimConfig, Simulator
-from warp_paper.simulation.simulator import GPU_SOLVER_FROM, default_solver
-from warp_paper.solvers import CholmodSolver, WarpAMGSolver
+from warp_paper.errors import InputError
+from warp_paper.simulation import RunConfig, Simulator
+from warp_paper.simulation.config import GPU_SOLVER_FROM
+from warp_paper.simulation.simulator import default_solver
+from warp_paper.solvers import CholmodSolver, SolverConfig, WarpAMGSolver
 
 MATERIAL = Material(E=3.0e9, A=1.0e-6, t=1.0e-4, nu=0.3, tau=1e30)
 
@@ -35,7 +37,8 @@ def _system(rng, device, n=20, element="truss", kind="grid", rhs=None):
 
 
 def _amg(system, **options):
-    return WarpAMGSolver(system.mesh.device, **options)
+    """warp-amg on the system's device with the [solver] table's amg_ options ``options``."""
+    return WarpAMGSolver(system.mesh.device, SolverConfig(**{f"amg_{k}": v for k, v in options.items()}))
 
 
 def _cholmod(system):
@@ -267,8 +270,7 @@ def test_cg_graph_is_replayed_until_a_rebuild_and_then_recaptured_without_an_eag
     runs = {}
     for use_graph in (False, True):
         np.random.seed(0)  # PyAMG's spectral radius estimate starts from a random vector
-        sim = Simulator(sc.model, sc.control, SimConfig(**{**sc.sim_config.__dict__, "solver": "warp-amg",
-                                                          "device": "cpu"}))
+        sim = Simulator(sc.model, sc.control, replace(sc.run, solver="warp-amg", device="cpu"))
         sim.solver.cg.settings.use_graph = use_graph
         runs[use_graph] = (sim, [sim.step() for _ in range(6)])
     (_, eager), (sim, graphed) = runs[False], runs[True]
@@ -320,7 +322,7 @@ def test_more_sweeps_converge_in_fewer_iterations_to_the_same_solution(rng):
         np.testing.assert_allclose(x, expected, rtol=1e-8, atol=1e-8 * np.abs(expected).max())
         iterations.append(solver.stats.last_iterations)
     assert iterations[2] < iterations[0], iterations
-    with pytest.raises(ValueError, match="sweeps"):
+    with pytest.raises(InputError, match="solver.amg_sweeps"):
         _amg(system, sweeps=0)
 
 
@@ -336,7 +338,7 @@ def test_strength_threshold_keeps_weak_connections_out_of_the_aggregates(rng):
     # smaller aggregates (a larger first coarse level), and a better preconditioner
     assert runs[0.1][0][1] > runs[0.0][0][1] and runs[0.1][1] < runs[0.0][1], runs
     for bad in (-0.1, 1.0, "0.1", True):
-        with pytest.raises(ValueError, match="theta"):
+        with pytest.raises(InputError, match="solver.amg_theta"):
             _amg(system, theta=bad)
 
 
@@ -354,7 +356,7 @@ def test_float32_hierarchy_reaches_the_float64_solution(device, rng):
     # rounding the hierarchy's values to float32 leaves the preconditioner as good
     assert iterations["float32"] <= iterations["float64"] + solver.cg.settings.check_every
     for bad in ("float16", "half", None):
-        with pytest.raises(ValueError, match="precision"):
+        with pytest.raises(InputError, match="solver.amg_precision"):
             _amg(system, precision=bad)
 
 
@@ -382,8 +384,7 @@ def test_tearing_run_matches_cholmod_and_keeps_its_hierarchy(device, mode):
     sc = build(name, apply_overrides(cfg, sets + [f'run.device="{device}"']))
     runs = {}
     for solver in ("cholmod", "warp-amg"):
-        sim = Simulator(sc.model, sc.control, SimConfig(**{**sc.sim_config.__dict__, "solver": solver,
-                                                          "device": device}))
+        sim = Simulator(sc.model, sc.control, replace(sc.run, solver=solver, device=device))
         inputs, evaluate = [], sim.analysis.evaluate
         sim.analysis.evaluate = lambda x, *a, **k: inputs.append(type(x)) or evaluate(x, *a, **k)
         runs[solver] = (sim, [sim.step(keep_model=True) for _ in range(8)])
@@ -412,7 +413,7 @@ def test_default_solver_is_warp_amg_for_large_sheets_on_a_gpu():
     small, large = (Model.from_mesh(grid_mesh(1.0, 1.0, n, n), MATERIAL) for n in (8, 101))
     assert 2 * small.node_count < GPU_SOLVER_FROM <= 2 * large.node_count
     control = Control(node_fixed=small.node_rest_position[:, 1] <= 1e-9, node_load=np.zeros((small.node_count, 2)))
-    assert Simulator(small, control, SimConfig(device="cpu")).solver.name == "cholmod"
+    assert Simulator(small, control, RunConfig(device="cpu")).solver.name == "cholmod"
     assert default_solver(large.node_count, gpu=False) == "cholmod"  # the CPU: CHOLMOD at every size
     # the choice on a GPU (no GPU needed to check it)
     assert default_solver(small.node_count, gpu=True) == "cholmod"

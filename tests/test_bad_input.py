@@ -247,6 +247,15 @@ ROWS = [
                           "solver": ['"mumps"'], "device": ["3", '"tpu"'], "deterministic": ['"yes"', "1"],
                           "max_nodes": ["0", "-1", "2.5", '"x"']}.items()
       for label, value in zip(["a", "b", "c", "d"], values)],
+    # -- solver ------------------------------------------------------------------------------
+    row("solver-key-misspelt", sets("solver.amg_sweep=2"), "unknown key solver.amg_sweep (did you mean 'amg_sweeps'?)"),
+    row("solver-amg-sweeps-0", sets("solver.amg_sweeps=0"), "solver.amg_sweeps must be an integer >= 1"),
+    row("solver-amg-sweeps-fractional", sets("solver.amg_sweeps=1.5"), "solver.amg_sweeps"),
+    row("solver-amg-theta-1", sets("solver.amg_theta=1.0"), "solver.amg_theta must be a number in [0, 1)"),
+    row("solver-amg-precision", sets('solver.amg_precision="half"'), "solver.amg_precision must be one of"),
+    row("solver-cholmod-rtol-0", sets("solver.cholmod_rtol=0"), "solver.cholmod_rtol must be positive"),
+    row("solver-cholmod-refactor-negative", sets("solver.cholmod_refactor_below=-1"), "solver.cholmod_refactor_below"),
+    row("solver-cg-iterations-text", sets('solver.cg_max_iterations="many"'), "solver.cg_max_iterations"),
     # -- loads -------------------------------------------------------------------------------
     *[row(f"load-rate-{label}", sets(f"load.rate={value}"), "load.rate")
       for label, value in [("0", "0"), ("negative", "-1"), ("text", '"x"'), ("nan", "nan")]],

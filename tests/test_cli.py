@@ -271,3 +271,11 @@ def test_a_run_that_cannot_go_on_exits_1_and_keeps_its_summary(tmp_path, capsys)
     assert code == 1 and "simulation stopped" in capsys.readouterr().err
     summary = json.loads((out / "summary.json").read_text())
     assert "inverted" in summary["error"]
+
+
+def test_the_readme_lists_every_config_key_with_its_default_and_meaning():
+    """The README's table of keys is the configuration tree's (app/config_text.config_table):
+    a new key (a field of a table's dataclass) must be listed there too."""
+    from warp_paper.app.config_text import config_table
+
+    assert config_table() in (Path(__file__).resolve().parents[1] / "README.md").read_text()

@@ -7,7 +7,7 @@ import reference as ref
 from warp_paper import Control, Material, Model, polygon_mesh
 from warp_paper.fem.assembly import apply_stiffness
 from helpers import analysis, device_mesh
-from warp_paper.simulation import SimConfig, Simulator
+from warp_paper.simulation import RunConfig, Simulator
 
 MATERIAL = Material(E=3.0e9, A=1.0e-6, t=1.0e-4, nu=0.3, tau=1e30)
 
@@ -16,7 +16,7 @@ def static_step(mesh, fixed, load, element, device, dtype="float64", fixed_disp=
     """One elastic step at load factor 1 (no fracture: tau is huge)."""
     model = Model.from_mesh(mesh, MATERIAL)
     control = Control(fixed, load, fixed_disp)
-    sim = Simulator(model, control, SimConfig(mode="elastic", element=element, device=device, dtype=dtype))
+    sim = Simulator(model, control, RunConfig(mode="elastic", element=element, device=device, dtype=dtype))
     return sim, sim.step()
 
 

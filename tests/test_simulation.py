@@ -5,7 +5,7 @@ import pytest
 
 from warp_paper.app.config import apply_overrides, build, load_config
 from warp_paper.fracture.selection import select_events
-from warp_paper.simulation import SimConfig
+from warp_paper.simulation import RunConfig
 
 
 def _sim(preset, device, *sets):
@@ -105,7 +105,7 @@ def test_prescribed_displacements_are_met_with_equilibrium_inside():
     disp = np.zeros((model.node_count, 2))
     disp[y >= 1.0 - 1e-9] = [2e-5, 1e-4]  # the top row pulled up and sideways; the bottom held
     control = Control(node_fixed=fixed, node_load=np.zeros((model.node_count, 2)), node_fixed_displacement=disp)
-    sim = Simulator(model, control, SimConfig(mode="elastic", dt=0.5, device="cpu"))
+    sim = Simulator(model, control, RunConfig(mode="elastic", dt=0.5, device="cpu"))
     rec = sim.step()
     u = rec.state.node_displacement
     np.testing.assert_allclose(u[fixed], disp[fixed] * rec.load_factor, rtol=1e-12)
@@ -141,9 +141,9 @@ def test_config_validation_names_the_field():
     from warp_paper.errors import InputError
 
     with pytest.raises(InputError, match="run.events_per_step"):
-        SimConfig(events_per_step=0)
+        RunConfig(events_per_step=0)
     with pytest.raises(InputError, match="run.device"):
-        SimConfig(device="tpu")
+        RunConfig(device="tpu")
 
 
 def test_records_keep_their_load_whatever_the_caller_does_with_theirs():
@@ -160,3 +160,17 @@ def test_records_keep_their_load_whatever_the_caller_does_with_theirs():
     # shares a cut node's load among its copies)
     np.testing.assert_allclose(sim.step().node_load.sum(axis=0), want.sum(axis=0), rtol=1e-12,
                                atol=1e-12 * np.abs(want).sum())
+
+
+def test_the_solver_table_reaches_the_solver():
+    """[solver] keys given on the command line's --set are the options the step's solver runs with."""
+    amg = _sim("pull-apart", "cpu", "mesh.grid=8", 'run.solver="warp-amg"', "solver.amg_sweeps=3",
+               "solver.amg_rtol=1e-7", 'solver.amg_precision="float64"').solver
+    assert (amg.cg.settings.sweeps, amg.cg.settings.rtol, amg.options.precision) == (3, 1e-7, "float64")
+    cholmod = _sim("pull-apart", "cpu", "mesh.grid=8", "solver.cholmod_refactor_below=0",
+                   "solver.cholmod_max_rank=7").solver
+    assert (cholmod.refactor_below, cholmod.max_rank) == (0, 7)
+    sim = _sim("pull-apart", "cpu", "mesh.grid=8", "solver.cholmod_refactor_below=0")
+    sim.step()
+    sim.drop_solver_cache()  # a checkpoint's fresh solver keeps the options
+    assert sim.solver.refactor_below == 0

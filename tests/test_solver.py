@@ -10,9 +10,9 @@ from warp_paper import Control, Material, Model, grid_mesh
 from helpers import device_mesh, linear_system
 from warp_paper.fem.device import resolve_device
 from warp_paper.fem.pattern import StiffnessPattern
-from warp_paper.simulation import SimConfig, Simulator
+from warp_paper.simulation import RunConfig, Simulator
 from warp_paper.errors import SingularSystemError
-from warp_paper.solvers import CholmodSolver, ScipySolver, WarpCGSolver
+from warp_paper.solvers import CholmodSolver, ScipySolver, SolverConfig, WarpCGSolver
 
 MATERIAL = Material(E=3.0e9, A=1.0e-6, t=1.0e-4, nu=0.3, tau=1e30)
 CPU = resolve_device("cpu")
@@ -44,19 +44,19 @@ def test_solvers_agree(element, rng):
 def test_warp_cg_solver(device, rng):
     _, system = _system(rng, n=5, device=device)
     expected = np.linalg.solve(system.matrix().toarray(), system.rhs)
-    x = _reduced(system, WarpCGSolver(resolve_device(device), rtol=1e-12).solve(system))
+    x = _reduced(system, WarpCGSolver(resolve_device(device), SolverConfig(cg_rtol=1e-12)).solve(system))
     np.testing.assert_allclose(x, expected, rtol=1e-7, atol=1e-9 * np.abs(expected).max())
 
 
 def test_warp_cg_that_does_not_converge_raises(rng):
     _, system = _system(rng, n=8)
     with pytest.raises(SingularSystemError, match="did not converge"):
-        WarpCGSolver(CPU, rtol=1e-12, max_iterations=3).solve(system)
+        WarpCGSolver(CPU, SolverConfig(cg_rtol=1e-12, cg_max_iterations=3)).solve(system)
 
 
 def test_factor_reused_for_the_same_version_and_stale_cg_for_a_changed_matrix(rng):
     mesh, system = _system(rng)
-    solver = CholmodSolver(CPU, refactor_below=0)
+    solver = CholmodSolver(CPU, SolverConfig(cholmod_refactor_below=0))
     same = replace(system, version=("k",))
     x0 = _reduced(system, solver.solve(same))
     solver.solve(replace(same, node_load=2 * same.node_load))
@@ -94,14 +94,14 @@ def _two_pieces():
 
 def test_unheld_piece_is_named_when_detached_is_error():
     model, control = _two_pieces()
-    sim = Simulator(model, control, SimConfig(mode="elastic", detached="error", device="cpu"))
+    sim = Simulator(model, control, RunConfig(mode="elastic", detached="error", device="cpu"))
     with pytest.raises(SingularSystemError, match=r"piece starting at node 9 \(9 nodes\) is held by 0 fixed"):
         sim.step()
 
 
 def test_unheld_piece_is_removed_from_the_solve():
     model, control = _two_pieces()
-    sim = Simulator(model, control, SimConfig(mode="elastic", device="cpu"))
+    sim = Simulator(model, control, RunConfig(mode="elastic", device="cpu"))
     rec = sim.step()
     u = rec.state.node_displacement
     assert np.all(np.isfinite(u)) and np.all(u[9:] == 0) and np.abs(u[:9]).max() > 0
@@ -117,7 +117,8 @@ def test_low_rank_correction_after_rebuilds_matches_a_fresh_solve(mode):
     sets = ["mesh.grid=12"] if mode == "paper" else ["mesh.edge_length=0.02", "run.dt=0.3"]
     sc = build(name, apply_overrides(cfg, sets))
     sim = sc.simulator()
-    sim.solver = CholmodSolver(sim.device, refactor_below=0, refactor_after_rebuild_below=0, refactor_after=1000)
+    sim.solver = CholmodSolver(sim.device, SolverConfig(cholmod_refactor_below=0, cholmod_refactor_after_rebuild_below=0,
+                                                        cholmod_refactor_after=1000))
     events = 0
     for _ in range(8):
         rec = sim.step()

@@ -168,11 +168,18 @@ def test_demo_draws_the_overlay_asked_for(gl, tmp_path, monkeypatch):
 # -- scenarios --show, --version, mesh.grid ------------------------------------------------------------
 
 @pytest.mark.parametrize("preset", sorted(list_presets()))
-def test_scenarios_show_prints_a_toml_that_loads_as_the_preset(preset, tmp_path, capsys):
+def test_scenarios_show_prints_every_key_as_a_toml_that_loads_as_the_preset(preset, tmp_path, capsys):
+    from warp_paper.app.config import TABLES, ScenarioConfig
+
     assert main(["scenarios", "--show", preset]) == 0
+    text = capsys.readouterr().out
     path = tmp_path / "copy.toml"
-    path.write_text(capsys.readouterr().out)
-    assert load_config(path=path)[1] == load_config(preset)[1]
+    path.write_text(text)
+    shown = ScenarioConfig.from_dict(load_config(path=path)[1])
+    assert shown == ScenarioConfig.from_dict(load_config(preset)[1])
+    for table in ("material", "run", "solver"):  # every key of these, the unset ones as comments
+        for key in TABLES[table].keys():
+            assert f"\n{key} = " in text or f"\n# {key}: " in text, (table, key)
 
 
 def test_scenarios_show_of_an_unknown_name_is_one_line(capsys):

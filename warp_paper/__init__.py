@@ -2,9 +2,10 @@
 
 The public API (docs/method.md describes what it computes):
 
-- scenarios: :class:`Scenario` (a built preset or TOML file), :func:`load_config`,
-  :func:`build`, :func:`list_presets`;
-- simulation: :class:`Simulator` (steps a model), :class:`SimConfig`, :class:`StepRecord`;
+- scenarios: :class:`Scenario` (a built preset or TOML file), :class:`ScenarioConfig` (its
+  tables), :func:`load_config`, :func:`build`, :func:`list_presets`;
+- simulation: :class:`Simulator` (steps a model), :class:`RunConfig` (the [run] table),
+  :class:`SolverConfig` (the [solver] table), :class:`StepRecord`;
 - data: :class:`Model`, :class:`Control`, :class:`State`, :class:`Material`,
   :class:`CrackEdges`, :class:`NodeMap`, :class:`FractureEvent`;
 - meshes: :class:`Mesh`, :func:`grid_mesh`, :func:`equilateral_mesh`, :func:`polygon_mesh`;
@@ -17,17 +18,18 @@ and ``app`` (configuration, runs, outputs, the CLI). The Warp kernels live in
 moderngl or glfw.
 """
 
-from .app.config import Scenario, build, list_presets, load_config
+from .app.config import Scenario, ScenarioConfig, build, list_presets, load_config
 from .errors import InputError, MeshError, SimulationError, SingularSystemError, WarpPaperError
 from .mesh import Mesh, equilateral_mesh, grid_mesh, polygon_mesh
 from .model import Control, CrackEdges, FractureEvent, Material, Model, NodeMap, State
-from .simulation import SimConfig, Simulator, StepRecord
+from .simulation import RunConfig, Simulator, StepRecord
+from .solvers import SolverConfig
 from .version import __version__
 
 __all__ = [
     "__version__",
-    "Scenario", "build", "load_config", "list_presets",
-    "Simulator", "SimConfig", "StepRecord",
+    "Scenario", "ScenarioConfig", "build", "load_config", "list_presets",
+    "Simulator", "RunConfig", "SolverConfig", "StepRecord",
     "Model", "Control", "State", "Material", "CrackEdges", "NodeMap", "FractureEvent",
     "Mesh", "grid_mesh", "equilateral_mesh", "polygon_mesh",
     "WarpPaperError", "InputError", "MeshError", "SimulationError", "SingularSystemError",

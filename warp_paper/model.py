@@ -14,12 +14,12 @@ import numpy as np
 
 from .errors import InputError
 from .geometry import signed_areas, unique_edges
+from .settings import Table, number, setting
 
-__all__ = ["Material", "CrackEdges", "Model", "Control", "State", "NodeMap", "FractureEvent"]
+__all__ = ["Material", "CrackEdges", "Model", "Control", "State", "NodeMap", "FractureEvent", "DEFAULT_LOAD_RATE"]
 
-
-UNTIL = ("steps", "separated", "events")
-"""When a run stops: after its step count, once the sheet is in pieces, or after a step without a fracture."""
+DEFAULT_LOAD_RATE = 1.0
+"""Growth of the load factor per simulated second in elastic mode [1/s], when none is given."""
 
 
 @dataclass(frozen=True)
@@ -35,27 +35,25 @@ class FractureEvent:
     eigenvalue: float = 0.0
 
 
+def _poisson_ratio(where, value):
+    value = number()(where, value)
+    if not -1.0 < value < 0.5:
+        raise InputError(f"{where} must lie in (-1, 0.5), got {value!r}")
+    return value
+
+
 @dataclass(frozen=True)
-class Material:
-    """Sheet material (docs/method.md section 2); SI units.
+class Material(Table):
+    """Sheet material (docs/method.md sections 2 and 6), the [material] table; SI units."""
 
-    E: Young's modulus [Pa]. A: cross-section of every truss bar [m^2]. t: sheet thickness [m].
-    nu: Poisson ratio (CST model only). tau: toughness, the separation-eigenvalue threshold [N].
-    """
+    TABLE = "material"
 
-    E: float = 3.0e9
-    A: float = 1.0e-6
-    t: float = 1.0e-4
-    nu: float = 0.3
-    tau: float = 2.0
-
-    def __post_init__(self):
-        for name in ("E", "A", "t", "tau"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
-                raise InputError(f"material.{name} must be a positive finite number, got {v!r}")
-        if not (isinstance(self.nu, (int, float)) and -1.0 < self.nu < 0.5):
-            raise InputError(f"material.nu must lie in (-1, 0.5), got {self.nu!r}")
+    E: float = setting(3.0e9, "Young's modulus", number(positive=True), "Pa")
+    A: float = setting(1.0e-6, "cross-section of every truss bar", number(positive=True), "m^2")
+    t: float = setting(1.0e-4, "sheet thickness", number(positive=True), "m")
+    nu: float = setting(0.3, "Poisson ratio (the CST model)", _poisson_ratio)
+    tau: float = setting(2.0, "toughness: the separation eigenvalue a node fractures above", number(positive=True),
+                         "N")
 
 
 @dataclass
@@ -157,7 +155,7 @@ class Control:
     node_fixed: np.ndarray
     node_load: np.ndarray
     node_fixed_displacement: Optional[np.ndarray] = None
-    load_rate: float = 1.0
+    load_rate: float = DEFAULT_LOAD_RATE
 
     def __post_init__(self):
         self.node_fixed = np.ascontiguousarray(self.node_fixed, dtype=bool)

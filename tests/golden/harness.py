@@ -6,19 +6,8 @@ from __future__ import annotations
 import contextlib
 
 
-@contextlib.contextmanager
 def cholmod_options(options: dict):
-    """CHOLMOD with ``options``: the Simulator's solver factory, wrapped for the block."""
-    from warp_paper.simulation import simulator
-    from warp_paper.solvers import CholmodSolver
-
-    made = simulator.make_solver
-
-    def make(name, device, **kwargs):
-        return CholmodSolver(device, **options) if name == "cholmod" else made(name, device, **kwargs)
-
-    simulator.make_solver = make
-    try:
-        yield
-    finally:
-        simulator.make_solver = made
+    """(a context, command-line options) running CHOLMOD with ``options``: its keys of the
+    [solver] table, set on the command line."""
+    more = [a for key, value in options.items() for a in ("--set", f"solver.cholmod_{key}={value}")]
+    return contextlib.nullcontext(), more

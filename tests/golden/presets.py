@@ -14,6 +14,7 @@ that a change of the code did not change a result, on the machine that made them
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 from pathlib import Path
@@ -75,20 +76,18 @@ RESUMES = {"pull-apart-resumed": ("pull-apart", "checkpoints/step_00005.npz")}
 
 def run_cases(root: Path, main, cholmod_options) -> dict:
     """Run every case into ``root``/<case> through ``main`` (the CLI's, in-process); returns
-    case name -> digest. ``cholmod_options(options)``: a context in which CHOLMOD runs with
-    ``options`` (each version of the code says how). NumPy's global generator is seeded per case
-    (PyAMG's set-up draws from it)."""
+    case name -> digest. ``cholmod_options(options)``: (a context, more command-line options) in
+    which CHOLMOD runs with ``options`` (each version of the code says how). NumPy's global
+    generator is seeded per case (PyAMG's set-up draws from it)."""
     digests = {}
     runs = [(name, argv, None) for name, argv in CASES.items()]
     runs += [(name, argv, options) for name, (argv, options) in TUNED.items()]
     for name, argv, options in runs:
         np.random.seed(0)
         argv = ["run", *argv, "--out", str(root / name), "--save-states", "--quiet"]
-        if options is None:
-            code = main(argv)
-        else:
-            with cholmod_options(options):
-                code = main(argv)
+        context, more = (contextlib.nullcontext(), []) if options is None else cholmod_options(options)
+        with context:
+            code = main(argv + more)
         if code != 0:
             raise RuntimeError(f"case {name}: warp-paper run exited {code}")
         digests[name] = digest(root / name)

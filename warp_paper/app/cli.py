@@ -7,36 +7,16 @@ Exit codes: 0 done; 2 bad input (one line naming what and where, no traceback, n
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
-from importlib import resources
 from pathlib import Path
 
 from ..version import __version__
 from ..errors import InputError, MeshError, SimulationError
-from ..model import UNTIL
+from .arguments import add_scenario_options, scenario_from_args
 from .sweep import add_sweep_options
 
 __all__ = ["main", "build_parser"]
-
-
-def _add_scenario_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenario", help="preset name (see 'warp-paper scenarios'); default paper-fig1b")
-    p.add_argument("--config", type=Path, help="a scenario TOML file (the 'custom' scenario)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="override a config key, e.g. --set material.tau=2.5 (repeatable)")
-    p.add_argument("--grid", type=int, help="nodes per side of the grid mesh (mesh.grid)")
-    p.add_argument("--steps", type=int, help="number of steps (run.steps)")
-    p.add_argument("--model", choices=["truss", "cst"], help="element model (run.element)")
-    p.add_argument("--mode", choices=["paper", "elastic"], help="paper: accumulate u per step; elastic: ramp loads")
-    p.add_argument("--device", help="Warp device: cpu or cuda (default: the GPU when present)")
-    p.add_argument("--dtype", choices=["float32", "float64"], help="kernel precision (run.dtype)")
-    p.add_argument("--solver", choices=["cholmod", "scipy", "warp-cg", "warp-amg"], help="linear solver (run.solver)")
-    p.add_argument("--until", choices=list(UNTIL), help="stop condition (run.until)")
-    p.add_argument("--seed", type=int, help="seed of the torn-edge noise (run.seed)")
-    p.add_argument("--max-nodes", type=int, help="refuse a mesh estimated above this many nodes (run.max_nodes, "
-                                                 "default 4000000)")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -53,7 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="simulate a scenario and write its outputs")
-    _add_scenario_options(run)
+    add_scenario_options(run)
     _add_output_options(run)
 
     res = sub.add_parser("resume", help="continue a run from a checkpoint (with the run's own output options)")
@@ -71,7 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_overlay_option(demo)
 
     view = sub.add_parser("view", help="the interactive viewer (or --headless frames)")
-    _add_scenario_options(view)
+    add_scenario_options(view)
     view.add_argument("--headless", action="store_true")
     view.add_argument("--frames", type=int, default=60)
     view.add_argument("--out", type=Path)
@@ -88,7 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     fig.add_argument("--overwrite", action="store_true", help="replace this figure's files in --out")
 
     sweep = sub.add_parser("sweep", help="run the product of --vary lists, one run each, on Dask (sweep.py)")
-    _add_scenario_options(sweep)
+    add_scenario_options(sweep)
     add_sweep_options(sweep)
     return parser
 
@@ -112,22 +92,6 @@ def _add_output_options(p: argparse.ArgumentParser, inherit: bool = False) -> No
     p.add_argument("--overwrite", action="store_true",
                    help="replace warp-paper's earlier output in --out (only a directory warp-paper made)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-
-
-def scenario_from_args(args):
-    """Build the scenario the options describe (validates everything; writes nothing)."""
-    from .config import apply_overrides, build, load_config
-
-    if args.config is not None and args.scenario not in (None, "custom"):
-        raise InputError("give either --scenario or --config, not both")
-    if args.scenario == "custom" and args.config is None:
-        raise InputError("--scenario custom needs --config FILE (copy a preset's TOML and edit it)")
-    name, config = load_config(None if args.scenario == "custom" else args.scenario, args.config)
-    flags = {"mesh.grid": args.grid, "run.steps": args.steps, "run.element": args.model, "run.mode": args.mode,
-             "run.device": args.device, "run.dtype": args.dtype, "run.solver": args.solver,
-             "run.until": args.until, "run.seed": args.seed, "run.max_nodes": args.max_nodes}
-    overrides = list(args.overrides) + [f"{k}={json.dumps(v)}" for k, v in flags.items() if v is not None]
-    return build(name, apply_overrides(config, overrides))
 
 
 class Progress:
@@ -237,11 +201,12 @@ def cmd_resume(args) -> int:
 
 
 def cmd_scenarios(args) -> int:
-    from .config import list_presets, load_config
+    from .config import build, list_presets, load_config
+    from .config_text import show_config
 
     if args.show is not None:
-        name, _ = load_config(args.show)  # an unknown name is an InputError naming the presets
-        print(resources.files("warp_paper.app.scenarios").joinpath(f"{name}.toml").read_text(), end="")
+        scenario = build(*load_config(args.show))  # an unknown name is an InputError naming the presets
+        print(show_config(scenario.settings), end="")
         return 0
     presets = list_presets()
     width = max(map(len, presets)) + 2

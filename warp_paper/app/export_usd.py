@@ -117,7 +117,7 @@ class UsdStageWriter:
         fmt = stage_format(requested, saved, sim.model.tri_count)
         rest = sim.model.node_rest_position
         size = float(np.linalg.norm(rest.max(axis=0) - rest.min(axis=0))) if len(rest) else 1.0
-        dt = run.scenario.sim_config.dt
+        dt = run.scenario.run.dt
         data = {"scenario": run.scenario.name, "dt": dt, "save_every": options.save_every,
                 "time_code": "step index", "units": {"points": "m", "stress": "Pa", "separation": "N"}}
         return cls(Path(options.out_dir) / "export" / f"{STAGE_NAME}.{fmt}", dt, size, data)

@@ -93,7 +93,7 @@ class Run:
     @property
     def params(self) -> dict:
         m = self.simulator.model.material
-        cfg = self.scenario.sim_config
+        cfg = self.scenario.run
         return {"E": m.E, "A": m.A, "t": m.t, "nu": m.nu, "tau": m.tau, "model": cfg.element, "mode": cfg.mode}
 
     def execute(self, progress: Optional[Callable] = None) -> dict:

@@ -203,7 +203,7 @@ def run_sweep(args, scenario) -> int:
     sweep_dir = _check_sweep_dir(args.out)
     entries = expand(_absolute_paths(scenario.config), varies)
     todo = [entry for entry in entries if not is_finished(sweep_dir, entry)]
-    gpus = [] if args.scheduler else sweep_cluster.local_gpus(scenario.sim_config.device)
+    gpus = [] if args.scheduler else sweep_cluster.local_gpus(scenario.run.device)
     say = (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     with contextlib.ExitStack() as stack:
         client = stack.enter_context(sweep_cluster.connect(args.scheduler, jobs, gpus, len(todo))) if todo else None

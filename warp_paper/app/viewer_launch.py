@@ -11,8 +11,6 @@ from ..errors import InputError
 
 __all__ = ["launch", "demo", "has_display", "OVERLAYS", "parse_overlays"]
 
-DEMO_SCENARIO = "paper-fig1b"
-
 OVERLAYS = ("wireframe", "stress", "glyphs", "nodes")
 """The overlays --overlay switches on: the window's keys 1-4 (viewer.renderer.RenderOptions)."""
 
@@ -41,7 +39,7 @@ def _check_counts(args) -> None:
 
 def launch(args) -> int:
     """``warp-paper view``: the interactive window, or with --headless frames to --out."""
-    from .cli import scenario_from_args
+    from .arguments import scenario_from_args
 
     _check_counts(args)
     overlays = parse_overlays(args.overlay)
@@ -68,7 +66,7 @@ def demo(args) -> int:
 
     _check_counts(args)
     overlays = parse_overlays(args.overlay)
-    scenario = build(*load_config(DEMO_SCENARIO))
+    scenario = build(*load_config())  # the default scenario
     if not args.headless and has_display():
         from ..errors import GLUnavailable
 

@@ -13,7 +13,7 @@ import numpy as np
 from ..errors import InputError
 from ..model import Model
 
-__all__ = ["PaperCriterion", "ScaledCriterion", "make_criterion", "node_edge_length"]
+__all__ = ["CRITERIA", "PaperCriterion", "ScaledCriterion", "make_criterion", "node_edge_length"]
 
 
 @dataclass(frozen=True)
@@ -21,6 +21,10 @@ class PaperCriterion:
     """The paper's test: v > tau with the material's constant toughness tau [N]."""
 
     name = "paper"
+
+    @classmethod
+    def from_settings(cls, settings) -> "PaperCriterion":
+        return cls()
 
     def node_toughness(self, model: Model) -> np.ndarray:
         return np.full(model.node_count, model.material.tau)
@@ -32,27 +36,33 @@ class ScaledCriterion:
 
     At a crack tip zeta ~ K t sqrt(h), so a toughness scaled the same way,
     tau_i = tau * sqrt(h_i / h_ref), tears a coarse and a fine mesh at the same load. h_i is the
-    mean rest length of the edges at node i; h_ref [m] is the edge length at which tau applies.
+    mean rest length of the edges at node i; h_ref [m] (run.h_ref, positive) is the edge length at
+    which tau applies.
     """
 
-    h_ref: float = 0.01
+    h_ref: float
     name = "scaled"
 
-    def __post_init__(self):
-        if not (np.isfinite(self.h_ref) and self.h_ref > 0):
-            raise InputError(f"run.h_ref must be positive, got {self.h_ref!r}")
+    @classmethod
+    def from_settings(cls, settings) -> "ScaledCriterion":
+        return cls(settings.h_ref)
 
     def node_toughness(self, model: Model) -> np.ndarray:
         return model.material.tau * np.sqrt(node_edge_length(model) / self.h_ref)
 
 
-def make_criterion(name: str, h_ref: float = 0.01):
-    """'paper' (constant tau) or 'scaled' (tau * sqrt(h / h_ref))."""
-    if name == "paper":
-        return PaperCriterion()
-    if name == "scaled":
-        return ScaledCriterion(h_ref)
-    raise InputError(f"run.criterion must be 'paper' or 'scaled', got {name!r}")
+CRITERIA = {"paper": PaperCriterion, "scaled": ScaledCriterion}
+"""Criterion name (``run.criterion``) -> its class. A new criterion is a class here with a
+``name``, ``from_settings(settings)`` (reading the [run] keys it takes from a RunConfig) and
+``node_toughness(model)``, and one line in this table."""
+
+
+def make_criterion(name: str, settings):
+    """The criterion called ``name`` (a key of :data:`CRITERIA`) with its keys from ``settings``
+    (a :class:`~warp_paper.simulation.config.RunConfig`, which has checked them)."""
+    if name not in CRITERIA:
+        raise InputError(f"run.criterion must be one of {', '.join(CRITERIA)}; got {name!r}")
+    return CRITERIA[name].from_settings(settings)
 
 
 def node_edge_length(model: Model) -> np.ndarray:

@@ -1,5 +1,8 @@
-"""The step and the run: :class:`Simulator` owns a model, its control and state, and steps them."""
+"""The step and the run: :class:`Simulator` owns a model, its control and state, and steps them
+(``simulator``); the [run] table (``config``); the two modes (``modes``); what the step derives
+from the topology (``topology_cache``)."""
 
-from .simulator import SimConfig, Simulator, SimulatorSnapshot, StepRecord
+from .config import UNTIL, RunConfig
+from .simulator import Simulator, SimulatorSnapshot, StepRecord
 
-__all__ = ["SimConfig", "Simulator", "SimulatorSnapshot", "StepRecord"]
+__all__ = ["RunConfig", "UNTIL", "Simulator", "SimulatorSnapshot", "StepRecord"]

@@ -24,70 +24,20 @@ import numpy as np
 from warp_paper.kernels.fracture import finite
 
 from ..errors import InputError, SimulationError, SingularSystemError
-from ..fem.device import check_device_name, resolve_device
+from ..fem.device import resolve_device
 from ..fem.device_mesh import DeviceMesh
-from ..fem.elements import ELEMENTS
 from ..fracture.analysis import AnalysisResult, FractureAnalysis
 from ..fracture.criteria import make_criterion
 from ..fracture.rebuild import rebuild
 from ..fracture.selection import select_events
-from ..model import UNTIL, Control, FractureEvent, Model, NodeMap, State
-from ..solvers import SOLVERS, SolveResult, make_solver
+from ..model import Control, FractureEvent, Model, NodeMap, State
+from ..solvers import SolveResult, SolverConfig, make_solver
 from ..solvers.base import LinearSystem
+from .config import GPU_SOLVER_FROM, RunConfig, check_until
 from .modes import MODES, StepFrame
 from .topology_cache import TopologyCache
 
-__all__ = ["SimConfig", "Simulator", "StepRecord", "SimulatorSnapshot", "default_solver", "GPU_SOLVER_FROM"]
-
-GPU_SOLVER_FROM = 20000
-"""On a GPU, the default solver is warp-amg from this many DOFs (2 per node) on, CHOLMOD below."""
-
-
-@dataclass(frozen=True)
-class SimConfig:
-    """How to simulate.
-
-    mode: 'paper' or 'elastic'. element: 'truss' or 'cst'. device: Warp device ('cpu', 'cuda',
-    None for the GPU when present). dtype: kernel precision. solver: 'cholmod' (on the host), 'scipy',
-    'warp-cg' (Jacobi CG on the device) or 'warp-amg' (multigrid-preconditioned CG on the device);
-    None picks warp-amg on a GPU for large sheets (:data:`GPU_SOLVER_FROM`), else cholmod.
-    events_per_step: at most this many fractures per step. criterion: 'paper' or 'scaled' (h_ref [m]
-    for 'scaled'). dt: simulated seconds per step. detached: 'remove' takes unheld pieces out of the solve, 'error' raises.
-    deterministic: sum nodal forces in a fixed order (a gather per node, bitwise reproducible) instead of
-    with atomics; None (the default) chooses the gather on a GPU, where it is also the faster
-    (bench/results/kernels_cuda_float64.md), and the atomics on the CPU, whose serial sums are
-    reproducible anyway.
-    """
-
-    mode: str = "paper"
-    element: str = "truss"
-    device: Optional[str] = None
-    dtype: str = "float64"
-    solver: Optional[str] = None
-    events_per_step: int = 1
-    criterion: str = "paper"
-    h_ref: float = 0.01
-    dt: float = 1.0
-    detached: str = "remove"
-    deterministic: Optional[bool] = None
-
-    def __post_init__(self):
-        if self.deterministic is not None and not isinstance(self.deterministic, bool):
-            raise InputError(f"run.deterministic must be true or false, got {self.deterministic!r}")
-        choices = {"mode": tuple(MODES), "element": ELEMENTS, "dtype": ("float32", "float64"),
-                   "detached": ("remove", "error"), "criterion": ("paper", "scaled")}
-        for key, allowed in choices.items():
-            if getattr(self, key) not in allowed:
-                raise InputError(f"run.{key} must be one of {', '.join(allowed)}; got {getattr(self, key)!r}")
-        if self.solver not in (None, *SOLVERS):
-            raise InputError(f"run.solver must be one of {', '.join(SOLVERS)}; got {self.solver!r}")
-        for key in ("dt", "h_ref"):
-            value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
-                raise InputError(f"run.{key} must be a positive number, got {value!r}")
-        check_device_name(self.device)
-        if isinstance(self.events_per_step, bool) or not (isinstance(self.events_per_step, int) and self.events_per_step >= 1):
-            raise InputError(f"run.events_per_step must be an integer >= 1, got {self.events_per_step!r}")
+__all__ = ["Simulator", "StepRecord", "SimulatorSnapshot", "default_solver"]
 
 
 @dataclass
@@ -167,17 +117,18 @@ class Simulator:
     linear solver (:mod:`warp_paper.solvers`). topology: the :class:`TopologyCache`.
     """
 
-    def __init__(self, model: Model, control: Control, config: SimConfig = SimConfig()):
+    def __init__(self, model: Model, control: Control, config: RunConfig = RunConfig(),
+                 solver: SolverConfig = SolverConfig()):
         if control.node_count != model.node_count:
             raise InputError(f"control has {control.node_count} nodes, the model {model.node_count}")
         if not control.node_fixed.any():
             raise InputError("boundary: no node is fixed; fix at least two nodes so the sheet is held")
-        self.config = config
+        self.config, self.solver_config = config, solver
         self.mode = MODES[config.mode]
         self.device = resolve_device(config.device)
         self.solver_name = (default_solver(model.node_count, self.device.is_cuda) if config.solver is None
                             else config.solver)
-        self.criterion = make_criterion(config.criterion, config.h_ref)
+        self.criterion = make_criterion(config.criterion, config)
         self._initial = (model, control)
         self.reset()
 
@@ -198,7 +149,7 @@ class Simulator:
     def _derive_anew(self, topology_version: int) -> None:
         self.mesh = DeviceMesh(self.device, self.config.dtype)
         self.analysis = FractureAnalysis(self.mesh)
-        self.solver = make_solver(self.solver_name, self.device)
+        self.solver = make_solver(self.solver_name, self.device, self.solver_config)
         self.topology = TopologyCache(topology_version)
 
     def snapshot(self) -> SimulatorSnapshot:
@@ -218,7 +169,7 @@ class Simulator:
 
     def drop_solver_cache(self) -> None:
         """Forget the kept factorization (checkpoints do this so a resumed run matches bit for bit)."""
-        self.solver = make_solver(self.solver_name, self.device)
+        self.solver = make_solver(self.solver_name, self.device, self.solver_config)
 
     # -- the step --------------------------------------------------------------------------------
     def load_factor(self, t: float) -> float:
@@ -408,8 +359,7 @@ class Simulator:
     def run(self, steps: int, until: str = "steps", callback=None) -> list[StepRecord]:
         """Step ``steps`` times (until='steps'), or stop early once the sheet has separated into
         pieces (until='separated') or no node fractured in a step (until='events')."""
-        if until not in UNTIL:
-            raise InputError(f"run.until must be steps, separated or events; got {until!r}")
+        check_until("run.until", until)
         records = []
         for _ in range(steps):
             rec = self.step()

@@ -7,7 +7,8 @@ after rebuilds. scipy (``spsolve``): scipy.sparse.linalg.spsolve (a reference an
 warp-cg: Warp's Jacobi-preconditioned CG on the device. warp-amg (``amg``): CG on the device with
 a multigrid preconditioner and a matrix-free fine level (the GPU path).
 
-A new solver is one module implementing :class:`LinearSolver`, and one line in :data:`SOLVERS`.
+A new solver is one module implementing :class:`LinearSolver` (made as ``cls(device, config)``),
+one line in :data:`SOLVERS`, and its options as fields of :class:`SolverConfig`.
 """
 
 from __future__ import annotations
@@ -17,10 +18,11 @@ import warp as wp
 from .amg import WarpAMGSolver
 from .base import LinearSolver, LinearSystem, SolveResult, SolveStats
 from .cholmod import CholmodSolver
+from .config import SolverConfig
 from .spsolve import ScipySolver
 from .warp_cg import WarpCGSolver
 
-__all__ = ["SOLVERS", "make_solver", "LinearSolver", "LinearSystem", "SolveResult", "SolveStats",
+__all__ = ["SOLVERS", "make_solver", "SolverConfig", "LinearSolver", "LinearSystem", "SolveResult", "SolveStats",
            "CholmodSolver", "ScipySolver", "WarpCGSolver", "WarpAMGSolver"]
 
 SOLVERS = {
@@ -29,11 +31,12 @@ SOLVERS = {
     "warp-cg": WarpCGSolver,
     "warp-amg": WarpAMGSolver,
 }
-"""Solver name (``run.solver``) -> its class, made as ``cls(device, **options)``."""
+"""Solver name (``run.solver``) -> its class, made as ``cls(device, config)``."""
 
 
-def make_solver(name: str, device: wp.Device, **options) -> LinearSolver:
-    """The solver called ``name`` (a key of :data:`SOLVERS`) on ``device``, with its ``options``."""
+def make_solver(name: str, device: wp.Device, config: SolverConfig = SolverConfig()) -> LinearSolver:
+    """The solver called ``name`` (a key of :data:`SOLVERS`) on ``device``, with the options of
+    ``config`` (the [solver] table)."""
     if name not in SOLVERS:
         raise ValueError(f"solver must be one of {', '.join(SOLVERS)}; got {name!r}")
-    return SOLVERS[name](device, **options)
+    return SOLVERS[name](device, config)

@@ -17,11 +17,15 @@ from ..errors import SingularSystemError
 from ..fem.pattern import StiffnessPattern
 from ..model import NodeMap
 from .base import LinearSystem, SolveResult, SolveStats
+from .config import SolverConfig
 
 __all__ = ["CholmodSolver", "FactorStats", "MATRIX_FREE_ABOVE"]
 
 MATRIX_FREE_ABOVE = 50000
 """Reduced systems of this many DOFs or more multiply by K matrix-free in CG (no CSR per rebuild)."""
+
+MAX_ITERATIONS = 60
+"""Stale-factor CG iterations after which the solve gives up on the factor and refactors."""
 
 
 @dataclass
@@ -38,31 +42,32 @@ class CholmodSolver:
     """Sparse Cholesky (CHOLMOD via cholespy) that keeps its factor across steps and rebuilds.
 
     The factor F of a reference matrix K_ref is kept. A solve of a system with the factored
-    system's version reuses it directly (elastic mode between rebuilds). Any other solve runs CG on
-    the new matrix K with a preconditioner built from F: the rows rebuilds changed since the
-    factor (their touched nodes) and the DOFs they added form a small set S, and M = blockdiag(K_ref, diag) + U E U^T with
-    E = (K - blockdiag(K_ref, diag))[S, S] is inverted exactly through the Woodbury identity,
-    with W = M_0^-1 U cached per DOF. M equals K on every changed row, so in elastic mode CG
-    converges at once after a rebuild, and in paper mode (nodes moved by small steps) in a few
-    iterations. The matrix is refactored when CG needs more than ``refactor_after`` iterations,
-    when S outgrows ``max_rank``, when the factor's DOFs are not a prefix of the new system's
-    (a piece was removed from the solve), for systems below ``refactor_below`` DOFs, and after
-    a rebuild of a system below ``refactor_after_rebuild_below`` DOFs, where CHOLMOD refactors
-    faster than the correction is built. ``device``: the step's Warp device (CHOLMOD runs on the
-    host).
+    system's version reuses it directly (elastic mode between rebuilds). Any other solve runs CG
+    on the new matrix K with a preconditioner built from F: the rows rebuilds changed since the
+    factor (their touched nodes) and the DOFs they added form a small set S, and
+    M = blockdiag(K_ref, diag) + U E U^T with E = (K - blockdiag(K_ref, diag))[S, S] is inverted
+    exactly through the Woodbury identity, with W = M_0^-1 U cached per DOF. M equals K on every
+    changed row, so in elastic mode CG converges at once after a rebuild, and in paper mode (nodes
+    moved by small steps) in a few iterations.
+
+    The matrix is refactored when CG needs more than ``cholmod_refactor_after`` iterations (or
+    MAX_ITERATIONS without reaching ``cholmod_rtol``), when S outgrows ``cholmod_max_rank``, when
+    the factor's DOFs are not a prefix of the new system's (a piece was removed from the solve),
+    for systems below ``cholmod_refactor_below`` DOFs, and after a rebuild of a system below
+    ``cholmod_refactor_after_rebuild_below`` DOFs, where CHOLMOD refactors faster than the
+    correction is built (``config``: a SolverConfig). ``device``: the step's Warp device (CHOLMOD
+    runs on the host).
     """
 
     name = "cholmod"
 
-    def __init__(self, device: wp.Device, refactor_below: int = 256, refactor_after: int = 12,
-                 max_iterations: int = 60, rtol: float = 1e-10, max_rank: int = 512,
-                 refactor_after_rebuild_below: int = 20000):
-        self.refactor_below = refactor_below
-        self.refactor_after_rebuild_below = refactor_after_rebuild_below
-        self.refactor_after = refactor_after
-        self.max_iterations = max_iterations
-        self.rtol = rtol
-        self.max_rank = max_rank
+    def __init__(self, device: wp.Device, config: SolverConfig = SolverConfig()):
+        self.refactor_below = config.cholmod_refactor_below
+        self.refactor_after_rebuild_below = config.cholmod_refactor_after_rebuild_below
+        self.refactor_after = config.cholmod_refactor_after
+        self.max_iterations = MAX_ITERATIONS
+        self.rtol = config.cholmod_rtol
+        self.max_rank = config.cholmod_max_rank
         self.stats = FactorStats()
         self._factor = None
         self._factor_dofs = None  # dof_free of the factored pattern

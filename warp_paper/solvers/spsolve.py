@@ -12,6 +12,7 @@ from ..errors import SingularSystemError
 from ..model import NodeMap
 from .base import LinearSystem, SolveResult
 from .cholmod import FactorStats
+from .config import SolverConfig
 
 __all__ = ["ScipySolver"]
 
@@ -23,7 +24,7 @@ class ScipySolver:
 
     name = "scipy"
 
-    def __init__(self, device: wp.Device):
+    def __init__(self, device: wp.Device, config: SolverConfig = SolverConfig()):
         self.stats = FactorStats()
 
     def notify_topology_changed(self, node_map: NodeMap, touched_nodes: np.ndarray) -> None:

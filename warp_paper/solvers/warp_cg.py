@@ -9,6 +9,7 @@ import warp as wp
 from ..errors import SingularSystemError
 from ..model import NodeMap
 from .base import LinearSystem, SolveResult, SolveStats
+from .config import SolverConfig
 
 __all__ = ["WarpCGSolver"]
 
@@ -19,10 +20,10 @@ class WarpCGSolver:
 
     name = "warp-cg"
 
-    def __init__(self, device: wp.Device, rtol: float = 1e-10, max_iterations: int = 20000):
+    def __init__(self, device: wp.Device, config: SolverConfig = SolverConfig()):
         self.device = device
-        self.rtol = rtol
-        self.max_iterations = max_iterations
+        self.rtol = config.cg_rtol
+        self.max_iterations = config.cg_max_iterations
         self.stats = SolveStats()
         self._previous = None
 
@@ -60,6 +61,6 @@ class WarpCGSolver:
         self.stats.last_iterations = int(iters)
         if residual > atol:
             raise SingularSystemError(f"warp-cg did not converge: residual {residual:.3g} > {atol:.3g} after "
-                                      f"{int(iters)} iterations (raise max_iterations or use --solver cholmod)")
+                                      f"{int(iters)} iterations (raise solver.cg_max_iterations or use --solver cholmod)")
         self._previous = x_host
         return x_host

@@ -30,6 +30,7 @@ from ...errors import SingularSystemError
 from ...fem.elements import element_params
 from ...model import NodeMap
 from ..base import LinearSystem, SolveResult, SolveStats
+from ..config import SolverConfig
 from .cg import CGSettings, PreconditionedCG
 from .fine import FineLevel
 from .hierarchy import Hierarchy, HierarchyOptions
@@ -37,6 +38,13 @@ from .vectors import DeviceVectors
 from .warm_start import WarmStart
 
 __all__ = ["WarpAMGSolver", "AMGStats"]
+
+OMEGA = 4.0 / 3.0
+"""The damped Jacobi sweeps' weight, divided by each level's spectral radius of D^-1 A."""
+RESETUP_GROWTH = 2.0
+"""A fresh hierarchy once a solve takes this many times the first solve's iterations (plus 4)."""
+CHECK_EVERY = 4
+"""CG iterations between residual checks when a GPU replays captured iterations."""
 
 
 @dataclass
@@ -56,25 +64,26 @@ class AMGStats(SolveStats):
 
 
 class WarpAMGSolver:
-    """AMG-preconditioned CG on ``device`` (module docstring).
+    """AMG-preconditioned CG on ``device`` (module docstring), its options the ``amg_`` keys of
+    ``config`` (a SolverConfig):
 
-    rtol: stop at |b - K u| <= rtol |b|. max_iterations: per solve, before a fresh set-up is tried
-    once and then SingularSystemError is raised. max_coarse: the coarsest level's size (solved by
-    a dense inverse). omega: Jacobi damping, divided by each level's spectral radius of D^-1 A.
-    resetup_growth: rebuild the hierarchy once a solve takes this many times the iterations of the
-    first solve after the set-up (plus 4). check_every: iterations between residual checks on a GPU.
-    sweeps: damped Jacobi sweeps on the fine level before and after the coarse correction (the
-    same number both sides keeps the V-cycle symmetric, as CG needs); each costs one fine product.
-    theta: the strength-of-connection threshold of the aggregation (PyAMG's 'symmetric' measure).
-    At 0 every connection is strong and the aggregates are large; 0.1 leaves out the weak
-    connections: larger and denser coarse levels, and far fewer CG iterations on these meshes
-    (bench/bench_amg.py compares them; its results are in bench/results/). Larger thresholds
-    coarsen too slowly for these meshes.
-    precision: how the hierarchy's matrices (coarse levels, prolongations, restrictions) store
+    amg_rtol: stop at |b - K u| <= rtol |b|. amg_max_iterations: per solve, before a fresh set-up
+    is tried once and then SingularSystemError is raised. amg_max_coarse: the coarsest level's
+    size (solved by a dense inverse). amg_sweeps: damped Jacobi sweeps on the fine level before
+    and after the coarse correction (the same number both sides keeps the V-cycle symmetric, as CG
+    needs); each costs one fine product. amg_theta: the strength-of-connection threshold of the
+    aggregation (PyAMG's 'symmetric' measure). At 0 every connection is strong and the aggregates
+    are large; 0.1 leaves out the weak connections: larger and denser coarse levels, and far fewer
+    CG iterations on these meshes (bench/bench_amg.py compares them; its results are in
+    bench/results/). Larger thresholds coarsen too slowly for these meshes.
+    amg_precision: how the hierarchy's matrices (coarse levels, prolongations, restrictions) store
     their values: 'float32' (the default: a third less memory traffic per V-cycle) or 'float64'.
     Vectors, sums and the fine level stay float64. The rounded matrices are a fixed symmetric
     operator (each restriction is its prolongation's transpose, rounded alike), so the V-cycle
     stays a symmetric preconditioner and CG converges to the same rtol in the float64 system.
+
+    The module's constants OMEGA, RESETUP_GROWTH and CHECK_EVERY set the rest; ``use_graph``
+    (None: on a GPU) captures and replays CG iterations.
 
     hierarchy: the current :class:`Hierarchy` (None before the first set-up). vectors: the device
     work vectors. warm_start: CG's starting values. cg: the CG loop and its graph.
@@ -82,23 +91,16 @@ class WarpAMGSolver:
 
     name = "warp-amg"
 
-    def __init__(self, device: wp.Device, rtol: float = 1e-9, max_iterations: int = 400, max_coarse: int = 300,
-                 omega: float = 4.0 / 3.0, resetup_growth: float = 2.0, check_every: int = 4,
-                 use_graph: bool | None = None, sweeps: int = 1, theta: float = 0.1, precision: str = "float32"):
-        if isinstance(sweeps, bool) or not isinstance(sweeps, int) or sweeps < 1:
-            raise ValueError(f"warp-amg: sweeps must be an integer >= 1, got {sweeps!r}")
-        if isinstance(theta, bool) or not isinstance(theta, (int, float)) or not 0.0 <= theta < 1.0:
-            raise ValueError(f"warp-amg: theta must be a number in [0, 1), got {theta!r}")
-        if precision not in ("float32", "float64"):
-            raise ValueError(f"warp-amg: precision must be float32 or float64, got {precision!r}")
+    def __init__(self, device: wp.Device, config: SolverConfig = SolverConfig(), use_graph: bool | None = None):
         self.device = device
-        self.options = HierarchyOptions(theta=float(theta), max_coarse=max_coarse, omega=omega, precision=precision)
-        self.resetup_growth = resetup_growth
+        self.options = HierarchyOptions(theta=config.amg_theta, max_coarse=config.amg_max_coarse, omega=OMEGA,
+                                        precision=config.amg_precision)
+        self.resetup_growth = RESETUP_GROWTH
         self.stats = AMGStats()
-        self.cg = PreconditionedCG(device, CGSettings(rtol=rtol, max_iterations=max_iterations,
-                                                      check_every=check_every if device.is_cuda else 1,
-                                                      use_graph=device.is_cuda if use_graph is None else use_graph,
-                                                      sweeps=sweeps), self.stats)
+        settings = CGSettings(rtol=config.amg_rtol, max_iterations=config.amg_max_iterations,
+                              check_every=CHECK_EVERY if device.is_cuda else 1,
+                              use_graph=device.is_cuda if use_graph is None else use_graph, sweeps=config.amg_sweeps)
+        self.cg = PreconditionedCG(device, settings, self.stats)
         self.vectors = DeviceVectors(device, self.cg.drop_graph)
         self.warm_start = WarmStart()
         self.hierarchy: Optional[Hierarchy] = None

@@ -1,0 +1,70 @@
+"""The [run] table: how a scenario runs (docs/method.md sections 10-14), the settings a
+:class:`~warp_paper.simulation.Simulator` takes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+from ..errors import InputError
+from ..fem.device import check_device_name
+from ..fem.elements import ELEMENTS
+from ..fracture.criteria import CRITERIA
+from ..settings import Table, boolean, integer_at_least, number, one_of, optional, setting
+from ..solvers import SOLVERS
+from .modes import MODES
+
+__all__ = ["RunConfig", "UNTIL", "check_until", "GPU_SOLVER_FROM"]
+
+GPU_SOLVER_FROM = 20000
+"""On a GPU, the default solver is warp-amg from this many DOFs (2 per node) on, CHOLMOD below."""
+
+UNTIL = ("steps", "separated", "events")
+"""When a run stops: after its step count, once the sheet is in pieces, or after a step without a fracture."""
+
+check_until = one_of(*UNTIL)
+
+
+def _steps(where, value):
+    value = number(integer=True)(where, value)
+    if value < 0:
+        raise InputError(f"{where} must be >= 0, got {value}")
+    return value
+
+
+def _device(where, value):
+    check_device_name(value)
+    return value
+
+
+@dataclass(frozen=True)
+class RunConfig(Table):
+    """How to run (the [run] table)."""
+
+    TABLE = "run"
+
+    mode: str = setting("paper", "paper: K at the current positions, deformation accumulating step by step; "
+                        "elastic: K at rest, the load growing with time", one_of(*MODES))
+    element: str = setting("truss", "truss: every triangle edge a bar of stiffness E A / l (the paper); "
+                           "cst: constant-strain triangles in plane stress", one_of(*ELEMENTS))
+    steps: int = setting(100, "steps to run", _steps)
+    seed: int = setting(0, "seed of the torn-edge noise", number(integer=True))
+    events_per_step: int = setting(1, "at most this many nodes fracture in a step (no two sharing a triangle)",
+                                   integer_at_least(1))
+    criterion: str = setting("paper", "paper: v > tau; scaled: v > tau sqrt(h / h_ref), comparable across "
+                             "meshes at a crack tip", one_of(*CRITERIA))
+    h_ref: float = setting(0.01, "the edge length at which tau applies (criterion 'scaled')", number(positive=True),
+                           "m")
+    dt: float = setting(1.0, "simulated seconds per step", number(positive=True), "s")
+    detached: str = setting("remove", "remove: pieces held by fewer than two fixed nodes leave the solve; "
+                            "error: they stop the run", one_of("remove", "error"))
+    until: str = setting("steps", "steps: run them all; separated: stop once the sheet is in pieces; "
+                         "events: stop after a step without a fracture", check_until)
+    dtype: str = setting("float64", "precision of the kernels", one_of("float32", "float64"))
+    solver: Optional[str] = setting(None, f"{', '.join(SOLVERS)}; unset: warp-amg on a GPU for sheets of "
+                                    f"{GPU_SOLVER_FROM} DOFs or more, cholmod otherwise", optional(one_of(*SOLVERS)))
+    device: Optional[str] = setting(None, "cpu or cuda; unset: the GPU when Warp sees one", _device)
+    deterministic: Optional[bool] = setting(None, "sum nodal forces in a fixed order (bitwise reproducible); "
+                                            "unset: on a GPU, where it is also the faster", optional(boolean()))
+    max_nodes: int = setting(4_000_000, "refuse a mesh estimated above this many nodes (the refusal estimates "
+                             "its memory)", number(positive=True, integer=True))

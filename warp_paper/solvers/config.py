@@ -1,0 +1,54 @@
+"""The [solver] table: the linear solvers' options a user may tune (docs/method.md section 13).
+
+Each solver reads the keys of its prefix (``cholmod_``, ``cg_`` for warp-cg, ``amg_`` for
+warp-amg); the rest of a solver's settings are constants of its module. A new solver's options
+are new fields here, named with its prefix.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..errors import InputError
+from ..settings import Table, integer_at_least, number, one_of, setting
+
+__all__ = ["SolverConfig"]
+
+
+def _fraction(where, value):
+    value = number()(where, value)
+    if not 0.0 <= value < 1.0:
+        raise InputError(f"{where} must be a number in [0, 1), got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class SolverConfig(Table):
+    """The solvers' options (the [solver] table)."""
+
+    TABLE = "solver"
+
+    cholmod_refactor_below: int = setting(
+        256, "cholmod: systems of fewer DOFs are factored afresh at every solve", integer_at_least(0))
+    cholmod_refactor_after_rebuild_below: int = setting(
+        20000, "cholmod: after a rebuild, systems of fewer DOFs are factored afresh (faster there than the "
+        "low-rank correction)", integer_at_least(0))
+    cholmod_refactor_after: int = setting(
+        12, "cholmod: refactor once the stale-factor CG takes more iterations than this", integer_at_least(0))
+    cholmod_max_rank: int = setting(
+        512, "cholmod: refactor once the rows changed since the factor exceed this many DOFs", integer_at_least(0))
+    cholmod_rtol: float = setting(1e-10, "cholmod: relative residual the stale-factor CG stops at",
+                                  number(positive=True))
+    cg_rtol: float = setting(1e-10, "warp-cg: relative residual CG stops at", number(positive=True))
+    cg_max_iterations: int = setting(20000, "warp-cg: iterations before the solve fails", integer_at_least(1))
+    amg_rtol: float = setting(1e-9, "warp-amg: relative residual CG stops at", number(positive=True))
+    amg_max_iterations: int = setting(400, "warp-amg: iterations per solve before a fresh hierarchy is tried, "
+                                      "then the solve fails", integer_at_least(1))
+    amg_sweeps: int = setting(1, "warp-amg: damped Jacobi sweeps on the fine level before and after the coarse "
+                              "correction", integer_at_least(1))
+    amg_theta: float = setting(0.1, "warp-amg: strength-of-connection threshold of the aggregation, in [0, 1)",
+                               _fraction)
+    amg_precision: str = setting("float32", "warp-amg: how the hierarchy's matrices store their values "
+                                 "(float32 or float64)", one_of("float32", "float64"))
+    amg_max_coarse: int = setting(300, "warp-amg: size of the coarsest level (solved by a dense inverse)",
+                                  integer_at_least(1))
