@@ -43,7 +43,8 @@ def measure(triangles: float, device: str, repeat: int) -> dict:
                            sync=sync)
     step = median_time(sim.step, repeat=max(3, repeat // 3), sync=sync)
     return {"grid": n, "triangles": model.tri_count, "nodes": model.node_count, "check_ms": 1e3 * check,
-            "kernel_ms": 1e3 * kernel, "evaluate_ms": 1e3 * evaluate, "step_ms": 1e3 * step, "check_of_step": check / step}
+            "kernel_ms": 1e3 * kernel, "evaluate_ms": 1e3 * evaluate, "step_ms": 1e3 * step,
+            "check_of_step": check / step}
 
 
 def main(argv=None) -> None:

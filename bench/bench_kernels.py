@@ -49,10 +49,10 @@ def setup(tris: int, device: str, dtype: str):
     from warp_paper.fem.device import resolve_device
     from warp_paper.fem.device_mesh import DeviceMesh
     from warp_paper.fem.pattern import StiffnessPattern
-    from warp_paper.kernels.fracture import forces, selection, separation, split
-    from warp_paper.kernels.solvers import krylov
     from warp_paper.kernels.fem import stiffness, stress
     from warp_paper.kernels.fem.material import make_material_params
+    from warp_paper.kernels.fracture import forces, selection, separation, split
+    from warp_paper.kernels.solvers import krylov
     from warp_paper.model import Material
 
     n = grid_side(tris)
@@ -72,7 +72,8 @@ def setup(tris: int, device: str, dtype: str):
     values, s, sp, sm = z(an.scalar, pattern.nnz), z(an.mat22, M), z(an.mat22, M), z(an.mat22, M)
     fp, fm, op, om = z(an.vec2, N), z(an.vec2, N), z(an.mat22, N), z(an.mat22, N)
     zeta, value, normal = z(an.mat22, N), z(an.scalar, N), z(an.vec2, N)
-    tau, eligible, score = wp.full(N, 1.0, dtype=an.scalar, device=device), wp.ones(N, dtype=wp.int32, device=device), z(an.scalar, N)
+    tau, score = wp.full(N, 1.0, dtype=an.scalar, device=device), z(an.scalar, N)
+    eligible = wp.ones(N, dtype=wp.int32, device=device)
     offset, corner = an.corners(mesh.tri_nodes, N).arrays()
     # the solver's matrix-free K v (float64 whatever the analysis precision)
     x64 = wp.array(mesh.node_position, dtype=krylov.vec2d, device=device)
@@ -127,7 +128,8 @@ def main(argv=None) -> None:
             rows.append({"kernel": name, "triangles": M, "nodes": N, "median_ms": 1e3 * t,
                          "elements_per_s": count / t, "GB_per_s": moved / t / 1e9, "bytes": moved})
         print(f"  {M} triangles done", file=sys.stderr, flush=True)
-    table = print_table(rows, [("kernel", "kernel", ""), ("triangles", "triangles", "d"), ("median_ms", "median ms", ".4f"),
+    table = print_table(rows, [("kernel", "kernel", ""), ("triangles", "triangles", "d"),
+                               ("median_ms", "median ms", ".4f"),
                                ("elements_per_s", "elements/s", ".3g"), ("GB_per_s", "GB/s", ".2f")])
     print("first launch (compile or cache load + launch), s:", {k: round(v, 3) for k, v in first.items()})
     write_results(f"kernels_{args.device.split(':')[0]}_{args.dtype}", {

@@ -95,8 +95,8 @@ def bench_event(backends: dict, events: int) -> list:
     """Atlas update after one fracture event (one crack grows by one edge pair) at 1000 crack
     edges, and the per-frame strip geometry + texture coordinates for the same scene. The first
     event is the warm-up."""
-    from warp_paper.texture.crack_geometry import crack_strips
     from warp_paper.texture.atlas import TornEdgeAtlas, TornEdgeStyle
+    from warp_paper.texture.crack_geometry import crack_strips
 
     style = TornEdgeStyle(texel_world_size=TEXEL)
     rows = []
@@ -162,7 +162,8 @@ def main(argv=None) -> int:
     info = {**machine("cpu"), **versions(), "load_average": os.getloadavg()}
     if "opencl float32" in backends:
         dev = backends["opencl float32"].device
-        info["opencl_device"] = f"{dev.name} ({dev.platform.name} {dev.platform.version}), {dev.max_compute_units} units"
+        info["opencl_device"] = (f"{dev.name} ({dev.platform.name} {dev.platform.version}), "
+                                 f"{dev.max_compute_units} units")
     payload = {"machine": info, "quick": args.quick, "rows": rows, "opencl_over_numpy": ratios,
                "goals": {"opencl_over_numpy": ">= 10", "event_update_ms": "< 2 at 1000 crack edges"}}
     write_results("noise_cpu", payload, table, results=args.results)

@@ -25,9 +25,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from bench.common import add_results_option, grid_side, machine, print_table, write_results  # noqa: E402
+from warp_paper.fracture.rebuild import copy_model, rebuild, validate
 from warp_paper.mesh import grid_mesh
 from warp_paper.model import FractureEvent, Model
-from warp_paper.fracture.rebuild import copy_model, rebuild, validate
 
 SIZES = (1_000, 10_000, 100_000, 1_000_000)
 

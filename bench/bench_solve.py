@@ -70,7 +70,8 @@ def main(argv=None) -> None:
         mesh, linear, assemble = system(size, args.device)
         device = resolve_device(args.device)
         pos = mesh.node_position
-        moved = _ready(replace(linear, node_position=pos * (1 + 1e-4 * np.random.default_rng(1).normal(size=pos.shape))))
+        jitter = 1 + 1e-4 * np.random.default_rng(1).normal(size=pos.shape)
+        moved = _ready(replace(linear, node_position=pos * jitter))
         linear, kept = _ready(linear), _ready(replace(linear, version=("k",)))
         reps = 3 if size >= 1e5 else 7
         row = {"triangles": mesh.tri_count, "dofs": linear.pattern.free_count,
@@ -94,15 +95,17 @@ def main(argv=None) -> None:
             row["scipy_spsolve_ms"] = 1e3 * median_time(lambda: ScipySolver(device).solve(linear), repeat=1, warmup=0)
         if device.is_cuda or size <= 1e4:
             cg = WarpCGSolver(device, SolverConfig(cg_rtol=1e-8))
-            row["warp_cg_ms"] = 1e3 * median_time(lambda: WarpCGSolver(device, SolverConfig(cg_rtol=1e-8)).solve(linear),
-                                                  repeat=3, warmup=1)
+            tight = SolverConfig(cg_rtol=1e-8)
+            row["warp_cg_ms"] = 1e3 * median_time(lambda: WarpCGSolver(device, tight).solve(linear), repeat=3, warmup=1)
             cg.solve(linear)
             row["warp_cg_iterations"] = cg.stats.last_iterations
         rows.append(row)
         print(f"  {mesh.tri_count} triangles done", file=sys.stderr, flush=True)
-    table = print_table(rows, [("triangles", "triangles", "d"), ("dofs", "DOFs", "d"), ("assemble_ms", "assemble ms", ".3f"),
+    table = print_table(rows, [("triangles", "triangles", "d"), ("dofs", "DOFs", "d"),
+                               ("assemble_ms", "assemble ms", ".3f"),
                                ("cholmod_factor_solve_ms", "cholmod factor+solve", ".2f"),
-                               ("cholmod_reuse_ms", "cholmod reuse", ".3f"), ("cholmod_stale_cg_ms", "stale-factor CG", ".2f"),
+                               ("cholmod_reuse_ms", "cholmod reuse", ".3f"),
+                               ("cholmod_stale_cg_ms", "stale-factor CG", ".2f"),
                                ("stale_cg_iterations", "CG its", "d"), ("scipy_spsolve_ms", "scipy spsolve", ".1f"),
                                ("warp_cg_ms", "warp CG", ".1f"), ("warp_cg_iterations", "warp CG its", "")])
     write_results(f"solve_{args.device.split(':')[0]}", {"machine": machine(args.device), "rows": rows}, table,

@@ -35,10 +35,10 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
            sweeps: int | None = None, dtype: str = "float64", amg_precision: str | None = None) -> dict:
     import warp as wp
 
+    import warp_paper.simulation  # noqa: F401  (loaded before the baseline, as are NumPy and Warp)
     from bench.bench_analysis import simulator, solver_phases, tear_every_step
     from bench.peers import loop_analysis, vectorised_analysis
     from warp_paper.solvers.amg import AMGStats
-    import warp_paper.simulation  # noqa: F401  (loaded before the baseline, as are NumPy and Warp)
 
     wp.init()
     memory = SizeMemory()
@@ -75,7 +75,8 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
         sim.reset()  # the initial model and control
         m, model, control = sim.model.material, sim.model, sim.control
         args = (model.node_rest_position, model.tri_nodes, control.node_fixed, control.node_load, m.E, m.A, m.t)
-        for name, fn, limit in (("loop", loop_analysis, LOOP_PEER_MAX), ("scipy", vectorised_analysis, VECTOR_PEER_MAX)):
+        peers = (("loop", loop_analysis, LOOP_PEER_MAX), ("scipy", vectorised_analysis, VECTOR_PEER_MAX))
+        for name, fn, limit in peers:
             if grid > limit:
                 continue
             t0 = time.perf_counter()
@@ -115,7 +116,8 @@ def main(argv=None) -> None:
     rows = []
     for grid in grids:
         steps = 3 if args.quick else (20 if grid <= 100 else 10 if grid <= 317 else 3)
-        cmd = [sys.executable, str(Path(__file__)), "--worker", str(grid), "--steps", str(steps), "--device", args.device]
+        cmd = [sys.executable, str(Path(__file__)), "--worker", str(grid), "--steps", str(steps),
+               "--device", args.device]
         if args.no_peers:
             cmd.append("--no-peers")
         if args.solver:
@@ -126,7 +128,7 @@ def main(argv=None) -> None:
         if args.amg_precision is not None:
             cmd += ["--amg-precision", args.amg_precision]
         out = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
-        lines = [l for l in out.stdout.splitlines() if l.startswith("RESULT ")]
+        lines = [line for line in out.stdout.splitlines() if line.startswith("RESULT ")]
         if not lines:
             print(out.stderr[-2000:], file=sys.stderr)
             raise SystemExit(f"grid {grid} failed")
@@ -141,7 +143,8 @@ def main(argv=None) -> None:
         ("loop_ms", "loop peer ms", ".1f"), ("vs_loop", "x loop", ".0f"), ("scipy_ms", "scipy peer ms", ".1f"),
         ("vs_scipy", "x scipy", ".1f"), ("peak_rss_mb", "peak MiB", ".0f"), ("bytes_per_triangle", "B/tri", ".0f"),
         ("size_peak_mb", "own MiB", ".0f"), ("size_bytes_per_triangle", "own B/tri", ".0f")])
-    agree = all(r.get(f"{p}_same_node", True) and r.get(f"{p}_value_rel_err", 0) < 1e-6 for r in rows for p in ("loop", "scipy"))
+    agree = all(r.get(f"{p}_same_node", True) and r.get(f"{p}_value_rel_err", 0) < 1e-6
+                for r in rows for p in ("loop", "scipy"))
     print(f"peers agree (same fracture node, eigenvalue to 1e-6): {agree}")
     name = (f"step_{args.device.split(':')[0]}" + (f"_{args.solver}" if args.solver else "")
             + (f"_sweeps{args.sweeps}" if args.sweeps is not None else "")

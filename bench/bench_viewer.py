@@ -30,9 +30,9 @@ GOAL = {"triangles": 10_000, "fps": 30.0}
 def torn_sheet(triangles: int):
     """A one-diagonal grid of about ``triangles`` triangles on 0.2 m, torn by the rebuild from the
     left edge along the middle row to 60 % of the width, and opened into a wedge."""
+    from warp_paper.fracture.rebuild import rebuild
     from warp_paper.mesh import grid_mesh
     from warp_paper.model import FractureEvent, Model
-    from warp_paper.fracture.rebuild import rebuild
 
     n = grid_side(triangles)
     model = Model.from_mesh(grid_mesh(0.2, 0.2, n, n))

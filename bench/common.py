@@ -131,7 +131,8 @@ def write_results(name: str, payload: dict, table: str | None = None, *, results
     path.write_text(json.dumps(payload, indent=1))
     if table is not None:
         m = payload.get("machine", {})
-        header = f"# {name}\n\nMachine: {m.get('gpu') or m.get('cpu')} ({m.get('cores')} cores), warp {m.get('warp')}, numpy {m.get('numpy')}\n\n"
+        header = (f"# {name}\n\nMachine: {m.get('gpu') or m.get('cpu')} ({m.get('cores')} cores), "
+                  f"warp {m.get('warp')}, numpy {m.get('numpy')}\n\n")
         (results / f"{name}.md").write_text(header + table + "\n")
     print(f"wrote {path}")
     return path

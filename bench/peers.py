@@ -51,7 +51,8 @@ def loop_analysis(pos, tri, fixed, load, E, A, t) -> np.ndarray:
 
     value = np.zeros(n)
     for i in range(n):
-        zeta = 0.5 * (-m(sum(f_plus[i])) + sum(m(f) for f in f_plus[i]) + m(sum(f_minus[i])) - sum(m(f) for f in f_minus[i]))
+        zeta = 0.5 * (-m(sum(f_plus[i])) + sum(m(f) for f in f_plus[i])
+                      + m(sum(f_minus[i])) - sum(m(f) for f in f_minus[i]))
         value[i] = np.linalg.eigvalsh(zeta)[1]
     return value
 
@@ -79,13 +80,15 @@ def vectorised_analysis(pos, tri, fixed, load, E, A, t) -> np.ndarray:
         rows.append(np.repeat(ri, 2, axis=1).reshape(-1))
         cols.append(np.tile(ci, (1, 2)).reshape(-1))
         vals.append(s * k.reshape(-1))
-    K = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(2 * n, 2 * n)).tocsr()
+    entries = (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols)))
+    K = sp.coo_matrix(entries, shape=(2 * n, 2 * n)).tocsr()
     free = np.flatnonzero(np.repeat(~fixed, 2))
     u = np.zeros(2 * n)
     u[free] = spsolve(K[free][:, free].tocsc(), load.reshape(-1)[free])
     u = u.reshape(-1, 2)
     x = pos[tri]
-    area = 0.5 * ((x[:, 1, 0] - x[:, 0, 0]) * (x[:, 2, 1] - x[:, 0, 1]) - (x[:, 1, 1] - x[:, 0, 1]) * (x[:, 2, 0] - x[:, 0, 0]))
+    area = 0.5 * ((x[:, 1, 0] - x[:, 0, 0]) * (x[:, 2, 1] - x[:, 0, 1])
+                  - (x[:, 1, 1] - x[:, 0, 1]) * (x[:, 2, 0] - x[:, 0, 0]))
     nv = (d / L[:, None]).reshape(-1, 3, 2)
     du = (u[b] - u[a]).reshape(-1, 3, 2)
     strain = np.einsum("tki,tki->tk", nv, du)
@@ -98,9 +101,10 @@ def vectorised_analysis(pos, tri, fixed, load, E, A, t) -> np.ndarray:
     fp = -(area * t)[:, None, None] * np.einsum("tij,tkj->tki", sp_, g)
     fm = -(area * t)[:, None, None] * np.einsum("tij,tkj->tki", sm_, g)
     idx = tri.reshape(-1)
-    Fp = np.zeros((n, 2)); np.add.at(Fp, idx, fp.reshape(-1, 2))
-    Fm = np.zeros((n, 2)); np.add.at(Fm, idx, fm.reshape(-1, 2))
-    Mp = np.zeros((n, 2, 2)); np.add.at(Mp, idx, _mnorm(fp.reshape(-1, 2)))
-    Mm = np.zeros((n, 2, 2)); np.add.at(Mm, idx, _mnorm(fm.reshape(-1, 2)))
+    Fp, Fm, Mp, Mm = np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2, 2)), np.zeros((n, 2, 2))
+    np.add.at(Fp, idx, fp.reshape(-1, 2))
+    np.add.at(Fm, idx, fm.reshape(-1, 2))
+    np.add.at(Mp, idx, _mnorm(fp.reshape(-1, 2)))
+    np.add.at(Mm, idx, _mnorm(fm.reshape(-1, 2)))
     zeta = 0.5 * (-_mnorm(Fp) + Mp + _mnorm(Fm) - Mm)
     return np.linalg.eigvalsh(zeta)[:, 1]

@@ -1,22 +1,21 @@
 """warp-amg: the matrix-free product against the NumPy reference, the V-cycle's symmetry, the
 solve against CHOLMOD, the hierarchy kept through rebuilds, failures named."""
 
-import numpy as np
-import pytest
-import warp as wp
-
 from dataclasses import replace
 
+import numpy as np
+import pytest
 import reference as ref
+import warp as wp
 from helpers import analysis, device_mesh, linear_system
+
 from warp_paper import Material
-from warp_paper.errors import SingularSystemError
+from warp_paper.errors import InputError, SingularSystemError
 from warp_paper.fem.assembly import apply_stiffness
 from warp_paper.fem.pattern import StiffnessPattern
 from warp_paper.kernels.fem.material import make_material_params
 from warp_paper.kernels.solvers import krylov
 from warp_paper.kernels.solvers.krylov import Product
-from warp_paper.errors import InputError
 from warp_paper.simulation import RunConfig, Simulator
 from warp_paper.simulation.config import GPU_SOLVER_FROM
 from warp_paper.simulation.simulator import default_solver

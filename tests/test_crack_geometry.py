@@ -3,11 +3,12 @@ length on both sides, and mitred joints with neither gap nor overlap at any corn
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from warp_paper.model import CrackEdges
 from warp_paper.texture.crack_geometry import CrackPolylines, crack_polylines, crack_strips, strip_mesh
 from warp_paper.texture.figures import straight_tear
-from warp_paper.model import CrackEdges
 
 MITER_LIMIT = 4.0
 

@@ -11,8 +11,8 @@ import pytest
 from warp_paper.app import export_usd
 from warp_paper.app.cli import main
 from warp_paper.app.config import apply_overrides, build, load_config
-from warp_paper.app.state_files import read_state
 from warp_paper.app.runner import Run, RunOptions
+from warp_paper.app.state_files import read_state
 
 pxr = pytest.importorskip("pxr", reason="the usd extra (usd-core) is not installed")
 from pxr import Usd, UsdGeom  # noqa: E402

@@ -6,9 +6,9 @@ import pytest
 import warp as wp
 
 from warp_paper.app.config import apply_overrides, build, load_config
+from warp_paper.errors import SimulationError
 from warp_paper.kernels.fracture import finite
 from warp_paper.kernels.types import linalg, scalar_type
-from warp_paper.errors import SimulationError
 
 SHAPES = {"tri_stress": (2, 2), "tri_stress_tensile": (2, 2), "tri_stress_compressive": (2, 2),
           "node_force_tensile": (2,), "node_force_compressive": (2,), "node_separation": (2, 2),

@@ -16,8 +16,8 @@ import pytest
 
 from warp_paper.app.checkpoint import load_checkpoint
 from warp_paper.app.cli import main
-from warp_paper.files import atomic_write_text
 from warp_paper.app.outdir import is_temporary
+from warp_paper.files import atomic_write_text
 
 # tau out of reach: nothing tears, so the run cannot end before it is interrupted.
 ENDLESS = ["--scenario", "pull-apart", "--grid", "12", "--steps", "1000000", "--set", "material.tau=1e30",

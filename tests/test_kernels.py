@@ -3,10 +3,10 @@ and displacements: float64 to rtol 1e-9, float32 to rtol 1e-4."""
 
 import numpy as np
 import pytest
-
 import reference as ref
-from warp_paper.fem.assembly import apply_stiffness, stiffness_values
 from helpers import analysis, device_mesh
+
+from warp_paper.fem.assembly import apply_stiffness, stiffness_values
 from warp_paper.fem.pattern import StiffnessPattern
 from warp_paper.model import Material
 
@@ -94,7 +94,8 @@ def test_fixed_order_force_sums_match_the_atomic_ones(device, element, rng):
         if device == "cpu":  # the CPU's atomics run in triangle order: the same sums, bit for bit
             np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
         else:
-            np.testing.assert_allclose(getattr(a, key), getattr(b, key), rtol=1e-12, atol=1e-12 * np.abs(getattr(a, key)).max())
+            want = getattr(a, key)
+            np.testing.assert_allclose(want, getattr(b, key), rtol=1e-12, atol=1e-12 * np.abs(want).max())
 
 
 def test_results_are_fetched_lazily_and_kept_when_referenced(device, rng):

@@ -4,9 +4,16 @@ that refuse a mesh before it is made (warp_paper/mesh/generators.py, config.buil
 import numpy as np
 import pytest
 
-from warp_paper.mesh.layout import check_layout
 from warp_paper.errors import MeshError
-from warp_paper.mesh import equilateral_mesh, equilateral_node_count, grid_mesh, grid_node_count, polygon_mesh, polygon_node_count
+from warp_paper.mesh import (
+    equilateral_mesh,
+    equilateral_node_count,
+    grid_mesh,
+    grid_node_count,
+    polygon_mesh,
+    polygon_node_count,
+)
+from warp_paper.mesh.layout import check_layout
 
 SQUARE = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
 # A U shape: the notch between x = 0.4 and 0.6 reaches down to y = 0.3.

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from warp_paper.app.config import build, load_config
-from warp_paper.mesh import polygon_mesh
 from warp_paper.geometry import unique_edges
+from warp_paper.mesh import polygon_mesh
 
 
 def mean_edge_length(node_position: np.ndarray, tri_nodes: np.ndarray) -> float:

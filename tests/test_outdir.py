@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from warp_paper.app.cli import main
-from warp_paper.files import atomic_write_text
 from warp_paper.app.outdir import LOCK, MARKER, claim
 from warp_paper.errors import InputError
+from warp_paper.files import atomic_write_text
 
 SMALL = ["--grid", "6", "--steps", "2", "--quiet"]
 

@@ -2,11 +2,11 @@
 
 import numpy as np
 import pytest
-
 import reference as ref
+from helpers import analysis, device_mesh
+
 from warp_paper import Control, Material, Model, polygon_mesh
 from warp_paper.fem.assembly import apply_stiffness
-from helpers import analysis, device_mesh
 from warp_paper.simulation import RunConfig, Simulator
 
 MATERIAL = Material(E=3.0e9, A=1.0e-6, t=1.0e-4, nu=0.3, tau=1e30)
@@ -30,7 +30,8 @@ def test_bar_stiffness_hand_value():
         return apply_stiffness(dm, *args)
 
     mat = Material(E=E, A=A, t=1e-4, nu=0.3)
-    cols = np.stack([K(x, np.array([[0, 1, 2]]), mat, "truss", np.eye(6)[j].reshape(3, 2)).ravel() for j in range(6)], 1)
+    tri = np.array([[0, 1, 2]])
+    cols = np.stack([K(x, tri, mat, "truss", np.eye(6)[j].reshape(3, 2)).ravel() for j in range(6)], 1)
     k, kd = E * A / L, E * A / (np.sqrt(2) * L) / 2  # the diagonal bar: length sqrt(2) L, n n^T = 1/2 [[1,-1],[-1,1]]
     expected = np.array([
         [k, 0, -k, 0, 0, 0],

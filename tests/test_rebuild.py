@@ -11,11 +11,11 @@ import math
 import numpy as np
 import pytest
 
-from warp_paper.mesh import grid_mesh, polygon_mesh
-from warp_paper.model import Control, CrackEdges, FractureEvent, Model, State
 from warp_paper.errors import RebuildError
 from warp_paper.fracture.rebuild import ANGLE_SNAP, QUALITY_FLOOR, T_SNAP, copy_model, rebuild, validate
+from warp_paper.mesh import grid_mesh, polygon_mesh
 from warp_paper.mesh.topology import tri_quality
+from warp_paper.model import Control, CrackEdges, FractureEvent, Model, State
 
 S = math.sqrt(1.25)  # length of the half-diagonal cuts (0.5, 1) on the grid
 

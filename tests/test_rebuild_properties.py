@@ -9,9 +9,9 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from warp_paper.fracture.rebuild import copy_model, rebuild, validate
 from warp_paper.mesh import equilateral_mesh, grid_mesh, polygon_mesh
 from warp_paper.model import Control, FractureEvent, Model
-from warp_paper.fracture.rebuild import copy_model, rebuild, validate
 
 
 @functools.lru_cache(maxsize=None)

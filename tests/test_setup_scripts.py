@@ -15,7 +15,7 @@ def readme_commands() -> list:
 def test_ci_runs_the_readmes_test_command():
     commands = readme_commands()
     assert commands == ["bash .ci/setup && .venv/bin/warp-paper demo",
-                        "bash .ci/setup && .venv/bin/python -m pytest -q"]
+                        "bash .ci/setup && .venv/bin/ruff check . && .venv/bin/python -m pytest -q"]
     lines = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()]
     assert commands[1] in lines
     assert "export WARP_PAPER_REQUIRE_ALL=1" in lines

@@ -96,6 +96,7 @@ def test_prescribed_displacements_are_met_with_equilibrium_inside():
     """Fixed nodes with a prescribed displacement: the solve gives them exactly that (scaled by
     the load factor), and every free DOF is in equilibrium under K u (no load is applied)."""
     import reference as ref
+
     from warp_paper import Control, Material, Model, grid_mesh
     from warp_paper.simulation import Simulator
 

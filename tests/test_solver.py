@@ -4,14 +4,14 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
 import reference as ref
-from warp_paper import Control, Material, Model, grid_mesh
 from helpers import device_mesh, linear_system
+
+from warp_paper import Control, Material, Model, grid_mesh
+from warp_paper.errors import SingularSystemError
 from warp_paper.fem.device import resolve_device
 from warp_paper.fem.pattern import StiffnessPattern
 from warp_paper.simulation import RunConfig, Simulator
-from warp_paper.errors import SingularSystemError
 from warp_paper.solvers import CholmodSolver, ScipySolver, SolverConfig, WarpCGSolver
 
 MATERIAL = Material(E=3.0e9, A=1.0e-6, t=1.0e-4, nu=0.3, tau=1e30)
@@ -117,8 +117,9 @@ def test_low_rank_correction_after_rebuilds_matches_a_fresh_solve(mode):
     sets = ["mesh.grid=12"] if mode == "paper" else ["mesh.edge_length=0.02", "run.dt=0.3"]
     sc = build(name, apply_overrides(cfg, sets))
     sim = sc.simulator()
-    sim.solver = CholmodSolver(sim.device, SolverConfig(cholmod_refactor_below=0, cholmod_refactor_after_rebuild_below=0,
-                                                        cholmod_refactor_after=1000))
+    always_correct = SolverConfig(cholmod_refactor_below=0, cholmod_refactor_after_rebuild_below=0,
+                                  cholmod_refactor_after=1000)
+    sim.solver = CholmodSolver(sim.device, always_correct)
     events = 0
     for _ in range(8):
         rec = sim.step()

@@ -3,14 +3,15 @@ incremental updates, and the torn edge's independence of the mesh."""
 
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
-from warp_paper.texture.crack_geometry import StripMesh, crack_strips
 from warp_paper.errors import OpenCLUnavailable
-from warp_paper.texture.figures import figure_noise, figure_prescribed_cut, straight_tear
 from warp_paper.kernels.texture import noise
 from warp_paper.model import CrackEdges
 from warp_paper.texture.atlas import TornEdgeAtlas, TornEdgeStyle, octaves_for
+from warp_paper.texture.crack_geometry import StripMesh, crack_strips
+from warp_paper.texture.figures import figure_noise, figure_prescribed_cut, straight_tear
 
 
 @pytest.fixture(scope="module")

@@ -5,11 +5,11 @@ frames take the window's overlays (--overlay), and the small CLI conveniences: s
 import subprocess
 import sys
 import time
-import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
+import tomllib
 
 from warp_paper.app.cli import build_parser, main
 from warp_paper.app.config import apply_overrides, build, list_presets, load_config
@@ -201,7 +201,8 @@ def test_a_fractional_grid_is_reported_as_mesh_grid(tmp_path, capsys):
     assert main(["run", "--set", "mesh.grid=24.5", "--out", str(tmp_path / "a")]) == 2
     assert "mesh.grid must be an integer, got 24.5" in capsys.readouterr().err
     config = tmp_path / "c.toml"
-    config.write_text((ROOT / "warp_paper/app/scenarios/pull-apart.toml").read_text().replace("grid = 24", "grid = 24.5"))
+    preset = (ROOT / "warp_paper/app/scenarios/pull-apart.toml").read_text()
+    config.write_text(preset.replace("grid = 24", "grid = 24.5"))
     assert main(["run", "--config", str(config), "--out", str(tmp_path / "b")]) == 2
     assert "mesh.grid must be an integer, got 24.5" in capsys.readouterr().err
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()

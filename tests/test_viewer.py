@@ -13,10 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from warp_paper.mesh import cut_along_edges, grid_mesh
 from warp_paper.errors import InputError
+from warp_paper.mesh import cut_along_edges, grid_mesh
 from warp_paper.model import FractureEvent, Model
-
 from warp_paper.viewer.camera import Camera
 from warp_paper.viewer.snapshot import SceneSnapshot, crack_tip_nodes, sym2_max_eig, unique_edges
 

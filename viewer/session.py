@@ -8,7 +8,6 @@ from typing import Optional
 
 from warp_paper.errors import SimulationError
 from warp_paper.simulation import Simulator, StepRecord
-
 from warp_paper.viewer.snapshot import SceneSnapshot, SnapshotTaker
 
 __all__ = ["SimSession", "default_drag_stiffness", "describe_step"]

@@ -15,9 +15,8 @@ from typing import Optional
 
 import numpy as np
 
-from warp_paper.texture.crack_geometry import crack_polylines, strip_mesh
 from warp_paper.texture.atlas import TornEdgeAtlas, TornEdgeStyle
-
+from warp_paper.texture.crack_geometry import crack_polylines, strip_mesh
 from warp_paper.viewer.snapshot import SceneSnapshot
 
 __all__ = ["TornEdges", "TornEdgeBuilder"]
@@ -105,5 +104,5 @@ class TornEdgeBuilder:
             self._chained = cracks
         half = self.style.half_width
         strips = strip_mesh(self._polylines.at(snap.node_position), half, half)
-        return TornEdges(strips.vertex_position.astype(np.float32),
-                         self.atlas.texcoord(strips).astype(np.float32), strips.tri_vertices, strips.erase_tri_count, self.atlas.mask, self._version)
+        return TornEdges(strips.vertex_position.astype(np.float32), self.atlas.texcoord(strips).astype(np.float32),
+                         strips.tri_vertices, strips.erase_tri_count, self.atlas.mask, self._version)

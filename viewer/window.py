@@ -14,7 +14,6 @@ from typing import Callable, Optional
 import numpy as np
 
 from warp_paper.errors import GLUnavailable
-
 from warp_paper.viewer.camera import Camera
 from warp_paper.viewer.renderer import Renderer, RenderOptions
 from warp_paper.viewer.session import SimSession, default_drag_stiffness
@@ -209,7 +208,8 @@ class ViewerWindow:
 
     def on_cursor_pos(self, window, x: float, y: float) -> None:
         """Cursor in window coordinates; kept in framebuffer pixels (they differ on HiDPI)."""
-        scale = np.array(self.glfw.get_framebuffer_size(self.window)) / np.maximum(self.glfw.get_window_size(self.window), 1)
+        framebuffer = np.array(self.glfw.get_framebuffer_size(self.window))
+        scale = framebuffer / np.maximum(self.glfw.get_window_size(self.window), 1)
         cursor = np.array([x, y]) * scale
         if self._pan_from is not None:
             self.camera.pan(*(cursor - self._pan_from))

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["signed_areas", "orient_ccw", "edge_key", "directed_edges", "unique_edges"]
+__all__ = ["signed_areas", "orientation", "orient_ccw", "edge_key", "directed_edges", "unique_edges"]
 
 
 def signed_areas(node_position: np.ndarray, tri_nodes: np.ndarray) -> np.ndarray:
@@ -39,6 +39,13 @@ def directed_edges(tri_nodes: np.ndarray):
     a = tri_nodes.reshape(-1)
     b = tri_nodes[:, [1, 2, 0]].reshape(-1)
     return a, b
+
+
+def orientation(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """The sign of the turn p -> q -> r (1 counter-clockwise, -1 clockwise, 0 collinear) of
+    points in the last axis (..., 2)."""
+    cross = (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
+    return np.sign(cross)
 
 
 def orient_ccw(pos: np.ndarray, tri: np.ndarray) -> np.ndarray:

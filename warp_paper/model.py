@@ -8,13 +8,17 @@ device. Only :func:`warp_paper.fracture.rebuild.rebuild` changes topology.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, replace
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
 import numpy as np
 
 from .errors import InputError
 from .geometry import signed_areas, unique_edges
 from .settings import Table, number, setting
+
+if TYPE_CHECKING:  # for annotations only: the model layer imports nothing above it
+    from .fracture.analysis import AnalysisResult
+    from .mesh.topology import Topology
 
 __all__ = ["Material", "CrackEdges", "Model", "Control", "State", "NodeMap", "FractureEvent", "DEFAULT_LOAD_RATE"]
 
@@ -95,7 +99,7 @@ class Model:
     tri_nodes: np.ndarray
     material: Material = field(default_factory=Material)
     crack_edges: CrackEdges = field(default_factory=CrackEdges)
-    topology: Optional[object] = None
+    topology: Optional[Topology] = None
 
     @classmethod
     def from_mesh(cls, mesh, material: Material | None = None) -> "Model":
@@ -256,27 +260,42 @@ class State:
     time: simulated time [s]; step: step counter.
     node_position: (N, 2) float64, the configuration K is assembled on [m].
     node_displacement: (N, 2) float64, the last solve's displacement [m].
-    analysis: the step's analysis (an :class:`~warp_paper.fracture.analysis.AnalysisResult`, or anything
-    with its fields), None before one ran. It gives tri_stress, tri_stress_tensile,
-    tri_stress_compressive ((M, 2, 2) [Pa]), node_force_tensile, node_force_compressive
-    ((N, 2) [N]) and node_separation ((N, 2, 2) [N]), read from the device on first access.
+    analysis: the step's :class:`~warp_paper.fracture.analysis.AnalysisResult`, None before one
+    ran. Through it the state gives tri_stress, tri_stress_tensile, tri_stress_compressive
+    ((M, 2, 2) [Pa]), node_force_tensile, node_force_compressive ((N, 2) [N]) and
+    node_separation ((N, 2, 2) [N]), read from the device on first access (None without an
+    analysis).
     """
 
     node_position: np.ndarray
     node_displacement: np.ndarray
     time: float = 0.0
     step: int = 0
-    analysis: Optional[object] = None
+    analysis: Optional[AnalysisResult] = None
 
-    ANALYSIS_FIELDS = ("tri_stress", "tri_stress_tensile", "tri_stress_compressive", "node_force_tensile",
-                       "node_force_compressive", "node_separation")
+    @property
+    def tri_stress(self) -> Optional[np.ndarray]:
+        return None if self.analysis is None else self.analysis.tri_stress
 
-    def __getattr__(self, name: str):
-        # Only called for names not found otherwise: the analysis fields, None without an analysis.
-        if name in State.ANALYSIS_FIELDS:
-            analysis = self.__dict__.get("analysis")
-            return None if analysis is None else getattr(analysis, name)
-        raise AttributeError(f"State has no attribute {name!r}")
+    @property
+    def tri_stress_tensile(self) -> Optional[np.ndarray]:
+        return None if self.analysis is None else self.analysis.tri_stress_tensile
+
+    @property
+    def tri_stress_compressive(self) -> Optional[np.ndarray]:
+        return None if self.analysis is None else self.analysis.tri_stress_compressive
+
+    @property
+    def node_force_tensile(self) -> Optional[np.ndarray]:
+        return None if self.analysis is None else self.analysis.node_force_tensile
+
+    @property
+    def node_force_compressive(self) -> Optional[np.ndarray]:
+        return None if self.analysis is None else self.analysis.node_force_compressive
+
+    @property
+    def node_separation(self) -> Optional[np.ndarray]:
+        return None if self.analysis is None else self.analysis.node_separation
 
     @classmethod
     def at_rest(cls, model: Model) -> "State":

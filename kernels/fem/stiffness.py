@@ -12,8 +12,8 @@ import functools
 import numpy as np
 import warp as wp
 
-from .material import lame_func, material_struct
 from ..types import TRUSS, linalg
+from .material import lame_func, material_struct
 
 __all__ = ["tri_stiffness_func", "eval_tri_stiffness", "apply_stiffness", "BLOCK_PAIRS"]
 

@@ -10,8 +10,8 @@ import functools
 
 import warp as wp
 
-from .material import lame_func, material_struct
 from ..types import TRUSS, linalg
+from .material import lame_func, material_struct
 
 __all__ = ["eval_tri_stress", "first_inverted_triangle"]
 

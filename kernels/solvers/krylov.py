@@ -30,7 +30,8 @@ from ..fem.material import material_struct
 from ..fem.stiffness import tri_stiffness_func
 from ..types import linalg
 
-__all__ = ["Product", "CHUNK", "fine_apply", "fine_diagonal", "csr_apply", "sell_layout", "default_layout", "DeviceMatrix",
+__all__ = ["Product", "CHUNK", "fine_apply", "fine_diagonal", "csr_apply", "sell_layout", "default_layout",
+           "DeviceMatrix",
            "dense_apply", "scale", "dot", "cg_step", "cg_direction", "zero_unmasked", "copy_scalar"]
 
 CHUNK = 1024

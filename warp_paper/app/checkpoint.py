@@ -26,11 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .state_files import crack_edge_arrays
-from ..files import read_npz
 from ..errors import CheckpointError, MeshError
+from ..files import read_npz
 from ..mesh import check_mesh
 from ..model import Control, Model, State
+from .state_files import crack_edge_arrays
 
 __all__ = ["CHECKPOINT_ARRAYS", "CHECKPOINT_META", "checkpoint_arrays", "load_checkpoint"]
 
@@ -133,8 +133,10 @@ def _check_arrays(out: dict) -> None:
         if a.size and (a.min() < 0 or a.max() >= sizes[symbol]):
             raise CheckpointError(f"{name} holds indices outside [0, {sizes[symbol]}) (min {a.min()}, max {a.max()})")
     partner = out["crack_edge_partner"]
-    if partner.size and not (np.all(partner[partner] == np.arange(partner.size)) and np.all(partner != np.arange(partner.size))):
-        raise CheckpointError("crack_edge_partner does not pair the crack edges (each edge's partner must name it back)")
+    own = np.arange(partner.size)
+    if partner.size and not (np.all(partner[partner] == own) and np.all(partner != own)):
+        raise CheckpointError("crack_edge_partner does not pair the crack edges (each edge's partner must name it "
+                              "back)")
     if out["crack_edge_crack"].size and out["crack_edge_crack"].min() < 0:
         raise CheckpointError("crack_edge_crack holds a negative crack id")
     if not float(out["load_rate"]) > 0:

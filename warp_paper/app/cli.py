@@ -11,8 +11,8 @@ import sys
 import time
 from pathlib import Path
 
-from ..version import __version__
 from ..errors import InputError, MeshError, SimulationError
+from ..version import __version__
 from .arguments import add_scenario_options, scenario_from_args
 from .sweep import add_sweep_options
 

@@ -10,9 +10,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ..texture.figures import PRESCRIBED_CUT_FILES, figure_noise, figure_prescribed_cut, noise_files, straight_tear
-from ..files import atomic_write_text
 from ..errors import InputError
+from ..files import atomic_write_text
+from ..texture.figures import PRESCRIBED_CUT_FILES, figure_noise, figure_prescribed_cut, noise_files, straight_tear
 
 __all__ = ["FIGURES", "ALIASES", "figure_files", "run_figure"]
 

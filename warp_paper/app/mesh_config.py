@@ -18,8 +18,18 @@ import numpy as np
 
 from ..errors import InputError, MeshError
 from ..mesh import Mesh
-from ..mesh.generators import (as_polygon, as_slit, check_span, equilateral_mesh, equilateral_node_count, grid_mesh,
-                               grid_node_count, polygon_area, polygon_mesh, polygon_node_count)
+from ..mesh.generators import (
+    as_polygon,
+    as_slit,
+    check_span,
+    equilateral_mesh,
+    equilateral_node_count,
+    grid_mesh,
+    grid_node_count,
+    polygon_area,
+    polygon_mesh,
+    polygon_node_count,
+)
 from ..settings import Table, is_finite, number, one_of, optional, setting
 from .regions import floats
 

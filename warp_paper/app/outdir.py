@@ -41,8 +41,8 @@ import time
 from pathlib import Path
 from typing import Optional, Sequence
 
-from ..version import __version__
 from ..errors import InputError
+from ..version import __version__
 
 __all__ = ["MARKER", "LOCK", "OWNED_FILES", "OWNED_DIRS", "OutDir", "claim", "is_temporary"]
 

@@ -15,20 +15,24 @@ import platform
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Callable, Optional
+from typing import TYPE_CHECKING, Callable, Optional
 
 import numpy as np
 
-from ..version import __version__
-from .config import Scenario, build
-from .checkpoint import checkpoint_arrays, load_checkpoint
-from .export_usd import USD_FORMATS
-from ..files import atomic_write_text, write_npz
-from .state_files import crack_edges_from_arrays, write_state
 from ..errors import InputError, SimulationError
+from ..files import atomic_write_text, write_npz
 from ..model import Control, FractureEvent, Model, State
-from .provenance import provenance
 from ..simulation import Simulator, SimulatorSnapshot, StepRecord
+from ..version import __version__
+from .checkpoint import checkpoint_arrays, load_checkpoint
+from .config import Scenario, build
+from .export_usd import USD_FORMATS
+from .provenance import provenance
+from .state_files import crack_edges_from_arrays, write_state
+
+if TYPE_CHECKING:  # made only when exporting (the viewer and pxr are optional)
+    from ..viewer.frames import FrameWriter
+    from .export_usd import UsdStageWriter
 
 __all__ = ["RunOptions", "Run", "resume", "resume_options", "load_checkpoint", "EXPORT_FORMATS"]
 
@@ -63,7 +67,8 @@ class RunOptions:
                  ("pxr", "usd", set(self.export) & set(USD_FORMATS))]
         for module, extra, formats in needs:
             if formats and importlib.util.find_spec(module) is None:
-                raise InputError(f"--export {','.join(sorted(formats))} needs {module}: pip install 'warp-paper[{extra}]'")
+                raise InputError(f"--export {','.join(sorted(formats))} needs {module}: "
+                                 f"pip install 'warp-paper[{extra}]'")
         if (self.save_states or self.checkpoint_every or self.export) and self.out_dir is None:
             raise InputError("--save-states, --checkpoint-every and --export need --out DIR")
 
@@ -74,12 +79,12 @@ class Run:
 
     scenario: Scenario
     options: RunOptions
-    simulator: Simulator = None
+    simulator: Optional[Simulator] = None
     steps: list = field(default_factory=list)
     events: list = field(default_factory=list)
     wall_seconds: float = 0.0
-    frames: object = None  # the viewer's FrameWriter while PNG frames are exported
-    usd: object = None  # the UsdStageWriter while a USD stage is exported
+    frames: Optional[FrameWriter] = None  # the viewer's FrameWriter while PNG frames are exported
+    usd: Optional[UsdStageWriter] = None  # the UsdStageWriter while a USD stage is exported
     stopped: bool = False  # the until-condition ended the run
     interrupted: Optional[str] = None  # the signal that stopped the run early (SIGINT, SIGTERM)
     step_dropped: bool = False  # a second signal dropped the step in progress

@@ -58,8 +58,9 @@ def local_gpus(device: Optional[str]) -> list[str]:
     visible = os.environ.get("CUDA_VISIBLE_DEVICES")
     if visible is not None:
         return [d.strip() for d in visible.split(",") if d.strip()]
-    from warp_paper.kernels import types  # noqa: F401  (quiets Warp's start-up messages)
     import warp as wp
+
+    from warp_paper.kernels import types  # noqa: F401  (quiets Warp's start-up messages)
 
     return [str(k) for k in range(wp.get_cuda_device_count())]
 

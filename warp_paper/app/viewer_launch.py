@@ -94,10 +94,10 @@ def _open_window(scenario, steps_per_frame: int, overlays: tuple = ()) -> int:
 def _render_headless(scenario, out: Path, frames: int, steps_per_frame: int, claim_args: tuple,
                      overlays: tuple = ()) -> int:
     """Render to ``out``, claimed (outdir.claim) with claim_args = (command, argv, overwrite)."""
-    from ..errors import GLUnavailable
     from warp_paper.viewer.headless import render_frames
     from warp_paper.viewer.session import SimSession
 
+    from ..errors import GLUnavailable
     from .outdir import claim
 
     command, argv, overwrite = claim_args

@@ -12,17 +12,31 @@ numbering of the old DOFs updates just the triangles it changed or appended (:me
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Optional
 
 import numpy as np
 
 from warp_paper.kernels.fem.stiffness import BLOCK_PAIRS
 
-__all__ = ["StiffnessPattern", "ENTRIES_PER_TRI"]
+if TYPE_CHECKING:
+    from scipy.sparse import csr_matrix
+
+__all__ = ["StiffnessPattern", "PatternBuffers", "ENTRIES_PER_TRI"]
 
 ENTRIES_PER_TRI = 24
 _R = np.array([0, 0, 1, 1])
 _C = np.array([0, 1, 0, 1])
 _UPPER_OF_DIAGONAL = ((BLOCK_PAIRS[:, 0] == BLOCK_PAIRS[:, 1])[:, None] & (_R < _C)[None, :]).reshape(-1)
+
+
+@dataclass(eq=False)
+class PatternBuffers:
+    """The arrays a pattern's rows, cols, dof_free and solved are views of, with spare capacity."""
+
+    rows: np.ndarray
+    cols: np.ndarray
+    dof_free: np.ndarray
+    solved: np.ndarray
 
 
 @dataclass(eq=False)
@@ -42,8 +56,10 @@ class StiffnessPattern:
     free_count: int
     rows: np.ndarray
     cols: np.ndarray
-    buffers: tuple = field(default=None, repr=False)  # (rows, cols, dof_free, solved) with capacity
+    buffers: Optional[PatternBuffers] = field(default=None, repr=False)
     solved: np.ndarray = field(default=None, repr=False)
+    _csr: Optional[csr_matrix] = field(default=None, init=False, repr=False)  # scipy CSR of the pattern, made once
+    _csr_source: Optional[np.ndarray] = field(default=None, init=False, repr=False)  # its entries' COO index
 
     def __post_init__(self):
         if self.solved is None:
@@ -68,7 +84,8 @@ class StiffnessPattern:
         capacity = max(16, len(tri_nodes) * 5 // 4) * ENTRIES_PER_TRI
         rows, cols = np.zeros(capacity, np.int32), np.zeros(capacity, np.int32)
         n = len(tri_nodes) * ENTRIES_PER_TRI
-        pattern = cls(len(node_solved), dof_free[:n_dofs], free, rows[:n], cols[:n], (rows, cols, dof_free, solved),
+        pattern = cls(len(node_solved), dof_free[:n_dofs], free, rows[:n], cols[:n],
+                      PatternBuffers(rows, cols, dof_free, solved),
                       solved[:n_dofs])
         pattern._fill(tri_nodes, np.arange(len(tri_nodes)))
         return pattern
@@ -84,7 +101,8 @@ class StiffnessPattern:
         n_old, n_new = self.node_count, len(node_solved)
         if n_new < n_old or not np.array_equal(node_solved[:n_old], self.solved[0: 2 * n_old: 2]):
             return self.build(tri_nodes, node_solved)
-        rows, cols, dof_buf, solved_buf = self.buffers
+        held = self.buffers
+        rows, cols, dof_buf, solved_buf = held.rows, held.cols, held.dof_free, held.solved
         if dof_buf.shape[0] < 2 * n_new:
             grow = max(2 * n_new, dof_buf.shape[0] * 3 // 2)
             dof_buf, solved_buf = np.resize(dof_buf, grow), np.resize(solved_buf, grow)
@@ -98,7 +116,7 @@ class StiffnessPattern:
             grow = max(n, rows.shape[0] * 3 // 2)
             rows, cols = np.resize(rows, grow), np.resize(cols, grow)
         pattern = StiffnessPattern(n_new, dof_buf[: 2 * n_new], self.free_count + k, rows[:n], cols[:n],
-                                   (rows, cols, dof_buf, solved_buf), solved_buf[: 2 * n_new])
+                                   PatternBuffers(rows, cols, dof_buf, solved_buf), solved_buf[: 2 * n_new])
         pattern._fill(tri_nodes, np.asarray(changed, dtype=np.int64))
         return pattern
 
@@ -159,7 +177,7 @@ class StiffnessPattern:
         a later call costs one gather of the values."""
         import scipy.sparse as sp
 
-        if getattr(self, "_csr", None) is None:
+        if self._csr is None:
             off = np.flatnonzero(self.rows != self.cols)
             rows = np.concatenate([self.rows, self.cols[off]])
             order = np.argsort(rows, kind="stable")  # a radix sort; column order within a row is free

@@ -58,8 +58,8 @@ import numpy as np
 
 from ..errors import MeshError, RebuildError
 from ..mesh import check_mesh
-from ..model import FractureEvent, Model, NodeMap
 from ..mesh.topology import Topology, boundary_half_edges, check_crack_edges, check_t_junctions, half_edge, tri_quality
+from ..model import FractureEvent, Model, NodeMap
 
 __all__ = ["rebuild", "validate", "copy_model", "T_SNAP", "ANGLE_SNAP", "QUALITY_FLOOR"]
 
@@ -494,7 +494,7 @@ def validate(model: Model, quality_floor: float | None = None) -> None:
         check_mesh(pos, tri)
     except MeshError as e:
         raise RebuildError(f"mesh: {e}") from e
-    floor = quality_floor if quality_floor is not None else getattr(topo, "quality_floor", None)
+    floor = quality_floor if quality_floor is not None else (None if topo is None else topo.quality_floor)
     if floor is not None:
         quality = tri_quality(pos, tri)
         bad = np.flatnonzero(quality < floor * (1.0 - 1e-9))

@@ -10,8 +10,16 @@
 """
 
 from .core import MAX_COORDINATE, Mesh, check_mesh
-from .generators import (cut_along_edges, equilateral_mesh, equilateral_node_count, grid_mesh, grid_node_count,
-                         polygon_area, polygon_mesh, polygon_node_count)
+from .generators import (
+                         cut_along_edges,
+                         equilateral_mesh,
+                         equilateral_node_count,
+                         grid_mesh,
+                         grid_node_count,
+                         polygon_area,
+                         polygon_mesh,
+                         polygon_node_count,
+)
 
 __all__ = ["Mesh", "check_mesh", "MAX_COORDINATE", "grid_mesh", "equilateral_mesh", "polygon_mesh",
            "cut_along_edges", "grid_node_count", "equilateral_node_count", "polygon_node_count", "polygon_area"]

@@ -55,7 +55,8 @@ class NodeCorners:
         self.full_builds += 1
         self._upload_all()
 
-    def update(self, tri_nodes: np.ndarray, node_count: int, changed_tris: np.ndarray, touched_nodes: np.ndarray) -> None:
+    def update(self, tri_nodes: np.ndarray, node_count: int, changed_tris: np.ndarray,
+               touched_nodes: np.ndarray) -> None:
         """Follow a rebuild that changed or appended ``changed_tris``; ``touched_nodes`` must hold
         every node whose triangles changed (the nodes of the changed triangles and the nodes the
         rebuild cut or split, which a renamed corner leaves)."""

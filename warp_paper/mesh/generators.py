@@ -12,7 +12,7 @@ from typing import Sequence
 import numpy as np
 
 from ..errors import MeshError
-from ..geometry import directed_edges, orient_ccw, signed_areas
+from ..geometry import directed_edges, orient_ccw, orientation, signed_areas
 from .core import MAX_COORDINATE, Mesh
 
 __all__ = [
@@ -293,17 +293,14 @@ def _self_intersects(poly: np.ndarray) -> bool:
     k = len(poly)
     a, b = poly, np.roll(poly, -1, axis=0)
 
-    def orient(p, q, r):
-        return np.sign((q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0]))
-
     for i in range(k):
         j = np.arange(i + 2, k)
         if i == 0:
             j = j[j != k - 1]
         if j.size == 0:
             continue
-        d1 = orient(a[i], b[i], a[j]) * orient(a[i], b[i], b[j])
-        d2 = orient(a[j], b[j], a[i]) * orient(a[j], b[j], b[i])
+        d1 = orientation(a[i], b[i], a[j]) * orientation(a[i], b[i], b[j])
+        d2 = orientation(a[j], b[j], a[i]) * orientation(a[j], b[j], b[i])
         if np.any((d1 <= 0) & (d2 <= 0)):
             return True
     return False

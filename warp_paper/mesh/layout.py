@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import MeshError
+from ..geometry import orientation
 
 __all__ = ["check_layout", "TOLERANCE"]
 
@@ -63,17 +64,13 @@ def _edges(poly: np.ndarray):
     return poly, np.roll(poly, -1, axis=0)
 
 
-def _orient(p, q, r) -> np.ndarray:
-    return np.sign((q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0]))
-
-
 def _pairwise_meet(a0, a1, b0, b1, proper: bool) -> bool:
     """Whether a segment a0[i]-a1[i] meets a segment b0[j]-b1[j]: crosses it (proper) or, when not
     ``proper``, also touches it."""
     for s in range(0, len(a0), _CHUNK):
         p, q = a0[s:s + _CHUNK, None], a1[s:s + _CHUNK, None]
-        d1 = _orient(p, q, b0[None]) * _orient(p, q, b1[None])
-        d2 = _orient(b0[None], b1[None], p) * _orient(b0[None], b1[None], q)
+        d1 = orientation(p, q, b0[None]) * orientation(p, q, b1[None])
+        d2 = orientation(b0[None], b1[None], p) * orientation(b0[None], b1[None], q)
         if proper:
             hit = (d1 < 0) & (d2 < 0)
         else:

@@ -287,7 +287,8 @@ class Topology:
         """Append the crack edge u -> w (partner unset); returns its row."""
         e = self.crack_count
         if e == self.crack_nodes.shape[0]:
-            self.crack_nodes, self.crack_partner = _doubled(self.crack_nodes, NO_TRI), _doubled(self.crack_partner, NO_TRI)
+            self.crack_nodes = _doubled(self.crack_nodes, NO_TRI)
+            self.crack_partner = _doubled(self.crack_partner, NO_TRI)
             self.crack_id, self.crack_arc = _doubled(self.crack_id, NO_TRI), _doubled(self.crack_arc, 0.0)
         self.crack_nodes[e] = (u, w)
         self.crack_id[e] = crack

@@ -31,7 +31,7 @@ from ..fracture.criteria import make_criterion
 from ..fracture.rebuild import rebuild
 from ..fracture.selection import select_events
 from ..model import Control, FractureEvent, Model, NodeMap, State
-from ..solvers import SolveResult, SolverConfig, make_solver
+from ..solvers import SolverConfig, SolveResult, make_solver
 from ..solvers.base import LinearSystem
 from .config import GPU_SOLVER_FROM, RunConfig, check_until
 from .modes import MODES, StepFrame

@@ -57,10 +57,16 @@ class WarpCGSolver:
         x_host = x.numpy()
         if not np.all(np.isfinite(x_host)):
             raise SingularSystemError("CG diverged: the stiffness matrix is singular or indefinite")
-        iters, residual, atol = (float(v.numpy()[0]) if hasattr(v, "numpy") else float(v) for v in (iters, residual, atol))
+        iters, residual, atol = (_scalar(v) for v in (iters, residual, atol))
         self.stats.last_iterations = int(iters)
         if residual > atol:
             raise SingularSystemError(f"warp-cg did not converge: residual {residual:.3g} > {atol:.3g} after "
-                                      f"{int(iters)} iterations (raise solver.cg_max_iterations or use --solver cholmod)")
+                                      f"{int(iters)} iterations (raise solver.cg_max_iterations or use "
+                                      "--solver cholmod)")
         self._previous = x_host
         return x_host
+
+
+def _scalar(value) -> float:
+    """A float of what warp.optim.linear.cg returns: a one-item device array, or a number."""
+    return float(value.numpy()[0]) if isinstance(value, wp.array) else float(value)

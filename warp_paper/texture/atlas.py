@@ -11,10 +11,11 @@ Atlas layout (:class:`TornEdgeAtlas`). Crack slot k owns ``band_rows * 2`` rows:
 o_j = (2 j + 1 - rows) * texel / 2 from the drawn edge (positive out of the paper), framed by one
 guard row above and below that repeats its neighbour, so bilinear filtering never reads the next
 band. Column j of slot k sits at s = (origin[k] + j + 0.5) * texel, origin[k] a whole number.
-Only columns a crack covers (plus one on each side) are computed; when a crack grows only its new columns are. A crack is
-placed centred in the atlas width, since arc length may grow at both ends (docs/method.md section 7: a crack
-started inside the sheet runs both ways); one that outgrows its place is re-centred (recomputed),
-and one longer than the width doubles the width, so re-placements are rare.
+Only columns a crack covers (plus one on each side) are computed; when a crack grows only its new
+columns are. A crack is placed centred in the atlas width, since arc length may grow at both ends
+(docs/method.md section 7: a crack started inside the sheet runs both ways); one that outgrows
+its place is re-centred (recomputed), and one longer than the width doubles the width, so
+re-placements are rare.
 
 Composing a strip (:class:`warp_paper.texture.crack_geometry.StripMesh`), with c the paper coverage of
 the frame: inner-half triangles first, c *= mask; then outer-half triangles, c = min(1, c + mask).
@@ -31,9 +32,10 @@ from typing import Optional
 
 import numpy as np
 
-from .crack_geometry import StripMesh
 from warp_paper.kernels.texture.noise import SHAPE_BOUNDS, NoiseSpec, TornMaskSpec, noise_backend
+
 from ..model import CrackEdges
+from .crack_geometry import StripMesh
 
 __all__ = ["TornEdgeStyle", "TornEdgeAtlas", "DirtyRect", "octaves_for", "crack_noise_row"]
 

@@ -23,13 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .crack_geometry import CrackPolylines, StripMesh, crack_polylines, crack_strips
 from ..files import atomic_write_bytes
-from ..mesh import cut_along_edges, grid_mesh
 from ..geometry import unique_edges
+from ..mesh import cut_along_edges, grid_mesh
+from ..mesh.topology import boundary_half_edges
 from ..model import CrackEdges, Model
 from .atlas import TornEdgeAtlas, TornEdgeStyle
-from ..mesh.topology import boundary_half_edges
+from .crack_geometry import CrackPolylines, StripMesh, crack_polylines, crack_strips
 
 __all__ = ["straight_tear", "Frame", "Rendering", "render_tear", "tear_roughness", "figure_noise", "noise_files",
            "figure_prescribed_cut", "PRESCRIBED_CUT_FILES"]
@@ -245,8 +245,8 @@ def _boundary_offsets(rendering: Rendering) -> list:
     px = frame.pixel
     offsets = np.arange(-w, w + 1e-12, 0.5 * px)
     runs = []
-    for l in range(pl.polyline_count):
-        a, b = pl.polyline_start[l], pl.polyline_start[l + 1]
+    for pl_index in range(pl.polyline_count):
+        a, b = pl.polyline_start[pl_index], pl.polyline_start[pl_index + 1]
         pts = pl.point_position[a:b]
         seg = np.diff(pts, axis=0)
         seg_len = np.linalg.norm(seg, axis=1)
@@ -255,8 +255,8 @@ def _boundary_offsets(rendering: Rendering) -> list:
         k = np.clip(np.searchsorted(cum, along, side="right") - 1, 0, seg.shape[0] - 1)
         tangent = seg[k] / seg_len[k, None]
         point = pts[k] + tangent * (along - cum[k])[:, None]
-        normal = pl.polyline_side[l] * np.stack([tangent[:, 1], -tangent[:, 0]], axis=1)
-        far = _distance_to_other_sides(point, pl, l) > 2.0 * w + px
+        normal = pl.polyline_side[pl_index] * np.stack([tangent[:, 1], -tangent[:, 0]], axis=1)
+        far = _distance_to_other_sides(point, pl, pl_index) > 2.0 * w + px
         q = point[:, None, :] + offsets[None, :, None] * normal[:, None, :]
         c = _sample_bilinear(rendering.coverage, frame.to_pixel(q) - 0.5)
         beta = np.trapezoid(c, offsets, axis=1) - w
@@ -269,10 +269,10 @@ def _boundary_offsets(rendering: Rendering) -> list:
 def _distance_to_other_sides(point: np.ndarray, pl: CrackPolylines, own: int) -> np.ndarray:
     """(S,) distance from each point to the nearest segment of any other polyline [m]."""
     best = np.full(point.shape[0], np.inf)
-    for l in range(pl.polyline_count):
-        if l == own:
+    for pl_index in range(pl.polyline_count):
+        if pl_index == own:
             continue
-        p = pl.point_position[pl.polyline_start[l]:pl.polyline_start[l + 1]]
+        p = pl.point_position[pl.polyline_start[pl_index]:pl.polyline_start[pl_index + 1]]
         a, b = p[:-1], p[1:]
         ab = b - a
         t = np.clip(np.einsum("sij,ij->si", point[:, None, :] - a[None], ab) / np.einsum("ij,ij->i", ab, ab), 0, 1)

@@ -116,7 +116,8 @@ class PreconditionedCG:
         krylov.dot(work.r, work.r, work.s["rr"])
         return bnorm
 
-    def _loop(self, iteration, work: CGVectors, bnorm: float, residual: float, graph_key: tuple, kernels: tuple) -> tuple:
+    def _loop(self, iteration, work: CGVectors, bnorm: float, residual: float, graph_key: tuple,
+              kernels: tuple) -> tuple:
         settings = self.settings
         iters = 0
         while iters < settings.max_iterations:

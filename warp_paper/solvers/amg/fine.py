@@ -30,7 +30,7 @@ class FineLevel:
 
     positions: wp.array
     triangles: wp.array
-    params: object
+    params: krylov.Params
     corner_count: wp.array
     corners: wp.array
     mask: wp.array
