@@ -121,13 +121,12 @@ def test_program_is_built_once_per_context_and_precision(monkeypatch):
     monkeypatch.setattr(pyopencl, "Program", lambda *a, **k: built.append(a) or real_program(*a, **k))
     a, b = noise.OpenCLNoise(np.float32), noise.OpenCLNoise(np.float32)
     assert built == [] and a.context is b.context
-    assert (a.context.int_ptr, False) in noise._PROGRAMS
+    assert (a.context.int_ptr, False) in noise.PROGRAMS
 
 
 def test_without_pyopencl_the_numpy_fallback_warns_once(monkeypatch):
     monkeypatch.setitem(sys.modules, "pyopencl", None)
-    monkeypatch.setattr(noise, "_warned_fallback", False)
-    noise._opencl_backend.cache_clear()
+    noise.forget_backends()
     try:
         with pytest.raises(OpenCLUnavailable, match="pyopencl is not installed"):
             noise.noise_backend("opencl")
@@ -138,7 +137,7 @@ def test_without_pyopencl_the_numpy_fallback_warns_once(monkeypatch):
             second = noise.noise_backend()
         assert isinstance(first, noise.NumpyNoise) and isinstance(second, noise.NumpyNoise)
     finally:
-        noise._opencl_backend.cache_clear()
+        noise.forget_backends()
 
 
 @pytest.mark.parametrize("bad, match", [

@@ -47,4 +47,4 @@ def test_a_missing_package_gives_none(monkeypatch):
 
 
 def test_git_outside_a_checkout_gives_none(tmp_path):
-    assert prov._git(tmp_path, "rev-parse", "HEAD") is None
+    assert prov.run_git(tmp_path, "rev-parse", "HEAD") is None

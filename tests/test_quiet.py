@@ -25,21 +25,21 @@ def test_a_small_run_with_exports_writes_nothing_to_stderr(tmp_path):
 
 
 def test_the_start_up_filter_drops_only_the_no_driver_line(capfd):
-    from warp_paper.app.warp_init import NO_DRIVER_LINE, _native_stderr_without
+    from warp_paper.app.warp_init import NO_DRIVER_LINE, native_stderr_without
 
     capfd.readouterr()
-    with _native_stderr_without(NO_DRIVER_LINE):
+    with native_stderr_without(NO_DRIVER_LINE):
         os.write(2, f"native: keep this\nWarp CUDA warning: {NO_DRIVER_LINE}. GPU execution will not be available.\n"
                     "and this\n".encode())
     assert capfd.readouterr().err == "native: keep this\nand this\n"
 
 
 def test_the_filter_passes_the_output_on_when_start_up_fails(capfd):
-    from warp_paper.app.warp_init import _native_stderr_without
+    from warp_paper.app.warp_init import native_stderr_without
 
     capfd.readouterr()
     with pytest.raises(RuntimeError, match="no start"):
-        with _native_stderr_without("never"):
+        with native_stderr_without("never"):
             os.write(2, b"why it failed\n")
             raise RuntimeError("no start")
     assert capfd.readouterr().err == "why it failed\n"

@@ -15,7 +15,7 @@ from warp_paper.app import sweep_cluster
 from warp_paper.app.cli import main
 from warp_paper.app.config import load_config, tomllib
 from warp_paper.app.sweep import config_hash, expand, is_finished, parse_vary
-from warp_paper.app.sweep_table import _arrow_column, summary_row
+from warp_paper.app.sweep_table import arrow_column, summary_row
 
 distributed = pytest.importorskip("distributed", reason="the sweep extra (dask distributed) is not installed")
 
@@ -245,7 +245,7 @@ def test_a_summary_row_reads_the_first_fracture_and_the_failure_load():
 
 
 def test_arrow_columns_get_one_type():
-    assert _arrow_column([1, 2.5, None]) == [1.0, 2.5, None]
-    assert _arrow_column([1, 2, None]) == [1, 2, None]
-    assert _arrow_column([1, "cst"]) == ["1", "cst"]
-    assert _arrow_column([[1, 2], None]) == ["[1, 2]", None]
+    assert arrow_column([1, 2.5, None]) == [1.0, 2.5, None]
+    assert arrow_column([1, 2, None]) == [1, 2, None]
+    assert arrow_column([1, "cst"]) == ["1", "cst"]
+    assert arrow_column([[1, 2], None]) == ["[1, 2]", None]

@@ -29,7 +29,7 @@ from warp_paper.errors import OpenCLUnavailable
 __all__ = [
     "NOISE_KINDS", "TURBULENCE_MEAN", "SHAPE_BOUNDS", "NoiseSpec", "TornMaskSpec",
     "permutation_table", "octave_weight", "eval_noise_numpy", "eval_torn_mask_numpy",
-    "NumpyNoise", "OpenCLNoise", "noise_backend",
+    "NumpyNoise", "OpenCLNoise", "noise_backend", "forget_backends", "PROGRAMS",
 ]
 
 NOISE_KINDS = ("perlin", "white", "turbulence")
@@ -542,13 +542,14 @@ def _default_context():
     return cl.Context([(gpus or devices)[0]])
 
 
-_PROGRAMS: dict = {}
+PROGRAMS: dict = {}
+"""The built noise programs, by (OpenCL context pointer, double precision): each is built once."""
 
 
 def _build_program(context, double: bool):
     """Build the noise program for ``context`` once per precision; later calls reuse it."""
     key = (context.int_ptr, double)
-    program = _PROGRAMS.get(key)
+    program = PROGRAMS.get(key)
     if program is None:
         cl = _import_pyopencl()
         lo, hi = SHAPE_BOUNDS["turbulence"]
@@ -558,7 +559,7 @@ def _build_program(context, double: bool):
             program = cl.Program(context, _CL_SOURCE).build(options=options)
         except cl.Error as e:
             raise OpenCLUnavailable(f"the noise program failed to build: {e}") from e
-        _PROGRAMS[key] = program
+        PROGRAMS[key] = program
     return program
 
 
@@ -591,3 +592,11 @@ def noise_backend(prefer: str = "auto", dtype=np.float32):
 @lru_cache(maxsize=2)
 def _opencl_backend(dtype: np.dtype) -> OpenCLNoise:
     return OpenCLNoise(dtype)
+
+
+def forget_backends() -> None:
+    """Forget the OpenCL back ends made so far and the fallback warning given (the next
+    :func:`noise_backend` looks for OpenCL anew, and warns again if it falls back)."""
+    global _warned_fallback
+    _opencl_backend.cache_clear()
+    _warned_fallback = False

@@ -16,7 +16,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Optional
 
-__all__ = ["provenance", "git_commit", "device_name", "DISTRIBUTIONS"]
+__all__ = ["provenance", "git_commit", "run_git", "device_name", "DISTRIBUTIONS"]
 
 DISTRIBUTIONS = {"numpy": "numpy", "scipy": "scipy", "warp": "warp-lang", "cholespy": "cholespy", "pyamg": "pyamg"}
 """Key in the provenance -> the distribution (PyPI) name whose version it records."""
@@ -53,15 +53,15 @@ def git_commit() -> tuple[Optional[str], Optional[bool]]:
     is not a tracked file of a git checkout (an installed wheel) or git is missing. ``dirty``:
     tracked files differ from the commit."""
     package = Path(__file__).resolve().parents[1]  # warp_paper/
-    tracked = _git(package, "ls-files", "--error-unmatch", "__init__.py")
-    commit = _git(package, "rev-parse", "HEAD") if tracked is not None else None
+    tracked = run_git(package, "ls-files", "--error-unmatch", "__init__.py")
+    commit = run_git(package, "rev-parse", "HEAD") if tracked is not None else None
     if commit is None:
         return None, None
-    status = _git(package, "status", "--porcelain", "--untracked-files=no")
+    status = run_git(package, "status", "--porcelain", "--untracked-files=no")
     return commit, (bool(status) if status is not None else None)
 
 
-def _git(cwd: Path, *args: str) -> Optional[str]:
+def run_git(cwd: Path, *args: str) -> Optional[str]:
     """git's stripped output, or None when git is missing, fails or times out."""
     try:
         done = subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, timeout=GIT_TIMEOUT_S)

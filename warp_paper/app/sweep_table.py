@@ -24,7 +24,7 @@ import numpy as np
 
 from ..files import atomic_write_bytes, atomic_write_text
 
-__all__ = ["read_results", "write_results", "table_rows", "write_table", "summary_row"]
+__all__ = ["read_results", "write_results", "table_rows", "write_table", "summary_row", "arrow_column"]
 
 PROVENANCE_COLUMNS = ("warp_paper", "git_commit", "warp", "device", "device_name", "python", "numpy", "scipy",
                       "cholespy", "pyamg", "host")
@@ -127,13 +127,13 @@ def _write_parquet(path: Path, rows: list[dict], columns: list[str]) -> None:
         import pyarrow.parquet as pq
     except ImportError:
         return
-    table = pa.table({c: _arrow_column([row[c] for row in rows]) for c in columns})
+    table = pa.table({c: arrow_column([row[c] for row in rows]) for c in columns})
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink)
     atomic_write_bytes(path, sink.getvalue().to_pybytes())
 
 
-def _arrow_column(values: list) -> list:
+def arrow_column(values: list) -> list:
     """Values of one column in one Arrow type: ints and floats together as floats; anything
     mixed with text (or a list or table) as text."""
     present = [v for v in values if v is not None]

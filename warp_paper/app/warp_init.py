@@ -17,7 +17,7 @@ from contextlib import contextmanager
 
 import warp as wp
 
-__all__ = ["init_warp", "NO_DRIVER_LINE"]
+__all__ = ["init_warp", "native_stderr_without", "NO_DRIVER_LINE"]
 
 NO_DRIVER_LINE = "Could not find or load the NVIDIA CUDA driver"
 """The part of the native library's no-driver warning that identifies it."""
@@ -34,13 +34,13 @@ def init_warp() -> None:
         wp.config.log_level = wp.LOG_WARNING
     else:  # warp < 1.12
         wp.config.quiet = True
-    with _native_stderr_without(NO_DRIVER_LINE):
+    with native_stderr_without(NO_DRIVER_LINE):
         wp.init()
     _started = True
 
 
 @contextmanager
-def _native_stderr_without(text: str):
+def native_stderr_without(text: str):
     """Send file descriptor 2 (where native code writes) to a temporary file for the block, then
     pass on every line written there that does not contain ``text`` (also when the block raises)."""
     sys.stderr.flush()
