@@ -1,4 +1,5 @@
-"""Shared fixtures: the Warp devices to test on (cpu always, cuda when present)."""
+"""Shared fixtures: the Warp devices to test on (cpu always, cuda when present), a seeded random
+generator, and ``scenario``, a preset built with overrides."""
 
 import os
 import sys
@@ -40,3 +41,12 @@ def rng(request):
     """A fresh random generator per test, seeded from the test name so failures reproduce (a CRC of
     the name: Python's own str hash differs from process to process)."""
     return np.random.default_rng(zlib.crc32(request.node.nodeid.encode()))
+
+
+@pytest.fixture
+def scenario():
+    """``scenario(name, *sets, **keys)``: the preset ``name`` with overrides, built (see
+    helpers.make_scenario: ``scenario("pull-apart", mesh_grid=8, run_device="cpu")``)."""
+    from helpers import make_scenario
+
+    return make_scenario

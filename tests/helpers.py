@@ -1,11 +1,32 @@
-"""Small builders the tests share: a device mesh, an analysis and a linear system from arrays."""
+"""Small builders the tests share: a preset scenario with overrides (the ``scenario`` fixture of
+conftest.py), a device mesh, an analysis and a linear system from arrays."""
+
+from pathlib import Path
 
 import numpy as np
 
+from warp_paper.app.config import Scenario, apply_overrides, build, load_config
+from warp_paper.app.config_text import toml_value
 from warp_paper.fem.device import resolve_device
 from warp_paper.fem.device_mesh import DeviceMesh
 from warp_paper.fracture.analysis import FractureAnalysis
 from warp_paper.solvers import LinearSystem
+
+ROOT = Path(__file__).resolve().parent.parent
+"""The repository's root."""
+
+
+def make_scenario(name: str, *sets: str, **keys) -> Scenario:
+    """The preset ``name`` built with overrides, as ``--set`` gives them: each of ``sets`` a
+    'table.key=value' (a TOML value), each keyword ``table_key=value`` a Python value for
+    table.key (the table is the name up to the first underscore: mesh_grid=8, run_device="cpu",
+    solver_amg_sweeps=2)."""
+    overrides = list(sets)
+    for keyword, value in keys.items():
+        table, key = keyword.split("_", 1)
+        overrides.append(f"{table}.{key}={toml_value(value)}")
+    preset, config = load_config(name)
+    return build(preset, apply_overrides(config, overrides))
 
 
 def device_mesh(device="cpu", dtype="float64") -> DeviceMesh:

@@ -4,11 +4,12 @@ repository's virtual environment, never into the system's Python."""
 import re
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parent.parent  # tests/ is at the root
 
 
 def readme_commands() -> list:
-    block = re.search(r"## Quick start.*?```bash\n(.*?)```", (ROOT / "README.md").read_text(), re.S).group(1)
+    readme = (ROOT / "README.md").read_text()
+    block = re.search(r"## Install and quick start.*?```bash\n(.*?)```", readme, re.S).group(1)
     return [line.split("#")[0].strip() for line in block.splitlines() if line.strip()]
 
 

@@ -248,3 +248,17 @@ def test_every_document_the_code_cites_is_in_the_repository():
             if number not in sections:
                 missing.append(f"{path.relative_to(ROOT)}: docs/method.md section {number}")
     assert not missing, missing
+
+
+def _hashes(text: str) -> list:
+    """Words that look like git commit hashes: 7 to 40 hex digits, letters and figures both."""
+    import re
+
+    return [w for w in re.findall(r"\b[0-9a-f]{7,40}\b", text) if re.search(r"[a-f]", w) and re.search(r"\d", w)]
+
+
+def test_no_commit_hash_in_the_code_or_the_readme():
+    """History (which commit measured what) lives in bench/results/README.md and the git log."""
+    found = [f"{path.relative_to(ROOT)}: {h}" for path in _python_files() for h in _hashes(_prose(path))]
+    found += [f"README.md: {h}" for h in _hashes((ROOT / "README.md").read_text())]
+    assert not found, found

@@ -4,8 +4,8 @@ across a warp), by a thread per scalar, and through a block tile (tile_load / ti
 the block's threads copy side by side); then the tensile/compressive split kernel as it is and
 staged through tiles the same way.
 
-The H100 and the H200 ran the per-triangle kernels in the same time in session 3 although the
-H200 copies 1.4x faster: this tells whether the per-thread access shape is what bounds them.
+An H200 copies faster than an H100, yet ran the per-triangle kernels in the same time
+(bench/results/README.md): this tells whether the per-thread access shape is what bounds them.
 
     python bench/gpu/access_probe.py [--triangles 1e7] [--device cuda] [--block 256]
 """

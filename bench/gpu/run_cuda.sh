@@ -11,7 +11,7 @@ python3 -m pip install -q --no-build-isolation --no-deps -e . 2>&1 | tail -2 || 
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT/gpu.txt"
 python3 -c "import warp as wp; wp.init(); print('warp', wp.__version__, wp.get_cuda_devices())"
 # every test module with device-parametrised tests (the rest need the viewer / OpenCL packages)
-TESTS=$(grep -l "def test_.*(.*device" tests/test_*.py)
+TESTS=$(grep -rl --include='test_*.py' "def test_.*(.*device" tests)
 [ -n "${SKIP_TESTS:-}" ] || python3 -m pytest $TESTS -v -rs 2>&1 | tee "$OUT/pytest_cuda.log" | tail -15
 for b in ${BENCHES:-kernels step}; do
   case $b in

@@ -205,9 +205,8 @@ def eval_tri_stiffness(node_position: wp.array, tri_nodes: wp.array, params, dof
     variant: how threads write the entries, with the same result: 'triangle' (a thread per
     triangle, 24 scalar stores; the default on the CPU), 'block' (a thread per triangle, six 2x2
     stores) or 'tiled' (a thread per triangle, a block's entries staged in a shared-memory tile
-    and stored together; the default on a GPU). At 1e7 triangles on an H100: triangle 4.45, block
-    4.25, tiled 1.23 ms (bench/results/kernels_cuda_float64.md; a thread per 2x2 block, tried
-    and withdrawn, took 2.40).
+    and stored together; the default on a GPU, where it is the fastest:
+    bench/results/kernels_cuda_float64.md).
     """
     variant = variant or ("tiled" if values.device.is_cuda else "triangle")
     if variant not in VARIANTS:

@@ -309,9 +309,8 @@ def fine_diagonal(x, tri, params, count, corners, mask, weight: float, out) -> N
 
 LANES_FROM = 32
 """Rows of this many entries on average or more may get a block of :data:`LANES` lanes each on a
-GPU (:func:`default_layout`). At 1e6 triangles on an H100 (bench/gpu/solve_profile.py), the 43k-row
-prolongation averaging 25 entries took 0.072 ms with lanes and 0.046 ms in sliced ELL, while every
-smaller level matrix averaging 49 or more was fastest with lanes."""
+GPU (:func:`default_layout`): below it sliced ELL is the faster layout, above it lanes
+(bench/gpu/solve_profile.py times every hierarchy matrix in each layout)."""
 LANES = 32
 SLICE = 32
 """Rows per slice of the sliced-ELL layout: one warp, each thread a row."""
@@ -338,7 +337,7 @@ def sell_layout(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, dtype
 
     Slice s holds rows [s SLICE, (s + 1) SLICE), each padded to the slice's longest row, column-
     major: entry k of row r sits at slice_start[s] + k SLICE + r mod SLICE. Padding entries have
-    the value 0 and column 0. The AMG levels of the paper's scene pad by 1 to 30%.
+    the value 0 and column 0.
     """
     n = len(indptr) - 1
     length = np.diff(indptr).astype(np.int64)

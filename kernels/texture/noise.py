@@ -41,8 +41,8 @@ _GRAD_X = np.array([1.0, _R, 0.0, -_R, -1.0, -_R, 0.0, _R])
 _GRAD_Y = np.array([0.0, _R, 1.0, _R, 0.0, -_R, -1.0, -_R])
 # 2D gradient noise with unit gradients is bounded by sqrt(2)/2; scale it to [-1, 1].
 _PERLIN_SCALE = 1.4142135623730951
-# E|perlin| over the plane, measured on 2e6 uniform points: 0.243, 0.257, 0.256 for seeds 0-2.
-# The torn profile subtracts it so a turbulence edge straddles the drawn edge (see TornMaskSpec).
+# E|perlin| over the plane is close to 1/4 for every seed (bench/results/README.md); the torn
+# profile subtracts it so a turbulence edge straddles the drawn edge (see TornMaskSpec).
 TURBULENCE_MEAN = 0.25
 # Noise-space row offset of the fibre field from the profile's, so the two are uncorrelated.
 _FIBRE_ROW_SHIFT = 101.5

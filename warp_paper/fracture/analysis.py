@@ -35,8 +35,9 @@ class AnalysisResult:
     positive, -1 when none is (the nodes moved by the solved u in paper mode).
 
     A step needs only the separation values and normals on the host; the stresses and forces
-    (about 140 MB at 1e6 triangles) are copied only when read. The arrays read are host copies the
-    caller may keep. The device buffers belong to the :class:`FractureAnalysis`, which fetches
+    (most of an analysis' bytes) are copied only when read. The arrays read are host copies the
+    caller may keep. The device buffers belong to the mesh the analysis runs on; the
+    :class:`FractureAnalysis` fetches
     every field not read yet (:meth:`materialize`) before its next evaluation overwrites them, if
     this result is still referenced then; a result dropped before that costs no copy at all.
     """

@@ -177,7 +177,7 @@ AREA_EDGE_SCALE = 1.2
 """polygon_mesh bounds each triangle's area by an equilateral triangle of side this times the
 edge length: Triangle refines until every triangle is under the bound, which leaves most of them
 well under it, so a bound of side h itself gives a mean edge well short of h. With this factor the
-mean edge is h (tests/test_mesh_edge_length.py)."""
+mean edge is h (tests/mesh/test_mesh_edge_length.py)."""
 
 
 def polygon_mesh(outline: Sequence, edge_length: float, holes: Sequence = (), slits: Sequence = (),

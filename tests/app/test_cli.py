@@ -276,6 +276,8 @@ def test_a_run_that_cannot_go_on_exits_1_and_keeps_its_summary(tmp_path, capsys)
 def test_the_readme_lists_every_config_key_with_its_default_and_meaning():
     """The README's table of keys is the configuration tree's (app/config_text.config_table):
     a new key (a field of a table's dataclass) must be listed there too."""
+    from helpers import ROOT
+
     from warp_paper.app.config_text import config_table
 
-    assert config_table() in (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    assert config_table() in (ROOT / "README.md").read_text()

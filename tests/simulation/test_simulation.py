@@ -2,16 +2,14 @@
 
 import numpy as np
 import pytest
+from helpers import make_scenario
 
-from warp_paper.app.config import apply_overrides, build, load_config
 from warp_paper.fracture.selection import select_events
 from warp_paper.simulation import RunConfig
 
 
 def _sim(preset, device, *sets):
-    name, cfg = load_config(preset)
-    sc = build(name, apply_overrides(cfg, [f'run.device="{device}"', *sets]))
-    return sc.simulator()
+    return make_scenario(preset, *sets, run_device=device).simulator()
 
 
 def test_tearing_run_matches_cpu(device):
@@ -147,9 +145,8 @@ def test_config_validation_names_the_field():
         RunConfig(device="tpu")
 
 
-def test_records_keep_their_load_whatever_the_caller_does_with_theirs():
-    name, cfg = load_config("pull-apart")
-    sc = build(name, apply_overrides(cfg, ["mesh.grid=8", 'run.device="cpu"']))
+def test_records_keep_their_load_whatever_the_caller_does_with_theirs(scenario):
+    sc = scenario("pull-apart", mesh_grid=8, run_device="cpu")
     sim = sc.simulator()
     rec = sim.step()
     want = rec.node_load.copy()

@@ -5,13 +5,11 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from warp_paper.app.config import apply_overrides, build, load_config
 from warp_paper.fracture.rebuild import validate
 
 
-def test_paper_scene_tears_a_connected_crack_from_the_top_edge():
-    name, cfg = load_config("paper-fig1b")
-    sc = build(name, apply_overrides(cfg, ["mesh.grid=24", "run.steps=200"]))
+def test_paper_scene_tears_a_connected_crack_from_the_top_edge(scenario):
+    sc = scenario("paper-fig1b", mesh_grid=24, run_steps=200)
     sim = sc.simulator()
     area = sim.model.rest_area()
     events = 0

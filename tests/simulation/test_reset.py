@@ -6,8 +6,7 @@ import time
 
 import numpy as np
 import pytest
-
-from warp_paper.app.config import apply_overrides, build, load_config
+from helpers import make_scenario
 
 STEPS = 14
 
@@ -22,8 +21,7 @@ CASES = [
 
 
 def simulator(preset, sets, solver):
-    name, config = load_config(preset)
-    return build(name, apply_overrides(config, ['run.device="cpu"', f'run.solver="{solver}"', *sets])).simulator()
+    return make_scenario(preset, *sets, run_device="cpu", run_solver=solver).simulator()
 
 
 def trace(sim, steps=STEPS):

@@ -9,11 +9,10 @@ import shlex
 from pathlib import Path
 
 import pytest
+from helpers import ROOT
 
 from warp_paper.app.cli import main
 from warp_paper.app.figures_cli import figure_files
-
-ROOT = Path(__file__).resolve().parent.parent
 
 
 def digest(folder: Path) -> dict:

@@ -7,10 +7,10 @@ import sys
 
 import numpy as np
 import pytest
+from helpers import make_scenario
 
 from warp_paper.app import export_usd
 from warp_paper.app.cli import main
-from warp_paper.app.config import apply_overrides, build, load_config
 from warp_paper.app.runner import Run, RunOptions
 from warp_paper.app.state_files import read_state
 
@@ -134,8 +134,7 @@ def test_the_saved_step_count_counts_the_multiples_of_save_every():
 
 
 def _run_failing_at_step_3(tmp_path, exc):
-    name, config = load_config("pull-apart")
-    scenario = build(name, apply_overrides(config, ["mesh.grid=8", "run.steps=6"]))
+    scenario = make_scenario("pull-apart", mesh_grid=8, run_steps=6)
     out = tmp_path / "out"
     out.mkdir()
     r = Run(scenario, RunOptions(out_dir=out, export=("usdc",)))

@@ -10,16 +10,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 import tomllib
+from helpers import ROOT, make_scenario
 
 from warp_paper.app.cli import build_parser, main
-from warp_paper.app.config import apply_overrides, build, list_presets, load_config
-
-ROOT = Path(__file__).resolve().parent.parent
+from warp_paper.app.config import list_presets, load_config
 
 
 def small_scenario(*overrides, preset="paper-fig1b"):
-    name, config = load_config(preset)
-    return build(name, apply_overrides(config, ["mesh.grid=6", *overrides]))
+    return make_scenario(preset, "mesh.grid=6", *overrides)
 
 
 def session_of(scenario, steps_per_frame=1):

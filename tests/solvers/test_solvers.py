@@ -5,7 +5,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import reference as ref
-from helpers import device_mesh, linear_system
+from helpers import device_mesh, linear_system, make_scenario
 
 from warp_paper import Control, Material, Model, grid_mesh
 from warp_paper.errors import SingularSystemError
@@ -111,12 +111,8 @@ def test_unheld_piece_is_removed_from_the_solve():
 
 @pytest.mark.parametrize("mode", ["elastic", "paper"])
 def test_low_rank_correction_after_rebuilds_matches_a_fresh_solve(mode):
-    from warp_paper.app.config import apply_overrides, build, load_config
-
-    name, cfg = load_config("pull-apart" if mode == "paper" else "edge-notch")
-    sets = ["mesh.grid=12"] if mode == "paper" else ["mesh.edge_length=0.02", "run.dt=0.3"]
-    sc = build(name, apply_overrides(cfg, sets))
-    sim = sc.simulator()
+    sizes = {"mesh_grid": 12} if mode == "paper" else {"mesh_edge_length": 0.02, "run_dt": 0.3}
+    sim = make_scenario("pull-apart" if mode == "paper" else "edge-notch", **sizes).simulator()
     always_correct = SolverConfig(cholmod_refactor_below=0, cholmod_refactor_after_rebuild_below=0,
                                   cholmod_refactor_after=1000)
     sim.solver = CholmodSolver(sim.device, always_correct)
@@ -149,13 +145,10 @@ def test_submatrix_from_incident_triangles_equals_the_full_pass(rng):
 def test_pattern_followed_through_rebuilds_equals_a_fresh_build(monkeypatch):
     """The stiffness pattern the simulator updates incrementally after each rebuild is the one a
     fresh build of the rebuilt mesh gives: the same reduced numbering and the same entries."""
-    from warp_paper.app.config import apply_overrides, build, load_config
-
     updates = []
     updated = StiffnessPattern.updated
     monkeypatch.setattr(StiffnessPattern, "updated", lambda self, *a: updates.append(1) or updated(self, *a))
-    name, cfg = load_config("pull-apart")
-    sim = build(name, apply_overrides(cfg, ["mesh.grid=12", 'run.device="cpu"'])).simulator()
+    sim = make_scenario("pull-apart", mesh_grid=12, run_device="cpu").simulator()
     first = sim.model.tri_count
     for _ in range(10):
         sim.step()

@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 import warp as wp
 
-from warp_paper.app.config import apply_overrides, build, load_config
 from warp_paper.errors import SimulationError
 from warp_paper.kernels.fracture import finite
 from warp_paper.kernels.types import linalg, scalar_type
@@ -53,9 +52,7 @@ def test_clean_fields_report_none(device, rng):
     (["material.E=1e308"], "tri_stress"),
     (['run.mode="elastic"', 'load.loads=[{edge="top", force=[0.0, 1e300]}]'], "tri_stress_tensile"),
 ])
-def test_a_run_whose_results_overflow_stops_naming_the_field_and_step(device, overrides, field):
-    name, cfg = load_config("paper-fig1b")
-    sc = build(name, apply_overrides(cfg, ["mesh.grid=6", f'run.device="{device}"', *overrides]))
-    sim = sc.simulator()
+def test_a_run_whose_results_overflow_stops_naming_the_field_and_step(device, overrides, field, scenario):
+    sim = scenario("paper-fig1b", "mesh.grid=6", *overrides, run_device=device).simulator()
     with pytest.raises(SimulationError, match=f"step 0: {field} is not finite"):
         sim.step()

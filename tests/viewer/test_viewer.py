@@ -214,11 +214,9 @@ def test_camera_round_trip_and_zoom_anchor():
 
 
 def small_simulator(*overrides):
-    from warp_paper.app.config import apply_overrides, build, load_config
+    from helpers import make_scenario
 
-    name, config = load_config("paper-fig1b")
-    scenario = build(name, apply_overrides(config, ["mesh.grid=8", *overrides]))
-    return scenario.simulator()
+    return make_scenario("paper-fig1b", "mesh.grid=8", *overrides).simulator()
 
 
 def test_snapshot_copies_the_state_and_pads_a_rebuilt_mesh():

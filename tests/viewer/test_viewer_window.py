@@ -154,9 +154,8 @@ def drive(out_dir: Path) -> int:
     from warp_paper.app.config import apply_overrides, build, load_config
     from warp_paper.viewer.window import ViewerWindow
 
-    name, config = load_config("paper-fig1b")
-    scenario = build(name, apply_overrides(config, ["mesh.grid=12", "load.loads=[]"]))
-    sim = scenario.simulator()
+    name, config = load_config("paper-fig1b")  # a script in its own process: no test fixtures
+    sim = build(name, apply_overrides(config, ["mesh.grid=12", "load.loads=[]"])).simulator()
     report = {}
     window = ViewerWindow(sim, size=(640, 480), screenshot_dir=out_dir,
                           script=lambda w: drag_script(w, report))

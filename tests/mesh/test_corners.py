@@ -14,12 +14,8 @@ def _fresh_lists(tri_nodes, node_count):
     return lists
 
 
-def test_table_follows_rebuilds_incrementally(device):
-    from warp_paper.app.config import apply_overrides, build, load_config
-
-    name, cfg = load_config("pull-apart")
-    sc = build(name, apply_overrides(cfg, ["mesh.grid=14", f'run.device="{device}"', "run.deterministic=true"]))
-    sim = sc.simulator()
+def test_table_follows_rebuilds_incrementally(device, scenario):
+    sim = scenario("pull-apart", mesh_grid=14, run_device=device, run_deterministic=True).simulator()
     events, first = 0, None
     for _ in range(8):
         events += len(sim.step().events)
@@ -50,13 +46,10 @@ def _same_partition(a, b):
     return len(pairs) == len(set(a.tolist())) == len(set(b.tolist()))
 
 
-def test_pieces_followed_through_rebuilds_until_the_sheet_separates(monkeypatch):
-    from warp_paper.app.config import apply_overrides, build, load_config
+def test_pieces_followed_through_rebuilds_until_the_sheet_separates(monkeypatch, scenario):
     from warp_paper.simulation import topology_cache
 
-    name, cfg = load_config("pull-apart")
-    sc = build(name, apply_overrides(cfg, ["mesh.grid=10", 'run.device="cpu"']))
-    sim = sc.simulator()
+    sim = scenario("pull-apart", mesh_grid=10, run_device="cpu").simulator()
     calls = {"followed": 0, "global": 0}
     follow = topology_cache.follow_rebuild
 
