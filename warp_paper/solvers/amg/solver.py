@@ -107,7 +107,8 @@ class WarpAMGSolver:
         self._hierarchy_version = 0
         self._fresh_iterations: Optional[int] = None
         self._stale = False
-        self._mask: Optional[tuple] = None  # (host (2N,) int32 mask, its device copy)
+        self._mask_host: Optional[np.ndarray] = None  # the (2N,) int32 mask of the fine level
+        self._mask_device: Optional[wp.array] = None  # its device copy
         self._params_key: Optional[tuple] = None  # the material values baked into a graph
         self._staging: dict[str, wp.array] = {}
 
@@ -256,14 +257,14 @@ class WarpAMGSolver:
         xd = self.vectors.get("x", n, dtype=krylov.vec2d)
         xd.assign(wp.array(np.ascontiguousarray(x_host, dtype=np.float64), dtype=krylov.vec2d,
                            device="cpu", copy=False))
-        if self._mask is None or not np.array_equal(self._mask[0], mask):
-            self._mask = (mask.copy(), wp.array(mask, dtype=wp.int32, device=self.device))
+        if self._mask_host is None or not np.array_equal(self._mask_host, mask):
+            self._mask_host, self._mask_device = mask.copy(), wp.array(mask, dtype=wp.int32, device=self.device)
             self.cg.drop_graph()
         material, element = system.material, system.element
         count, corners = mesh.corners(system.tri_nodes, n).arrays()
         params = element_params(wp.float64, material, element)
         self._params_key = (material.E, material.A, material.t, material.nu, element)  # baked into a graph
-        fine = FineLevel(xd, mesh.triangles(system.tri_nodes), params, count, corners, self._mask[1],
+        fine = FineLevel(xd, mesh.triangles(system.tri_nodes), params, count, corners, self._mask_device,
                          self.vectors.get("w0", 2 * n))
         fine.set_weight(self.hierarchy.fine_weight)
         return fine
