@@ -262,3 +262,16 @@ def test_no_commit_hash_in_the_code_or_the_readme():
     found = [f"{path.relative_to(ROOT)}: {h}" for path in _python_files() for h in _hashes(_prose(path))]
     found += [f"README.md: {h}" for h in _hashes((ROOT / "README.md").read_text())]
     assert not found, found
+
+
+def test_every_package_is_installed():
+    """pyproject.toml lists every package of the source folders (setuptools installs no other)."""
+    import sys
+
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    packages = {name for name, (_, _, is_package) in _modules().items() if is_package}
+    assert packages == listed, (sorted(packages - listed), sorted(listed - packages))
