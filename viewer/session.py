@@ -53,6 +53,7 @@ class SimSession:
         self._taker = SnapshotTaker(sim)
         self._record: Optional[StepRecord] = None
         self.message = ""
+        self.resets = 0  # how many times reset() ran (the window's r key)
         self.halted = False
         self.steps_per_second = 0.0
         self.snapshot: SceneSnapshot = self._taker.take()
@@ -117,6 +118,7 @@ class SimSession:
         self._record = None
         self.halted, self.end = False, ""
         self.message = "reset"
+        self.resets += 1
         return self.refresh()
 
     def set_drag(self, node: Optional[int], target=None, stiffness: float = 0.0) -> None:

@@ -98,13 +98,15 @@ def test_the_windows_reset_key_path_survives_a_tear():
             deadline = time.monotonic() + 60.0
             while not condition():
                 thread.raise_failure()
-                assert time.monotonic() < deadline, f"timed out waiting for {what}"
+                assert time.monotonic() < deadline, (
+                    f"timed out waiting for {what}: step {thread.snapshot.step}, busy {thread.busy}, "
+                    f"resets {session.resets}, message {session.message!r}, halted {session.halted}")
                 thread.request_frame()
                 time.sleep(0.01)
 
         wait_for(lambda: session.fracture_count > 0 and thread.snapshot.step >= 8, "a tear")
         thread.submit(SimSession.reset)
-        wait_for(lambda: session.message == "reset" or thread.snapshot.step < 8, "the reset")
+        wait_for(lambda: session.resets == 1, "the reset")
         wait_for(lambda: session.fracture_count > 0 and thread.snapshot.step >= 8, "a tear after the reset")
         thread.raise_failure()
         assert not session.halted, session.message
