@@ -23,17 +23,25 @@ GRIDS = [8, 12, 16, 20, 24, 100, 317]
 GOALS_MS = {24: 1.0, 317: 250.0}
 
 
-def simulator(grid: int, mode: str, device: str, solver: str | None = None, dtype: str = "float64"):
-    """The paper's scene (paper-fig1b) on a grid x grid mesh, toughness out of reach."""
-    from warp_paper.config import apply_overrides, build, load_config
+def simulator(grid: int, mode: str, device: str, solver: str | None = None, dtype: str = "float64", extra=()):
+    """The paper's scene (paper-fig1b) on a grid x grid mesh, toughness out of reach, with the
+    further overrides ``extra`` ('table.key=value')."""
+    from warp_paper.app.config import apply_overrides, build, load_config
 
     name, cfg = load_config("paper-fig1b")
     sets = [f"mesh.grid={grid}", "material.tau=1e30", f'run.mode="{mode}"', f'run.device="{device}"',
             f'run.dtype="{dtype}"']
     if solver:
         sets.append(f'run.solver="{solver}"')
-    sc = build(name, apply_overrides(cfg, sets))
+    sc = build(name, apply_overrides(cfg, [*sets, *extra]))
     return sc.simulator()
+
+
+def solver_phases(stats) -> dict:
+    """Seconds of the last solve's phases where the solver times them (warp-amg), else none."""
+    from warp_paper.solvers.amg import AMGStats
+
+    return stats.last_phases if isinstance(stats, AMGStats) else {}
 
 
 def tear_every_step(sim, first) -> tuple[int, float]:
@@ -41,8 +49,7 @@ def tear_every_step(sim, first) -> tuple[int, float]:
     ``sim``'s first step), so that the sheet tears every step; returns that node and eigenvalue."""
     value = np.linalg.eigvalsh(first.state.node_separation)[:, 1]
     node, largest = int(np.argmax(value)), float(value.max())
-    sim.model.material = dataclasses.replace(sim.model.material, tau=0.9 * largest)
-    sim._toughness = None  # the per-node toughness is cached per topology version
+    sim.model.material = dataclasses.replace(sim.model.material, tau=0.9 * largest)  # the toughness follows it
     return node, largest
 
 
@@ -58,7 +65,7 @@ def measure(grid: int, mode: str, device: str, steps: int) -> dict:
     return {"grid": grid, "mode": mode, "nodes": sim.model.node_count, "triangles": sim.model.tri_count,
             "analysis_ms": 1e3 * statistics.median(total),
             **{f"{k}_ms": 1e3 * statistics.median(v) for k, v in phases.items()},
-            "goal_ms": GOALS_MS.get(grid), "factorizations": sim.solver.stats.factorizations}
+            "goal_ms": GOALS_MS.get(grid), "factorizations": sim.solver.stats.factorizations}  # CHOLMOD's
 
 
 def main(argv=None) -> None:

@@ -1,4 +1,4 @@
-"""The per-step finiteness check (kernels/finite.py) against the analysis and the step it guards.
+"""The per-step finiteness check (kernels/fracture/finite.py) against the analysis and the step it guards.
 
 For each size: the paper's scene (paper-fig1b, toughness out of reach so nothing tears) stepped
 once to warm up, then the median of the check alone on that step's analysis (as the step runs
@@ -22,28 +22,29 @@ from bench.common import grid_side, machine, median_time, print_table, write_res
 def measure(triangles: float, device: str, repeat: int) -> dict:
     import warp as wp
 
-    from warp_paper.config import apply_overrides, build, load_config
-    from warp_paper.kernels import finite
+    from warp_paper.app.config import apply_overrides, build, load_config
+    from warp_paper.kernels.fracture import finite
 
     n = grid_side(triangles)
     name, cfg = load_config("paper-fig1b")
     sc = build(name, apply_overrides(cfg, [f"mesh.grid={n}", "material.tau=1e30", f'run.device="{device}"']))
     sim = sc.simulator()
     sim.step()
-    model, an = sim.model, sim.analysis
+    model, an, dev = sim.model, sim.analysis, sim.device
     x, u = sim.state.node_position, sim.state.node_displacement
     result = an.evaluate(x, model.tri_nodes, u, model.material, "truss")
     fields = {f: result.device_array(f) for f in finite.FIELDS}
     sync = wp.synchronize_device if device.startswith("cuda") else None
-    check = median_time(lambda: finite.first_nonfinite_rows(fields, an.device), repeat=repeat, sync=sync)
-    kernel = median_time(lambda: finite.first_nonfinite_rows(fields, an.device, kernel=True), repeat=repeat,
+    check = median_time(lambda: finite.first_nonfinite_rows(fields, dev), repeat=repeat, sync=sync)
+    kernel = median_time(lambda: finite.first_nonfinite_rows(fields, dev, kernel=True), repeat=repeat,
                          sync=sync)
     del result  # else each evaluate below would first copy it to the host (AnalysisResult.materialize)
     evaluate = median_time(lambda: an.evaluate(x, model.tri_nodes, u, model.material, "truss"), repeat=repeat,
                            sync=sync)
     step = median_time(sim.step, repeat=max(3, repeat // 3), sync=sync)
     return {"grid": n, "triangles": model.tri_count, "nodes": model.node_count, "check_ms": 1e3 * check,
-            "kernel_ms": 1e3 * kernel, "evaluate_ms": 1e3 * evaluate, "step_ms": 1e3 * step, "check_of_step": check / step}
+            "kernel_ms": 1e3 * kernel, "evaluate_ms": 1e3 * evaluate, "step_ms": 1e3 * step,
+            "check_of_step": check / step}
 
 
 def main(argv=None) -> None:

@@ -71,7 +71,7 @@ def throughput_rows(what: str, texels: int, calls: dict, repeat: int) -> list:
 
 def bench_noise(backends: dict, points: int, repeat: int) -> list:
     """Turbulence (n = 5) at random points: points per second per backend."""
-    from warp_paper.kernels.noise import NoiseSpec
+    from warp_paper.kernels.texture.noise import NoiseSpec
 
     p = np.random.default_rng(0).uniform(-5.0, 5.0, (points, 2))
     spec = NoiseSpec("turbulence", 10.0, 1.0, 5, 0)
@@ -81,7 +81,7 @@ def bench_noise(backends: dict, points: int, repeat: int) -> list:
 
 def bench_mask(backends: dict, columns: int, repeat: int) -> list:
     """Torn-mask columns (default style at 1 mm texels: profile plus fibre turbulence): texels/s."""
-    from warp_paper.texture import TornEdgeStyle, crack_noise_row
+    from warp_paper.texture.atlas import TornEdgeStyle, crack_noise_row
 
     spec = TornEdgeStyle(texel_world_size=TEXEL).mask_spec
     s = (np.arange(columns) + 0.5) * TEXEL
@@ -95,8 +95,8 @@ def bench_event(backends: dict, events: int) -> list:
     """Atlas update after one fracture event (one crack grows by one edge pair) at 1000 crack
     edges, and the per-frame strip geometry + texture coordinates for the same scene. The first
     event is the warm-up."""
-    from warp_paper.crack_geometry import crack_strips
-    from warp_paper.texture import TornEdgeAtlas, TornEdgeStyle
+    from warp_paper.texture.atlas import TornEdgeAtlas, TornEdgeStyle
+    from warp_paper.texture.crack_geometry import crack_strips
 
     style = TornEdgeStyle(texel_world_size=TEXEL)
     rows = []
@@ -143,7 +143,8 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="small sizes, few repeats")
     add_results_option(parser)
     args = parser.parse_args(argv)
-    from warp_paper.kernels.noise import NumpyNoise, OpenCLUnavailable, noise_backend
+    from warp_paper.errors import OpenCLUnavailable
+    from warp_paper.kernels.texture.noise import NumpyNoise, noise_backend
 
     backends = {}
     try:
@@ -161,7 +162,8 @@ def main(argv=None) -> int:
     info = {**machine("cpu"), **versions(), "load_average": os.getloadavg()}
     if "opencl float32" in backends:
         dev = backends["opencl float32"].device
-        info["opencl_device"] = f"{dev.name} ({dev.platform.name} {dev.platform.version}), {dev.max_compute_units} units"
+        info["opencl_device"] = (f"{dev.name} ({dev.platform.name} {dev.platform.version}), "
+                                 f"{dev.max_compute_units} units")
     payload = {"machine": info, "quick": args.quick, "rows": rows, "opencl_over_numpy": ratios,
                "goals": {"opencl_over_numpy": ">= 10", "event_update_ms": "< 2 at 1000 crack edges"}}
     write_results("noise_cpu", payload, table, results=args.results)

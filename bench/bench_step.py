@@ -27,7 +27,7 @@ sys.path.insert(0, str(ROOT))
 from bench.common import SizeMemory, add_results_option, machine, print_table, write_results  # noqa: E402
 
 GRIDS = [8, 12, 16, 20, 24, 100, 317, 708, 1000]
-PAPER_SECONDS = {8: 0.7, 12: 1.8, 16: 4.9, 20: 12.2, 24: 22.2}  # PAPER.md section 9
+PAPER_SECONDS = {8: 0.7, 12: 1.8, 16: 4.9, 20: 12.2, 24: 22.2}  # docs/method.md section 9
 LOOP_PEER_MAX, VECTOR_PEER_MAX = 24, 317
 
 
@@ -35,17 +35,16 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
            sweeps: int | None = None, dtype: str = "float64", amg_precision: str | None = None) -> dict:
     import warp as wp
 
-    from bench.peers import loop_analysis, vectorised_analysis
-    from bench.bench_analysis import simulator, tear_every_step
     import warp_paper.simulation  # noqa: F401  (loaded before the baseline, as are NumPy and Warp)
+    from bench.bench_analysis import simulator, solver_phases, tear_every_step
+    from bench.peers import loop_analysis, vectorised_analysis
+    from warp_paper.solvers.amg import AMGStats
 
     wp.init()
     memory = SizeMemory()
-    sim = simulator(grid, "paper", device, solver, dtype)
-    if sweeps is not None:
-        sim.solver.sweeps = sweeps  # before the first solve: nothing is captured yet
-    if amg_precision is not None:
-        sim.solver.precision = amg_precision  # before the first set-up
+    amg = [f"solver.amg_sweeps={sweeps}"] if sweeps is not None else []
+    amg += [f'solver.amg_precision="{amg_precision}"'] if amg_precision is not None else []
+    sim = simulator(grid, "paper", device, solver, dtype, amg)
     t0 = time.perf_counter()
     first = sim.step()
     first_s = time.perf_counter() - t0
@@ -57,7 +56,7 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
         times.append(time.perf_counter() - t0)
         events += len(rec.events)
         iterations.append(sim.solver.stats.last_iterations)
-        for k, v in (getattr(sim.solver.stats, "last_phases", None) or {}).items():
+        for k, v in solver_phases(sim.solver.stats).items():
             phases.setdefault(f"solve_{k}", []).append(v)
         for k, v in rec.timings.items():
             phases.setdefault(k, []).append(v)
@@ -67,16 +66,17 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
            **{f"{k}_ms": 1e3 * statistics.median(v) for k, v in phases.items()},
            **memory.row(first.tri_count), "paper_s": PAPER_SECONDS.get(grid), "solver": sim.solver.name,
            "iterations": statistics.median(iterations), "iterations_max": max(iterations)}
-    if hasattr(sim.solver.stats, "setups"):
+    if isinstance(sim.solver.stats, AMGStats):
         row.update(setups=sim.solver.stats.setups, setup_s=sim.solver.stats.setup_seconds,
                    levels=list(sim.solver.stats.level_sizes))
     if row["paper_s"]:
         row["vs_paper"] = row["paper_s"] / (row["step_ms"] / 1e3)
     if peers:
-        m, model = sim.model.material, sim._initial[0]
-        args = (model.node_rest_position, model.tri_nodes, sim._initial[1].node_fixed, sim._initial[1].node_load,
-                m.E, m.A, m.t)
-        for name, fn, limit in (("loop", loop_analysis, LOOP_PEER_MAX), ("scipy", vectorised_analysis, VECTOR_PEER_MAX)):
+        sim.reset()  # the initial model and control
+        m, model, control = sim.model.material, sim.model, sim.control
+        args = (model.node_rest_position, model.tri_nodes, control.node_fixed, control.node_load, m.E, m.A, m.t)
+        peers = (("loop", loop_analysis, LOOP_PEER_MAX), ("scipy", vectorised_analysis, VECTOR_PEER_MAX))
+        for name, fn, limit in peers:
             if grid > limit:
                 continue
             t0 = time.perf_counter()
@@ -116,7 +116,8 @@ def main(argv=None) -> None:
     rows = []
     for grid in grids:
         steps = 3 if args.quick else (20 if grid <= 100 else 10 if grid <= 317 else 3)
-        cmd = [sys.executable, str(Path(__file__)), "--worker", str(grid), "--steps", str(steps), "--device", args.device]
+        cmd = [sys.executable, str(Path(__file__)), "--worker", str(grid), "--steps", str(steps),
+               "--device", args.device]
         if args.no_peers:
             cmd.append("--no-peers")
         if args.solver:
@@ -127,7 +128,7 @@ def main(argv=None) -> None:
         if args.amg_precision is not None:
             cmd += ["--amg-precision", args.amg_precision]
         out = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
-        lines = [l for l in out.stdout.splitlines() if l.startswith("RESULT ")]
+        lines = [line for line in out.stdout.splitlines() if line.startswith("RESULT ")]
         if not lines:
             print(out.stderr[-2000:], file=sys.stderr)
             raise SystemExit(f"grid {grid} failed")
@@ -142,7 +143,8 @@ def main(argv=None) -> None:
         ("loop_ms", "loop peer ms", ".1f"), ("vs_loop", "x loop", ".0f"), ("scipy_ms", "scipy peer ms", ".1f"),
         ("vs_scipy", "x scipy", ".1f"), ("peak_rss_mb", "peak MiB", ".0f"), ("bytes_per_triangle", "B/tri", ".0f"),
         ("size_peak_mb", "own MiB", ".0f"), ("size_bytes_per_triangle", "own B/tri", ".0f")])
-    agree = all(r.get(f"{p}_same_node", True) and r.get(f"{p}_value_rel_err", 0) < 1e-6 for r in rows for p in ("loop", "scipy"))
+    agree = all(r.get(f"{p}_same_node", True) and r.get(f"{p}_value_rel_err", 0) < 1e-6
+                for r in rows for p in ("loop", "scipy"))
     print(f"peers agree (same fracture node, eigenvalue to 1e-6): {agree}")
     name = (f"step_{args.device.split(':')[0]}" + (f"_{args.solver}" if args.solver else "")
             + (f"_sweeps{args.sweeps}" if args.sweeps is not None else "")

@@ -1,6 +1,6 @@
 """Shared benchmark helpers: machine description, warmed-up median timing, tables and JSON.
 
-Every benchmark imports this module first, so Warp starts quietly (warp_paper.warp_init)."""
+Every benchmark imports this module first, so Warp starts quietly (warp_paper.app.warp_init)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from warp_paper.warp_init import init_warp
+from warp_paper.app.warp_init import init_warp
 
 init_warp()
 
@@ -131,7 +131,8 @@ def write_results(name: str, payload: dict, table: str | None = None, *, results
     path.write_text(json.dumps(payload, indent=1))
     if table is not None:
         m = payload.get("machine", {})
-        header = f"# {name}\n\nMachine: {m.get('gpu') or m.get('cpu')} ({m.get('cores')} cores), warp {m.get('warp')}, numpy {m.get('numpy')}\n\n"
+        header = (f"# {name}\n\nMachine: {m.get('gpu') or m.get('cpu')} ({m.get('cores')} cores), "
+                  f"warp {m.get('warp')}, numpy {m.get('numpy')}\n\n")
         (results / f"{name}.md").write_text(header + table + "\n")
     print(f"wrote {path}")
     return path

@@ -1,7 +1,9 @@
-"""Shared fixtures: the Warp devices to test on (cpu always, cuda when present)."""
+"""Shared fixtures: the Warp devices to test on (cpu always, cuda when present), a seeded random
+generator, and ``scenario``, a preset built with overrides."""
 
 import os
 import sys
+import zlib
 
 import numpy as np
 import pytest
@@ -9,7 +11,7 @@ import warp as wp
 
 sys.path.insert(0, os.path.dirname(__file__))
 
-from warp_paper.warp_init import init_warp  # noqa: E402
+from warp_paper.app.warp_init import init_warp  # noqa: E402
 
 init_warp()  # Warp's greeting and, on a CPU machine, its no-driver line are noise in test logs
 
@@ -36,5 +38,15 @@ def pytest_generate_tests(metafunc):
 
 @pytest.fixture
 def rng(request):
-    """A fresh random generator per test, seeded from the test name so failures reproduce."""
-    return np.random.default_rng(abs(hash(request.node.nodeid)) % (2 ** 32))
+    """A fresh random generator per test, seeded from the test name so failures reproduce (a CRC of
+    the name: Python's own str hash differs from process to process)."""
+    return np.random.default_rng(zlib.crc32(request.node.nodeid.encode()))
+
+
+@pytest.fixture
+def scenario():
+    """``scenario(name, *sets, **keys)``: the preset ``name`` with overrides, built (see
+    helpers.make_scenario: ``scenario("pull-apart", mesh_grid=8, run_device="cpu")``)."""
+    from helpers import make_scenario
+
+    return make_scenario

@@ -6,10 +6,9 @@ from __future__ import annotations
 import time
 from typing import Optional
 
-from warp_paper.simulation import SimulationError, Simulator, StepRecord
-from warp_paper.solver import SingularSystemError
-
-from .snapshot import SceneSnapshot, SnapshotTaker
+from warp_paper.errors import SimulationError
+from warp_paper.simulation import Simulator, StepRecord
+from warp_paper.viewer.snapshot import SceneSnapshot, SnapshotTaker
 
 __all__ = ["SimSession", "default_drag_stiffness", "describe_step"]
 
@@ -54,6 +53,7 @@ class SimSession:
         self._taker = SnapshotTaker(sim)
         self._record: Optional[StepRecord] = None
         self.message = ""
+        self.resets = 0  # how many times reset() ran (the window's r key)
         self.halted = False
         self.steps_per_second = 0.0
         self.snapshot: SceneSnapshot = self._taker.take()
@@ -88,7 +88,7 @@ class SimSession:
     def _step(self) -> None:
         try:
             self._record = self.sim.step()
-        except (SimulationError, SingularSystemError) as exc:
+        except SimulationError as exc:
             self.halted = True
             self.message = f"stopped: {exc}"
             return
@@ -118,6 +118,7 @@ class SimSession:
         self._record = None
         self.halted, self.end = False, ""
         self.message = "reset"
+        self.resets += 1
         return self.refresh()
 
     def set_drag(self, node: Optional[int], target=None, stiffness: float = 0.0) -> None:

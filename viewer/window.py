@@ -13,12 +13,12 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .camera import Camera
-from .gpu import GLUnavailable
-from .renderer import Renderer, RenderOptions
-from .session import SimSession, default_drag_stiffness
-from .torn import TornEdgeBuilder
-from .worker import SimThread
+from warp_paper.errors import GLUnavailable
+from warp_paper.viewer.camera import Camera
+from warp_paper.viewer.renderer import Renderer, RenderOptions
+from warp_paper.viewer.session import SimSession, default_drag_stiffness
+from warp_paper.viewer.torn import TornEdgeBuilder
+from warp_paper.viewer.worker import SimThread
 
 __all__ = ["ViewerWindow", "KEYS", "help_text"]
 
@@ -125,7 +125,7 @@ class ViewerWindow:
 
     def _match_texels_to_pixels(self) -> None:
         """After zooming by more than TEXEL_RETUNE, rebuild the torn-edge mask at the new pixel
-        size (PAPER.md 8: detail finer than a pixel is wasted, coarser looks blocky)."""
+        size (docs/method.md section 8: detail finer than a pixel is wasted, coarser looks blocky)."""
         texel = max(self.camera.pixel_size(), self._min_texel)
         if not 1.0 / TEXEL_RETUNE < texel / self.torn.texel_world_size < TEXEL_RETUNE:
             self.torn.set_texel_world_size(texel)
@@ -165,7 +165,7 @@ class ViewerWindow:
         return path
 
     def change_octaves(self, delta: int) -> None:
-        """More or fewer turbulence octaves n in the torn edges (PAPER.md 8, the paper's Fig. 12)."""
+        """More or fewer turbulence octaves n in the torn edges (docs/method.md section 8, the paper's Fig. 12)."""
         n = int(np.clip(self.torn.octaves + delta, 1, 10))
         self.torn.set_octaves(n)
         self._drawn = (None, None)
@@ -208,7 +208,8 @@ class ViewerWindow:
 
     def on_cursor_pos(self, window, x: float, y: float) -> None:
         """Cursor in window coordinates; kept in framebuffer pixels (they differ on HiDPI)."""
-        scale = np.array(self.glfw.get_framebuffer_size(self.window)) / np.maximum(self.glfw.get_window_size(self.window), 1)
+        framebuffer = np.array(self.glfw.get_framebuffer_size(self.window))
+        scale = framebuffer / np.maximum(self.glfw.get_window_size(self.window), 1)
         cursor = np.array([x, y]) * scale
         if self._pan_from is not None:
             self.camera.pan(*(cursor - self._pan_from))

@@ -1,33 +1,34 @@
 """The one data path: Model (topology, rest data, material), Control (loads, fixed nodes), State
 (positions, displacement, analysis outputs), and the NodeMap a rebuild returns.
 
-Arrays live on the host as NumPy; :mod:`warp_paper.analysis` mirrors what the kernels need on the
-device. Only :func:`warp_paper.rebuild.rebuild` changes topology.
+Arrays live on the host as NumPy; :mod:`warp_paper.fracture.analysis` mirrors what the kernels need on the
+device. Only :func:`warp_paper.fracture.rebuild.rebuild` changes topology.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, replace
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
 import numpy as np
 
-from .mesh import Mesh, signed_areas, unique_edges
+from .errors import InputError
+from .geometry import signed_areas, unique_edges
+from .settings import Table, number, setting
 
-__all__ = ["Material", "CrackEdges", "Model", "Control", "State", "NodeMap", "FractureEvent", "InputError"]
+if TYPE_CHECKING:  # for annotations only: the model layer imports nothing above it
+    from .fracture.analysis import AnalysisResult
+    from .mesh.topology import Topology
 
+__all__ = ["Material", "CrackEdges", "Model", "Control", "State", "NodeMap", "FractureEvent", "DEFAULT_LOAD_RATE"]
 
-UNTIL = ("steps", "separated", "events")
-"""When a run stops: after its step count, once the sheet is in pieces, or after a step without a fracture."""
-
-
-class InputError(ValueError):
-    """Bad user input (an option, a load, a material value): the message names the field and value."""
+DEFAULT_LOAD_RATE = 1.0
+"""Growth of the load factor per simulated second in elastic mode [1/s], when none is given."""
 
 
 @dataclass(frozen=True)
 class FractureEvent:
-    """A node that fractures: the crack runs through it perpendicular to ``normal`` (PAPER.md 6).
+    """A node that fractures: the crack runs through it perpendicular to ``normal`` (docs/method.md section 6).
 
     node: node index. normal: (2,) unit crack normal (the separation tensor's eigenvector).
     eigenvalue: the separation tensor's largest eigenvalue there [N].
@@ -38,27 +39,25 @@ class FractureEvent:
     eigenvalue: float = 0.0
 
 
+def _poisson_ratio(where, value):
+    value = number()(where, value)
+    if not -1.0 < value < 0.5:
+        raise InputError(f"{where} must lie in (-1, 0.5), got {value!r}")
+    return value
+
+
 @dataclass(frozen=True)
-class Material:
-    """Sheet material (PAPER.md section 2); SI units.
+class Material(Table):
+    """Sheet material (docs/method.md sections 2 and 6), the [material] table; SI units."""
 
-    E: Young's modulus [Pa]. A: cross-section of every truss bar [m^2]. t: sheet thickness [m].
-    nu: Poisson ratio (CST model only). tau: toughness, the separation-eigenvalue threshold [N].
-    """
+    TABLE = "material"
 
-    E: float = 3.0e9
-    A: float = 1.0e-6
-    t: float = 1.0e-4
-    nu: float = 0.3
-    tau: float = 2.0
-
-    def __post_init__(self):
-        for name in ("E", "A", "t", "tau"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
-                raise InputError(f"material.{name} must be a positive finite number, got {v!r}")
-        if not (isinstance(self.nu, (int, float)) and -1.0 < self.nu < 0.5):
-            raise InputError(f"material.nu must lie in (-1, 0.5), got {self.nu!r}")
+    E: float = setting(3.0e9, "Young's modulus", number(positive=True), "Pa")
+    A: float = setting(1.0e-6, "cross-section of every truss bar", number(positive=True), "m^2")
+    t: float = setting(1.0e-4, "sheet thickness", number(positive=True), "m")
+    nu: float = setting(0.3, "Poisson ratio (the CST model)", _poisson_ratio)
+    tau: float = setting(2.0, "toughness: the separation eigenvalue a node fractures above", number(positive=True),
+                         "N")
 
 
 @dataclass
@@ -100,10 +99,12 @@ class Model:
     tri_nodes: np.ndarray
     material: Material = field(default_factory=Material)
     crack_edges: CrackEdges = field(default_factory=CrackEdges)
-    topology: Optional[object] = None
+    topology: Optional[Topology] = None
 
     @classmethod
-    def from_mesh(cls, mesh: Mesh, material: Material | None = None) -> "Model":
+    def from_mesh(cls, mesh, material: Material | None = None) -> "Model":
+        """The model of a :class:`~warp_paper.mesh.Mesh` (its positions as the rest positions)
+        with ``material`` (the default one when None)."""
         return cls(mesh.node_position.copy(), mesh.tri_nodes.copy(), material or Material())
 
     @property
@@ -158,7 +159,7 @@ class Control:
     node_fixed: np.ndarray
     node_load: np.ndarray
     node_fixed_displacement: Optional[np.ndarray] = None
-    load_rate: float = 1.0
+    load_rate: float = DEFAULT_LOAD_RATE
 
     def __post_init__(self):
         self.node_fixed = np.ascontiguousarray(self.node_fixed, dtype=bool)
@@ -182,6 +183,11 @@ class Control:
     @property
     def node_count(self) -> int:
         return int(self.node_fixed.shape[0])
+
+    def copy(self) -> "Control":
+        """An independent copy (arrays copied)."""
+        return Control(self.node_fixed.copy(), self.node_load.copy(), self.node_fixed_displacement.copy(),
+                       self.load_rate)
 
     def remapped(self, node_map: "NodeMap") -> "Control":
         """The control after a rebuild: copies of a fixed node stay fixed (with its prescribed
@@ -254,27 +260,42 @@ class State:
     time: simulated time [s]; step: step counter.
     node_position: (N, 2) float64, the configuration K is assembled on [m].
     node_displacement: (N, 2) float64, the last solve's displacement [m].
-    analysis: the step's analysis (an :class:`~warp_paper.analysis.AnalysisResult`, or anything
-    with its fields), None before one ran. It gives tri_stress, tri_stress_tensile,
-    tri_stress_compressive ((M, 2, 2) [Pa]), node_force_tensile, node_force_compressive
-    ((N, 2) [N]) and node_separation ((N, 2, 2) [N]), read from the device on first access.
+    analysis: the step's :class:`~warp_paper.fracture.analysis.AnalysisResult`, None before one
+    ran. Through it the state gives tri_stress, tri_stress_tensile, tri_stress_compressive
+    ((M, 2, 2) [Pa]), node_force_tensile, node_force_compressive ((N, 2) [N]) and
+    node_separation ((N, 2, 2) [N]), read from the device on first access (None without an
+    analysis).
     """
 
     node_position: np.ndarray
     node_displacement: np.ndarray
     time: float = 0.0
     step: int = 0
-    analysis: Optional[object] = None
+    analysis: Optional[AnalysisResult] = None
 
-    ANALYSIS_FIELDS = ("tri_stress", "tri_stress_tensile", "tri_stress_compressive", "node_force_tensile",
-                       "node_force_compressive", "node_separation")
+    @property
+    def tri_stress(self) -> Optional[np.ndarray]:
+        return None if self.analysis is None else self.analysis.tri_stress
 
-    def __getattr__(self, name: str):
-        # Only called for names not found otherwise: the analysis fields, None without an analysis.
-        if name in State.ANALYSIS_FIELDS:
-            analysis = self.__dict__.get("analysis")
-            return None if analysis is None else getattr(analysis, name)
-        raise AttributeError(f"State has no attribute {name!r}")
+    @property
+    def tri_stress_tensile(self) -> Optional[np.ndarray]:
+        return None if self.analysis is None else self.analysis.tri_stress_tensile
+
+    @property
+    def tri_stress_compressive(self) -> Optional[np.ndarray]:
+        return None if self.analysis is None else self.analysis.tri_stress_compressive
+
+    @property
+    def node_force_tensile(self) -> Optional[np.ndarray]:
+        return None if self.analysis is None else self.analysis.node_force_tensile
+
+    @property
+    def node_force_compressive(self) -> Optional[np.ndarray]:
+        return None if self.analysis is None else self.analysis.node_force_compressive
+
+    @property
+    def node_separation(self) -> Optional[np.ndarray]:
+        return None if self.analysis is None else self.analysis.node_separation
 
     @classmethod
     def at_rest(cls, model: Model) -> "State":

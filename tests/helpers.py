@@ -1,0 +1,49 @@
+"""Small builders the tests share: a preset scenario with overrides (the ``scenario`` fixture of
+conftest.py), a device mesh, an analysis and a linear system from arrays."""
+
+from pathlib import Path
+
+import numpy as np
+
+from warp_paper.app.config import Scenario, apply_overrides, build, load_config
+from warp_paper.app.config_text import toml_value
+from warp_paper.fem.device import resolve_device
+from warp_paper.fem.device_mesh import DeviceMesh
+from warp_paper.fracture.analysis import FractureAnalysis
+from warp_paper.solvers import LinearSystem
+
+ROOT = Path(__file__).resolve().parent.parent
+"""The repository's root."""
+
+
+def make_scenario(name: str, *sets: str, **keys) -> Scenario:
+    """The preset ``name`` built with overrides, as ``--set`` gives them: each of ``sets`` a
+    'table.key=value' (a TOML value), each keyword ``table_key=value`` a Python value for
+    table.key (the table is the name up to the first underscore: mesh_grid=8, run_device="cpu",
+    solver_amg_sweeps=2)."""
+    overrides = list(sets)
+    for keyword, value in keys.items():
+        table, key = keyword.split("_", 1)
+        overrides.append(f"{table}.{key}={toml_value(value)}")
+    preset, config = load_config(name)
+    return build(preset, apply_overrides(config, overrides))
+
+
+def device_mesh(device="cpu", dtype="float64") -> DeviceMesh:
+    """A DeviceMesh on the device called ``device``."""
+    return DeviceMesh(resolve_device(device), dtype)
+
+
+def analysis(device="cpu", dtype="float64") -> FractureAnalysis:
+    """A FractureAnalysis on a new DeviceMesh of ``device``."""
+    return FractureAnalysis(device_mesh(device, dtype))
+
+
+def linear_system(mesh: DeviceMesh, pattern, pos, tri, material, element, rhs=None, load=None, prescribed=None,
+                  version=None) -> LinearSystem:
+    """The system K_ff u = rhs (a reduced right-hand side: the load at the solved DOFs) or of the
+    (N, 2) ``load``, K of the triangles ``tri`` at positions ``pos``."""
+    if load is None:
+        load = pattern.expand(np.asarray(rhs, dtype=np.float64))
+    return LinearSystem(pattern, mesh, pos, tri, material, element, load, prescribed,
+                        np.ones(pattern.node_count, dtype=bool), version)

@@ -1,0 +1,163 @@
+"""The reduced system and its solvers: agreement, factor reuse, singular systems named."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import reference as ref
+from helpers import device_mesh, linear_system, make_scenario
+
+from warp_paper import Control, Material, Model, grid_mesh
+from warp_paper.errors import SingularSystemError
+from warp_paper.fem.device import resolve_device
+from warp_paper.fem.pattern import StiffnessPattern
+from warp_paper.simulation import RunConfig, Simulator
+from warp_paper.solvers import CholmodSolver, ScipySolver, SolverConfig, WarpCGSolver
+
+MATERIAL = Material(E=3.0e9, A=1.0e-6, t=1.0e-4, nu=0.3, tau=1e30)
+CPU = resolve_device("cpu")
+
+
+def _system(rng, n=8, element="truss", device="cpu"):
+    """A random grid held at its bottom edge, and the system of a random load on it."""
+    mesh = ref.random_mesh(rng, "grid", n)
+    pos = mesh.node_position
+    fixed = pos[:, 1] <= 1e-9
+    pattern = StiffnessPattern.build(mesh.tri_nodes, ~fixed)
+    rhs = rng.normal(size=pattern.free_count)
+    return mesh, linear_system(device_mesh(device), pattern, pos, mesh.tri_nodes, MATERIAL, element, rhs=rhs)
+
+
+def _reduced(system, result):
+    return system.pattern.reduce(result.node_displacement)
+
+
+@pytest.mark.parametrize("element", ["truss", "cst"])
+def test_solvers_agree(element, rng):
+    _, system = _system(rng, element=element)
+    expected = np.linalg.solve(system.matrix().toarray(), system.rhs)
+    for solver in (CholmodSolver(CPU), ScipySolver(CPU)):
+        np.testing.assert_allclose(_reduced(system, solver.solve(system)), expected, rtol=1e-9,
+                                   atol=1e-12 * np.abs(expected).max())
+
+
+def test_warp_cg_solver(device, rng):
+    _, system = _system(rng, n=5, device=device)
+    expected = np.linalg.solve(system.matrix().toarray(), system.rhs)
+    x = _reduced(system, WarpCGSolver(resolve_device(device), SolverConfig(cg_rtol=1e-12)).solve(system))
+    np.testing.assert_allclose(x, expected, rtol=1e-7, atol=1e-9 * np.abs(expected).max())
+
+
+def test_warp_cg_that_does_not_converge_raises(rng):
+    _, system = _system(rng, n=8)
+    with pytest.raises(SingularSystemError, match="did not converge"):
+        WarpCGSolver(CPU, SolverConfig(cg_rtol=1e-12, cg_max_iterations=3)).solve(system)
+
+
+def test_factor_reused_for_the_same_version_and_stale_cg_for_a_changed_matrix(rng):
+    mesh, system = _system(rng)
+    solver = CholmodSolver(CPU, SolverConfig(cholmod_refactor_below=0))
+    same = replace(system, version=("k",))
+    x0 = _reduced(system, solver.solve(same))
+    solver.solve(replace(same, node_load=2 * same.node_load))
+    assert solver.stats.factorizations == 1 and not solver.stats.last_factored
+    # The nodes moved a little (a nearby matrix, no version): CG preconditioned by the stale factor.
+    moved = replace(system, node_position=mesh.node_position + 1e-3 * rng.normal(size=mesh.node_position.shape))
+    x1 = _reduced(moved, solver.solve(moved))
+    assert solver.stats.factorizations == 1 and solver.stats.last_iterations > 0
+    expected = np.linalg.solve(moved.matrix().toarray(), moved.rhs)
+    np.testing.assert_allclose(x1, expected, rtol=1e-8, atol=1e-9 * np.abs(expected).max())
+    assert not np.allclose(x0, x1)
+
+
+def test_singular_matrix_is_reported():
+    mesh = grid_mesh(1, 1, 3, 3)
+    pattern = StiffnessPattern.build(mesh.tri_nodes, np.ones(mesh.node_count, bool))  # nothing fixed
+    system = linear_system(device_mesh(), pattern, mesh.node_position, mesh.tri_nodes, MATERIAL, "truss",
+                           rhs=np.ones(pattern.free_count))
+    with pytest.raises(SingularSystemError, match="not positive definite"):
+        CholmodSolver(CPU).solve(system)
+
+
+def _two_pieces():
+    # Two squares side by side, not connected; only the left one is held.
+    a = grid_mesh(1, 1, 3, 3)
+    pos = np.concatenate([a.node_position, a.node_position + [2.0, 0.0]])
+    tri = np.concatenate([a.tri_nodes, a.tri_nodes + a.node_count])
+    fixed = np.zeros(len(pos), bool)
+    fixed[:3] = True
+    load = np.zeros_like(pos)
+    load[-1] = [1.0, 0.0]
+    load[7] = [1.0, 0.0]
+    return Model(pos, tri, MATERIAL), Control(fixed, load)
+
+
+def test_unheld_piece_is_named_when_detached_is_error():
+    model, control = _two_pieces()
+    sim = Simulator(model, control, RunConfig(mode="elastic", detached="error", device="cpu"))
+    with pytest.raises(SingularSystemError, match=r"piece starting at node 9 \(9 nodes\) is held by 0 fixed"):
+        sim.step()
+
+
+def test_unheld_piece_is_removed_from_the_solve():
+    model, control = _two_pieces()
+    sim = Simulator(model, control, RunConfig(mode="elastic", device="cpu"))
+    rec = sim.step()
+    u = rec.state.node_displacement
+    assert np.all(np.isfinite(u)) and np.all(u[9:] == 0) and np.abs(u[:9]).max() > 0
+    assert sim.detached == [{"first_node": 9, "node_count": 9, "fixed_nodes": 0, "step": 0}]
+    np.testing.assert_array_equal(sim.state.node_position[9:], model.node_rest_position[9:])
+
+
+@pytest.mark.parametrize("mode", ["elastic", "paper"])
+def test_low_rank_correction_after_rebuilds_matches_a_fresh_solve(mode):
+    sizes = {"mesh_grid": 12} if mode == "paper" else {"mesh_edge_length": 0.02, "run_dt": 0.3}
+    sim = make_scenario("pull-apart" if mode == "paper" else "edge-notch", **sizes).simulator()
+    always_correct = SolverConfig(cholmod_refactor_below=0, cholmod_refactor_after_rebuild_below=0,
+                                  cholmod_refactor_after=1000)
+    sim.solver = CholmodSolver(sim.device, always_correct)
+    events = 0
+    for _ in range(8):
+        rec = sim.step()
+        events += len(rec.events)
+        if mode == "elastic" and rec.step >= 1:
+            assert sim.solver.stats.last_iterations <= 2  # exact up to rounding: one CG step
+    assert events >= 3
+    assert sim.solver.stats.factorizations == 1
+    # The corrected solve equals a direct solve of the same system.
+    system = sim.next_system()
+    corrected = sim.solver.solve(system).node_displacement
+    expected = ScipySolver(sim.device).solve(replace(system)).node_displacement
+    np.testing.assert_allclose(corrected, expected, rtol=1e-7, atol=1e-8 * np.abs(expected).max())
+
+
+def test_submatrix_from_incident_triangles_equals_the_full_pass(rng):
+    mesh, system = _system(rng, n=10)
+    pattern, values = system.pattern, system.values
+    dofs = rng.choice(pattern.free_count, 12, replace=False)
+    tris = pattern.incident_triangles(mesh.tri_nodes, dofs)
+    assert 0 < tris.size < mesh.tri_count
+    np.testing.assert_array_equal(pattern.submatrix(values, dofs, tris), pattern.submatrix(values, dofs))
+    dense = pattern.to_scipy(values).toarray()
+    np.testing.assert_allclose(pattern.submatrix(values, dofs), dense[np.ix_(dofs, dofs)], rtol=1e-12)
+
+
+def test_pattern_followed_through_rebuilds_equals_a_fresh_build(monkeypatch):
+    """The stiffness pattern the simulator updates incrementally after each rebuild is the one a
+    fresh build of the rebuilt mesh gives: the same reduced numbering and the same entries."""
+    updates = []
+    updated = StiffnessPattern.updated
+    monkeypatch.setattr(StiffnessPattern, "updated", lambda self, *a: updates.append(1) or updated(self, *a))
+    sim = make_scenario("pull-apart", mesh_grid=12, run_device="cpu").simulator()
+    first = sim.model.tri_count
+    for _ in range(10):
+        sim.step()
+        system = sim.next_system()
+        pattern, node_solved = system.pattern, system.node_solved
+        fresh = StiffnessPattern.build(sim.model.tri_nodes, node_solved & ~sim.control.node_fixed)
+        assert pattern.free_count == fresh.free_count and pattern.node_count == fresh.node_count
+        np.testing.assert_array_equal(pattern.dof_free, fresh.dof_free)
+        np.testing.assert_array_equal(pattern.solved, fresh.solved)
+        np.testing.assert_array_equal(pattern.rows, fresh.rows)
+        np.testing.assert_array_equal(pattern.cols, fresh.cols)
+    assert len(updates) >= 5 and sim.model.tri_count > first  # it tore, and followed the rebuilds
