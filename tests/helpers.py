@@ -15,6 +15,18 @@ from warp_paper.solvers import LinearSystem
 ROOT = Path(__file__).resolve().parent.parent
 """The repository's root."""
 
+PAPER_PULL_APART = ('run.mode="paper"', 'run.element="truss"', 'run.criterion="paper"')
+"""Overrides that make the pull-apart preset the paper's tearing scene (truss, paper mode, the
+separation-tensor criterion): the data-path and solver tests need a scene that tears at once and
+every step, and the presets moved to the material criterion, which tears later and all at once."""
+
+PAPER_PULL_APART_FLAGS = ("--mode", "paper", "--model", "truss", "--set", "run.criterion=paper")
+"""The same as command-line flags."""
+
+PAPER_CRITERION = ('run.criterion="paper"', 'run.propagation="step"')
+"""The other presets under the paper's criterion, one event per step (the scenes the solver tests
+were written for)."""
+
 
 def make_scenario(name: str, *sets: str, **keys) -> Scenario:
     """The preset ``name`` built with overrides, as ``--set`` gives them: each of ``sets`` a

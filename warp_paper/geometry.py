@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["signed_areas", "orientation", "orient_ccw", "edge_key", "directed_edges", "unique_edges"]
+__all__ = ["signed_areas", "orientation", "orient_ccw", "edge_key", "directed_edges", "unique_edges",
+           "node_edge_length"]
 
 
 def signed_areas(node_position: np.ndarray, tri_nodes: np.ndarray) -> np.ndarray:
@@ -54,3 +55,13 @@ def orient_ccw(pos: np.ndarray, tri: np.ndarray) -> np.ndarray:
     neg = signed_areas(pos, tri) < 0
     tri[neg] = tri[neg][:, [0, 2, 1]]
     return tri
+
+
+def node_edge_length(node_position: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """(N,) mean length of the undirected ``edges`` (E, 2) incident to each node [m] (0 for a node
+    on none)."""
+    n = node_position.shape[0]
+    length = np.linalg.norm(node_position[edges[:, 0]] - node_position[edges[:, 1]], axis=1)
+    total = np.bincount(edges.ravel(), weights=np.repeat(length, 2), minlength=n)
+    count = np.bincount(edges.ravel(), minlength=n)
+    return total / np.maximum(count, 1)

@@ -30,13 +30,19 @@ DEFAULT_LOAD_RATE = 1.0
 class FractureEvent:
     """A node that fractures: the crack runs through it perpendicular to ``normal`` (docs/method.md section 6).
 
-    node: node index. normal: (2,) unit crack normal (the separation tensor's eigenvector).
-    eigenvalue: the separation tensor's largest eigenvalue there [N].
+    node: node index. normal: (2,) unit crack normal (the separation tensor's eigenvector, or the
+    material criterion's direction, docs/method.md section 18). eigenvalue: the separation
+    tensor's largest eigenvalue there [N]. load_factor: the load factor at which it fractured
+    (docs/method.md section 19). crack: the id of the crack it grew (set by the rebuild; -1 before,
+    or where the rebuild skipped it). score: the criterion's ratio there.
     """
 
     node: int
     normal: tuple
     eigenvalue: float = 0.0
+    load_factor: float = 0.0
+    crack: int = -1
+    score: float = 0.0
 
 
 def _poisson_ratio(where, value):
@@ -58,6 +64,10 @@ class Material(Table):
     nu: float = setting(0.3, "Poisson ratio (the CST model)", _poisson_ratio)
     tau: float = setting(2.0, "toughness: the separation eigenvalue a node fractures above", number(positive=True),
                          "N")
+    strength: Optional[float] = setting(None, "tensile strength sigma_c, an input of run.criterion = 'material' "
+                                        "(docs/method.md section 15)", number(positive=True), "Pa")
+    toughness: Optional[float] = setting(None, "fracture toughness K_Ic, an input of run.criterion = 'material'",
+                                         number(positive=True), "Pa m^0.5")
 
 
 @dataclass
@@ -148,18 +158,26 @@ class Control:
     """What drives the sheet.
 
     node_fixed: (N,) bool, nodes whose both displacement components are prescribed.
-    node_fixed_displacement: (N, 2) float64, the prescribed displacement of fixed nodes [m]
+    node_fixed_displacement: (N, 2) float64, the prescribed displacement of fixed DOFs [m]
     (zero for clamped nodes; in paper mode an increment per step, in elastic mode scaled by the
     load factor).
     node_load: (N, 2) float64 applied nodal force [N] (per step in paper mode; scaled by the load
     factor in elastic mode).
     load_rate: growth of the load factor per simulated second (elastic mode) [1/s].
+    node_fixed_dof: (N, 2) bool, the prescribed DOFs (x, y) of each node: a roller fixes one of
+    them (docs/method.md section 20). None means both DOFs of every node_fixed node; when given,
+    node_fixed must be the nodes with both DOFs fixed.
+    edge_traction: (S, 6) float64 rows (x0, y0, x1, y1, tx, ty): the part of node_load that is a
+    traction [N/m] on segments of the outline, in rest coordinates (docs/method.md section 21), so
+    that a solve on a refined mesh can load its own boundary edges; None when there is none.
     """
 
     node_fixed: np.ndarray
     node_load: np.ndarray
     node_fixed_displacement: Optional[np.ndarray] = None
     load_rate: float = DEFAULT_LOAD_RATE
+    node_fixed_dof: Optional[np.ndarray] = None
+    edge_traction: Optional[np.ndarray] = None
 
     def __post_init__(self):
         self.node_fixed = np.ascontiguousarray(self.node_fixed, dtype=bool)
@@ -168,10 +186,22 @@ class Control:
         if self.node_fixed_displacement is None:
             self.node_fixed_displacement = np.zeros((n, 2))
         self.node_fixed_displacement = np.ascontiguousarray(self.node_fixed_displacement, dtype=np.float64)
-        if self.node_load.shape != (n, 2) or self.node_fixed_displacement.shape != (n, 2):
+        if self.node_fixed_dof is None:
+            self.node_fixed_dof = np.repeat(self.node_fixed[:, None], 2, axis=1)
+        self.node_fixed_dof = np.ascontiguousarray(self.node_fixed_dof, dtype=bool)
+        if (self.node_load.shape != (n, 2) or self.node_fixed_displacement.shape != (n, 2)
+                or self.node_fixed_dof.shape != (n, 2)):
             raise InputError(f"control arrays disagree on the node count: node_fixed {self.node_fixed.shape}, "
                              f"node_load {self.node_load.shape}, node_fixed_displacement "
-                             f"{self.node_fixed_displacement.shape}")
+                             f"{self.node_fixed_displacement.shape}, node_fixed_dof {self.node_fixed_dof.shape}")
+        if not np.array_equal(self.node_fixed, self.node_fixed_dof.all(axis=1)):
+            bad = int(np.flatnonzero(self.node_fixed != self.node_fixed_dof.all(axis=1))[0])
+            raise InputError(f"control.node_fixed of node {bad} is {bool(self.node_fixed[bad])} but its fixed DOFs "
+                             f"are {self.node_fixed_dof[bad].tolist()}: node_fixed means both DOFs fixed")
+        if self.edge_traction is not None:
+            self.edge_traction = np.ascontiguousarray(self.edge_traction, dtype=np.float64).reshape(-1, 6)
+            if not np.isfinite(self.edge_traction).all():
+                raise InputError("control.edge_traction is not finite")
         for name in ("node_load", "node_fixed_displacement"):
             v = getattr(self, name)
             if not np.isfinite(v).all():
@@ -184,10 +214,16 @@ class Control:
     def node_count(self) -> int:
         return int(self.node_fixed.shape[0])
 
+    @property
+    def has_rollers(self) -> bool:
+        """Whether some node has exactly one of its two DOFs fixed."""
+        return bool(np.any(self.node_fixed_dof.any(axis=1) & ~self.node_fixed))
+
     def copy(self) -> "Control":
         """An independent copy (arrays copied)."""
         return Control(self.node_fixed.copy(), self.node_load.copy(), self.node_fixed_displacement.copy(),
-                       self.load_rate)
+                       self.load_rate, self.node_fixed_dof.copy(),
+                       None if self.edge_traction is None else self.edge_traction.copy())
 
     def remapped(self, node_map: "NodeMap") -> "Control":
         """The control after a rebuild: copies of a fixed node stay fixed (with its prescribed
@@ -200,6 +236,12 @@ class Control:
         fixed = np.empty(n_old + k, dtype=bool)
         fixed[:n_old] = self.node_fixed
         fixed[n_old:] = np.where(is_copy, self.node_fixed[s[:, 0]], self.node_fixed[s[:, 0]] & self.node_fixed[s[:, 1]])
+        # Per DOF by the same rule: a copy of a roller keeps its flags, an inserted node is fixed in
+        # a DOF where both its sources are (docs/method.md section 20).
+        fixed_dof = np.empty((n_old + k, 2), dtype=bool)
+        fixed_dof[:n_old] = self.node_fixed_dof
+        fixed_dof[n_old:] = np.where(is_copy[:, None], self.node_fixed_dof[s[:, 0]],
+                                     self.node_fixed_dof[s[:, 0]] & self.node_fixed_dof[s[:, 1]])
         # Each copy takes an equal share of its source's load: only the sources' rows change.
         load = np.empty((n_old + k, 2))
         load[:n_old] = self.node_load
@@ -212,6 +254,7 @@ class Control:
         # Built from a validated control by finite operations: the O(N) checks of __init__ are skipped.
         out = object.__new__(Control)
         out.node_fixed, out.node_load, out.node_fixed_displacement, out.load_rate = fixed, load, disp, self.load_rate
+        out.node_fixed_dof, out.edge_traction = fixed_dof, self.edge_traction  # rest coordinates: unchanged
         return out
 
 

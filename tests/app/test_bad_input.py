@@ -23,6 +23,7 @@ from typing import Callable, Optional
 
 import numpy as np
 import pytest
+from helpers import PAPER_PULL_APART_FLAGS
 
 from warp_paper.app.cli import main
 from warp_paper.app.outdir import MARKER, claim
@@ -234,7 +235,8 @@ ROWS = [
     *[row(f"material-{key}-{label}", sets(f"material.{key}={value}"), f"material.{key}")
       for key, values in {"E": ["-1", "0", '"abc"', "true", "nan", "inf", "[1.0]", "{a = 1}"],
                           "A": ["0", "-1", '"x"', "-inf"], "t": ["0", '"x"', "nan"],
-                          "nu": ["0.5", "-1", '"x"', "true", "0.7"], "tau": ["-2", "0", '"x"', "inf"]}.items()
+                          "nu": ["0.5", "-1", '"x"', "true", "0.7"], "tau": ["-2", "0", '"x"', "inf"],
+                          "strength": ["0", "-5e7", '"x"', "true", "nan"], "toughness": ["0", "-1", '"x"', "inf"]}.items()
       for label, value in zip(["a", "b", "c", "d", "e", "f", "g", "h"], values)],
     row("material-E-beyond-a-float", sets("material.E=1" + "0" * 400), "material.E must be a finite number"),
     row("material-tau-beyond-a-float", sets("material.tau=-1" + "0" * 400), "material.tau must be a finite number"),
@@ -245,8 +247,20 @@ ROWS = [
                           "criterion": ['"x"'], "h_ref": ["0", "-1", '"x"'], "dt": ["0", "-1", '"abc"', "nan"],
                           "detached": ['"keep"'], "until": ['"never"'], "dtype": ['"float16"', "32"],
                           "solver": ['"mumps"'], "device": ["3", '"tpu"'], "deterministic": ['"yes"', "1"],
-                          "max_nodes": ["0", "-1", "2.5", '"x"']}.items()
+                          "max_nodes": ["0", "-1", "2.5", '"x"'], "propagation": ['"always"', "1"],
+                          "equilibrium_cap": ["0", "-1", "2.5", "true"]}.items()
       for label, value in zip(["a", "b", "c", "d"], values)],
+    row("propagation-equilibrium-in-paper-mode", sets('run.propagation="equilibrium"'),
+        "run.propagation = 'equilibrium' needs run.mode = 'elastic'"),
+    row("material-criterion-in-paper-mode", sets('run.criterion="material"'),
+        "run.criterion = 'material' needs run.mode = 'elastic' and run.element = 'cst'"),
+    row("material-criterion-truss", sets('run.criterion="material"', 'run.mode="elastic"'),
+        "run.criterion = 'material' needs run.mode = 'elastic' and run.element = 'cst'"),
+    row("material-criterion-without-strength", sets('run.criterion="material"', 'run.mode="elastic"',
+                                                    'run.element="cst"'), "needs material.strength and material.toughness"),
+    row("material-criterion-without-toughness", sets('run.criterion="material"', 'run.mode="elastic"',
+                                                     'run.element="cst"', "material.strength=5e7"),
+        "needs material.toughness"),
     # -- solver ------------------------------------------------------------------------------
     row("solver-key-misspelt", sets("solver.amg_sweep=2"), "unknown key solver.amg_sweep (did you mean 'amg_sweeps'?)"),
     row("solver-amg-sweeps-0", sets("solver.amg_sweeps=0"), "solver.amg_sweeps must be an integer >= 1"),
@@ -262,7 +276,7 @@ ROWS = [
     row("loads-not-a-list", sets("load.loads=5"), "load.loads must be a list"),
     row("loads-entry-not-a-table", sets('load.loads=["top"]'), "load.loads[0] must be a table"),
     row("load-two-kinds", sets('load.loads=[{edge="top", force=[1.0, 0.0], displacement=[0.0, 0.1]}]'),
-        "exactly one of force, total_force, displacement"),
+        "exactly one of force, total_force, traction, displacement"),
     row("load-no-vector", sets('load.loads=[{edge="top"}]'), "exactly one of"),
     row("load-force-3-numbers", sets('load.loads=[{edge="top", force=[1.0, 0.0, 0.0]}]'),
         "load.loads[0].force must be 2"),
@@ -307,6 +321,23 @@ ROWS = [
     row("fixed-unknown-key", sets('boundary.fixed=[{edge="bottom", width=1.0}]'), "unknown key 'width'"),
     row("fixed-edge-unknown", sets('boundary.fixed=[{edge="middle"}]'), "boundary.fixed[0].edge must be"),
     row("fixed-no-selector", sets("boundary.fixed=[{}]"), "selects nothing"),
+    row("fixed-dofs-unknown", sets('boundary.fixed=[{edge="bottom", dofs="z"}]'),
+        'boundary.fixed[0].dofs must be "x", "y" or "xy"'),
+    row("fixed-dofs-number", sets('boundary.fixed=[{edge="bottom", dofs=1}]'), "boundary.fixed[0].dofs must be"),
+    row("fixed-dofs-list", sets('boundary.fixed=[{edge="bottom", dofs=["x"]}]'), "boundary.fixed[0].dofs must be"),
+    row("fixed-rollers-slide", sets('boundary.fixed=[{edge="bottom", dofs="y"}]'),
+        "rollers that stop its rigid motion"),
+    row("load-dofs-on-a-force", sets('load.loads=[{edge="top", force=[1.0, 0.0], dofs="x"}]'),
+        "load.loads[0].dofs applies to a prescribed displacement only"),
+    row("load-dofs-unknown", sets('load.loads=[{edge="top", displacement=[0.0, 1e-4], dofs="xz"}]'),
+        "load.loads[0].dofs must be"),
+    row("load-traction-3-numbers", sets('load.loads=[{edge="top", traction=[1.0, 0.0, 0.0]}]'),
+        "load.loads[0].traction must be 2"),
+    row("load-traction-nan", sets('load.loads=[{edge="top", traction=[nan, 0.0]}]'), "load.loads[0].traction"),
+    row("load-traction-inside", sets('load.loads=[{box=[0.05, 0.05, 0.1, 0.1], traction=[1.0, 0.0]}]'),
+        "covers no part of the boundary"),
+    row("load-traction-unknown-key", sets('load.loads=[{edge="top", traction=[1.0, 0.0], width=2}]'),
+        "unknown key 'width'"),
     # -- meshes: kinds and keys --------------------------------------------------------------
     row("kind-unknown", sets('mesh.kind="triangle"'), "mesh.kind must be one of"),
     row("kind-number", sets("mesh.kind=5"), "mesh.kind must be one of"),
@@ -583,7 +614,8 @@ MEMORY_LIMIT = 6 * 2 ** 30
 def good(tmp_path_factory) -> Path:
     """A valid checkpoint of a torn pull-apart run (read only by the rows)."""
     out = tmp_path_factory.mktemp("good") / "run"
-    assert main(["run", "--scenario", "pull-apart", "--grid", "8", "--steps", "6", "--checkpoint-every", "6",
+    assert main(["run", "--scenario", "pull-apart", *PAPER_PULL_APART_FLAGS, "--grid", "8", "--steps", "6",
+                 "--checkpoint-every", "6",
                  "--out", str(out), "--quiet"]) == 0
     return out / "checkpoints" / "step_00006.npz"
 

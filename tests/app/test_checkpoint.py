@@ -5,6 +5,7 @@ import json
 
 import numpy as np
 import pytest
+from helpers import PAPER_PULL_APART_FLAGS
 
 from warp_paper.app.checkpoint import CHECKPOINT_ARRAYS, CHECKPOINT_META, load_checkpoint
 from warp_paper.app.cli import main
@@ -15,7 +16,8 @@ from warp_paper.errors import InputError
 def checkpoint(tmp_path_factory):
     """A checkpoint of a pull-apart run that has torn (it has crack edges)."""
     out = tmp_path_factory.mktemp("ck") / "run"
-    assert main(["run", "--scenario", "pull-apart", "--grid", "8", "--steps", "6", "--checkpoint-every", "6",
+    assert main(["run", "--scenario", "pull-apart", *PAPER_PULL_APART_FLAGS, "--grid", "8", "--steps", "6",
+                 "--checkpoint-every", "6",
                  "--out", str(out), "--quiet"]) == 0
     return out / "checkpoints" / "step_00006.npz"
 

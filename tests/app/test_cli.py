@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import PAPER_PULL_APART_FLAGS
 
 from warp_paper.app.cli import main
 from warp_paper.app.config import build, dump_config, list_presets, load_config
@@ -176,7 +177,8 @@ def test_killed_run_resumes_to_the_same_result(tmp_path):
 
 def test_pull_apart_to_full_separation(tmp_path):
     out = tmp_path / "out"
-    assert run("run", "--scenario", "pull-apart", "--grid", "12", "--steps", "400", "--until", "separated",
+    assert run("run", "--scenario", "pull-apart", *PAPER_PULL_APART_FLAGS, "--grid", "12", "--steps", "400",
+               "--until", "separated",
                "--out", out, "--save-states", "--save-every", "1000", "--quiet") == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["final"]["pieces"] == 2

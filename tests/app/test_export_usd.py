@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 import pytest
-from helpers import make_scenario
+from helpers import PAPER_PULL_APART, PAPER_PULL_APART_FLAGS, make_scenario
 
 from warp_paper.app import export_usd
 from warp_paper.app.cli import main
@@ -17,7 +17,7 @@ from warp_paper.app.state_files import read_state
 pxr = pytest.importorskip("pxr", reason="the usd extra (usd-core) is not installed")
 from pxr import Usd, UsdGeom  # noqa: E402
 
-TEARING = ["--scenario", "pull-apart", "--grid", "10", "--steps", "10", "--quiet"]
+TEARING = ["--scenario", "pull-apart", *PAPER_PULL_APART_FLAGS, "--grid", "10", "--steps", "10", "--quiet"]
 
 
 def run(*args) -> int:
@@ -134,7 +134,7 @@ def test_the_saved_step_count_counts_the_multiples_of_save_every():
 
 
 def _run_failing_at_step_3(tmp_path, exc):
-    scenario = make_scenario("pull-apart", mesh_grid=8, run_steps=6)
+    scenario = make_scenario("pull-apart", *PAPER_PULL_APART, mesh_grid=8, run_steps=6)
     out = tmp_path / "out"
     out.mkdir()
     r = Run(scenario, RunOptions(out_dir=out, export=("usdc",)))

@@ -10,6 +10,7 @@ import time
 
 import numpy as np
 import pytest
+from helpers import PAPER_PULL_APART_FLAGS
 
 from warp_paper.app import sweep_cluster
 from warp_paper.app.cli import main
@@ -19,9 +20,11 @@ from warp_paper.app.sweep_table import arrow_column, summary_row
 
 distributed = pytest.importorskip("distributed", reason="the sweep extra (dask distributed) is not installed")
 
-# Elastic pull-apart on an 8 x 8 grid tears at its first step and separates within 12 steps;
-# mesh.grid = 1 is refused by the run itself (exit 2).
-BASE = ["--scenario", "pull-apart", "--mode", "elastic", "--steps", "12", "--until", "separated", "--quiet"]
+# Elastic pull-apart of trusses under the paper's criterion, one event per step, on an 8 x 8 grid
+# tears at its first step and separates within 12 steps; mesh.grid = 1 is refused by the run itself
+# (exit 2).
+BASE = ["--scenario", "pull-apart", *PAPER_PULL_APART_FLAGS, "--mode", "elastic", "--set", 'run.propagation="step"',
+        "--steps", "12", "--until", "separated", "--quiet"]
 VARY = ["--vary", "mesh.grid=8,1", "--vary", "run.seed=0..2"]
 
 

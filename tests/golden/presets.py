@@ -6,7 +6,8 @@ and checkpoint (name, dtype, shape and bytes), and of the deterministic parts of
 and of each checkpoint's metadata (events, per-step counts, final counts; never timings). The
 cases cover every preset (reduced in size, torn several times), both modes, both elements, each
 solver, float32, the fixed-order force sums, the scaled criterion, prescribed displacements,
-several events per step, a run stopped by ``--until separated``, and checkpoints with a resume.
+several events per step, a run stopped by ``--until separated``, and checkpoints with a resume;
+the material criterion under equilibrium and step propagation, rollers and edge tractions.
 
 The digests are bits of one platform (CPU, BLAS, NumPy/SciPy/Warp/CHOLMOD builds): they prove
 that a change of the code did not change a result, on the machine that made them.
@@ -22,6 +23,10 @@ from pathlib import Path
 import numpy as np
 
 SMALL_EQUILATERAL = ["--set", "mesh.edge_length=0.02", "--set", "run.dt=0.5"]
+PAPER = ["--mode", "paper", "--model", "truss", "--set", "run.criterion=\"paper\""]
+"""The pull-apart preset as the paper's tearing scene (the preset itself uses the material criterion)."""
+PULL_PAPER = ["--scenario", "pull-apart", *PAPER]
+PAPER_CRITERION = ["--set", "run.criterion=\"paper\""]
 PULL_DISPLACEMENT = ('load.loads=[{edge="top", box=[0.0, 0.0, 0.0999, 0.2], displacement=[-2e-5, 0.0]}, '
                      '{edge="top", box=[0.1001, 0.0, 0.2, 0.2], displacement=[2e-5, 0.0]}]')
 
@@ -29,39 +34,46 @@ CASES = {
     "paper-fig1b": ["--scenario", "paper-fig1b", "--grid", "10", "--steps", "15", "--set", "material.tau=0.6"],
     "paper-fig1b-cst-deterministic": ["--scenario", "paper-fig1b", "--grid", "9", "--steps", "12", "--model", "cst",
                                       "--set", "material.tau=0.6", "--set", "run.deterministic=true"],
-    "pull-apart": ["--scenario", "pull-apart", "--grid", "10", "--steps", "15", "--set", "material.tau=1.0",
+    "pull-apart": [*PULL_PAPER, "--grid", "10", "--steps", "15", "--set", "material.tau=1.0",
                    "--checkpoint-every", "5"],
-    "pull-apart-alternating-float32": ["--scenario", "pull-apart", "--grid", "10", "--steps", "12", "--dtype",
+    "pull-apart-alternating-float32": [*PULL_PAPER, "--grid", "10", "--steps", "12", "--dtype",
                                        "float32", "--set", "mesh.kind=\"alternating\"", "--set", "material.tau=1.0"],
-    "pull-apart-two-events": ["--scenario", "pull-apart", "--grid", "8", "--steps", "40", "--until", "separated",
+    "pull-apart-two-events": [*PULL_PAPER, "--grid", "8", "--steps", "40", "--until", "separated",
                               "--set", "run.events_per_step=2"],
-    "pull-apart-elastic-scaled": ["--scenario", "pull-apart", "--grid", "10", "--steps", "15", "--mode", "elastic",
+    "pull-apart-elastic-scaled": [*PULL_PAPER, "--grid", "10", "--steps", "15", "--mode", "elastic",
                                   "--set", "run.dt=0.5", "--set", "run.criterion=\"scaled\""],
-    "pull-apart-displacement": ["--scenario", "pull-apart", "--grid", "10", "--steps", "15", "--set",
+    "pull-apart-displacement": [*PULL_PAPER, "--grid", "10", "--steps", "15", "--set",
                                 PULL_DISPLACEMENT],
-    "pull-apart-displacement-elastic": ["--scenario", "pull-apart", "--grid", "10", "--steps", "15", "--mode",
+    "pull-apart-displacement-elastic": [*PULL_PAPER, "--grid", "10", "--steps", "15", "--mode",
                                         "elastic", "--set", "run.dt=0.5", "--set", PULL_DISPLACEMENT],
-    "pull-apart-scipy": ["--scenario", "pull-apart", "--grid", "10", "--steps", "15", "--set", "material.tau=1.0",
+    "pull-apart-scipy": [*PULL_PAPER, "--grid", "10", "--steps", "15", "--set", "material.tau=1.0",
                          "--solver", "scipy"],
-    "pull-apart-warp-cg": ["--scenario", "pull-apart", "--grid", "8", "--steps", "12", "--set", "material.tau=1.0",
+    "pull-apart-warp-cg": [*PULL_PAPER, "--grid", "8", "--steps", "12", "--set", "material.tau=1.0",
                            "--solver", "warp-cg"],
-    "pull-apart-warp-amg": ["--scenario", "pull-apart", "--grid", "8", "--steps", "12", "--set", "material.tau=1.0",
+    "pull-apart-warp-amg": [*PULL_PAPER, "--grid", "8", "--steps", "12", "--set", "material.tau=1.0",
                             "--solver", "warp-amg"],
     "center-crack": ["--scenario", "center-crack", "--steps", "15", *SMALL_EQUILATERAL],
     "edge-notch-truss-two-events": ["--scenario", "edge-notch", "--steps", "15", "--model", "truss",
-                                    "--set", "run.events_per_step=2", *SMALL_EQUILATERAL],
+                                    "--set", "run.events_per_step=2", "--set", "run.propagation=\"step\"",
+                                    *PAPER_CRITERION, *SMALL_EQUILATERAL],
     "edge-notch-warp-amg": ["--scenario", "edge-notch", "--steps", "10", "--solver", "warp-amg",
                             *SMALL_EQUILATERAL],
     "hole-scaled": ["--scenario", "hole", "--steps", "15", "--set", "run.criterion=\"scaled\"",
                     *SMALL_EQUILATERAL],
     "inclined-crack": ["--scenario", "inclined-crack", "--steps", "15", *SMALL_EQUILATERAL],
     "inclined-crack-paper": ["--scenario", "inclined-crack", "--steps", "15", "--mode", "paper",
-                             "--set", "mesh.edge_length=0.02"],
+                             "--set", "mesh.edge_length=0.02", *PAPER_CRITERION],
+    "pull-apart-material": ["--scenario", "pull-apart", "--grid", "12", "--steps", "12"],
+    "center-crack-material-step": ["--scenario", "center-crack", "--steps", "40", "--set", "run.dt=0.5",
+                                   "--set", "run.propagation=\"step\"", "--set", "mesh.edge_length=0.016"],
+    "pull-apart-rollers-traction": ["--scenario", "pull-apart", "--grid", "10", "--steps", "12", "--set",
+                                    'boundary.fixed=[{edge="bottom", dofs="y"}, {box=[0.0, 0.0, 0.0, 0.0], dofs="x"}]',
+                                    "--set", "run.criterion=\"paper\"", "--set", "material.tau=0.02"],
 }
 """case name -> the options of ``warp-paper run`` (``--out``, ``--save-states`` and ``--quiet`` are added)."""
 
 TUNED = {
-    "pull-apart-cholmod-low-rank": (["--scenario", "pull-apart", "--grid", "10", "--steps", "15",
+    "pull-apart-cholmod-low-rank": ([*PULL_PAPER, "--grid", "10", "--steps", "15",
                                      "--set", "material.tau=1.0"],
                                     {"refactor_below": 0, "refactor_after_rebuild_below": 0}),
     "edge-notch-cholmod-low-rank": (["--scenario", "edge-notch", "--steps", "15", *SMALL_EQUILATERAL],

@@ -1,6 +1,7 @@
 """The node-to-corner table: kept up to date through rebuilds, equal to a fresh build."""
 
 import numpy as np
+from helpers import PAPER_PULL_APART
 
 from warp_paper.fem.device import resolve_device
 from warp_paper.mesh.corners import NodeCorners
@@ -15,7 +16,8 @@ def _fresh_lists(tri_nodes, node_count):
 
 
 def test_table_follows_rebuilds_incrementally(device, scenario):
-    sim = scenario("pull-apart", mesh_grid=14, run_device=device, run_deterministic=True).simulator()
+    sim = scenario("pull-apart", *PAPER_PULL_APART, mesh_grid=14, run_device=device,
+                   run_deterministic=True).simulator()
     events, first = 0, None
     for _ in range(8):
         events += len(sim.step().events)
@@ -49,7 +51,7 @@ def _same_partition(a, b):
 def test_pieces_followed_through_rebuilds_until_the_sheet_separates(monkeypatch, scenario):
     from warp_paper.simulation import topology_cache
 
-    sim = scenario("pull-apart", mesh_grid=10, run_device="cpu").simulator()
+    sim = scenario("pull-apart", *PAPER_PULL_APART, mesh_grid=10, run_device="cpu").simulator()
     calls = {"followed": 0, "global": 0}
     follow = topology_cache.follow_rebuild
 

@@ -6,17 +6,19 @@ import time
 
 import numpy as np
 import pytest
-from helpers import make_scenario
+from helpers import PAPER_CRITERION, PAPER_PULL_APART, make_scenario
 
 STEPS = 14
 
 # (preset, overrides, solver): paper mode with trusses, elastic mode with CST (its corner table
-# is used by the deterministic force gather), each with a factor-keeping and a warm-starting solver.
+# is used by the deterministic force gather), each with a factor-keeping and a warm-starting solver,
+# and the material criterion under equilibrium propagation (its refined solves are kept too).
 CASES = [
-    ("pull-apart", ["mesh.grid=10"], "cholmod"),
-    ("pull-apart", ["mesh.grid=10", "run.deterministic=true"], "warp-amg"),
-    ("edge-notch", ["mesh.edge_length=0.02", "run.deterministic=true"], "cholmod"),
-    ("edge-notch", ["mesh.edge_length=0.02"], "warp-amg"),
+    ("pull-apart", [*PAPER_PULL_APART, "mesh.grid=10"], "cholmod"),
+    ("pull-apart", [*PAPER_PULL_APART, "mesh.grid=10", "run.deterministic=true"], "warp-amg"),
+    ("edge-notch", [*PAPER_CRITERION, "mesh.edge_length=0.02", "run.dt=0.02", "run.deterministic=true"], "cholmod"),
+    ("edge-notch", [*PAPER_CRITERION, "mesh.edge_length=0.02", "run.dt=0.02"], "warp-amg"),
+    ("edge-notch", ["mesh.edge_length=0.02", "run.dt=3.0"], "cholmod"),  # the material criterion, equilibrium
 ]
 
 
@@ -57,7 +59,7 @@ def test_reset_after_a_tear_reproduces_a_fresh_run(preset, sets, solver):
     assert sum(len(s["events"]) for s in fresh[:-1]) >= 3, "the compared steps tear"
     sim = simulator(preset, sets, solver)
     trace(sim, STEPS + 3)
-    assert sim.model.tri_count > fresh[0]["tri_nodes"].shape[0], "torn before the reset"
+    assert sim.model.crack_edges.count > 0, "torn before the reset"  # a cut along lattice lines adds no triangle
     sim.reset()
     assert sim.state.step == 0 and sim.events == [] and sim.detached == []
     assert_bitwise_equal(trace(sim), fresh)
@@ -68,14 +70,14 @@ def test_reset_after_a_tear_reproduces_a_fresh_run(preset, sets, solver):
 def test_viewer_session_resets_after_a_tear():
     from warp_paper.viewer.session import SimSession
 
-    session = SimSession(simulator("pull-apart", ["mesh.grid=10"], "cholmod"), steps_per_frame=4)
+    session = SimSession(simulator("pull-apart", [*PAPER_PULL_APART, "mesh.grid=10"], "cholmod"), steps_per_frame=4)
     for _ in range(4):
         session.advance()
     assert session.fracture_count > 0 and not session.halted
     torn_tris = session.snapshot.tri_count
     snap = session.reset()
     assert snap.step == 0 and session.fracture_count == 0 and snap.tri_count < torn_tris
-    fresh = SimSession(simulator("pull-apart", ["mesh.grid=10"], "cholmod"), steps_per_frame=4)
+    fresh = SimSession(simulator("pull-apart", [*PAPER_PULL_APART, "mesh.grid=10"], "cholmod"), steps_per_frame=4)
     for _ in range(4):
         a, b = session.advance(), fresh.advance()
         assert not session.halted, session.message
@@ -90,7 +92,7 @@ def test_the_windows_reset_key_path_survives_a_tear():
     from warp_paper.viewer.session import SimSession
     from warp_paper.viewer.worker import SimThread
 
-    session = SimSession(simulator("pull-apart", ["mesh.grid=10"], "cholmod"), steps_per_frame=4)
+    session = SimSession(simulator("pull-apart", [*PAPER_PULL_APART, "mesh.grid=10"], "cholmod"), steps_per_frame=4)
     thread = SimThread(session)
     thread.start()
     try:

@@ -2,14 +2,15 @@
 
 import numpy as np
 import pytest
-from helpers import make_scenario
+from helpers import PAPER_PULL_APART, make_scenario
 
 from warp_paper.fracture.selection import select_events
 from warp_paper.simulation import RunConfig
 
 
 def _sim(preset, device, *sets):
-    return make_scenario(preset, *sets, run_device=device).simulator()
+    paper = PAPER_PULL_APART if preset == "pull-apart" else ()  # the paper's tearing scene
+    return make_scenario(preset, *paper, *sets, run_device=device).simulator()
 
 
 def test_tearing_run_matches_cpu(device):
@@ -146,7 +147,7 @@ def test_config_validation_names_the_field():
 
 
 def test_records_keep_their_load_whatever_the_caller_does_with_theirs(scenario):
-    sc = scenario("pull-apart", mesh_grid=8, run_device="cpu")
+    sc = scenario("pull-apart", *PAPER_PULL_APART, mesh_grid=8, run_device="cpu")
     sim = sc.simulator()
     rec = sim.step()
     want = rec.node_load.copy()

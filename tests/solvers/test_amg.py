@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import reference as ref
 import warp as wp
-from helpers import analysis, device_mesh, linear_system, make_scenario
+from helpers import PAPER_CRITERION, PAPER_PULL_APART, analysis, device_mesh, linear_system, make_scenario
 
 from warp_paper import Material
 from warp_paper.errors import InputError, SingularSystemError
@@ -262,7 +262,7 @@ def test_cg_graph_is_replayed_until_a_rebuild_and_then_recaptured_without_an_eag
     """The GPU's graph path, run on the CPU (Warp captures CPU graphs too): the same results as
     eager iterations, one capture while nothing changes, and after each rebuild a capture
     without an eager iteration once the kernels are loaded."""
-    sc = make_scenario("pull-apart", mesh_grid=16, run_device="cpu")
+    sc = make_scenario("pull-apart", *PAPER_PULL_APART, mesh_grid=16, run_device="cpu")
     runs = {}
     for use_graph in (False, True):
         np.random.seed(0)  # PyAMG's spectral radius estimate starts from a random vector
@@ -374,7 +374,8 @@ def test_singular_system_is_reported(rng):
 @pytest.mark.parametrize("mode", ["paper", "elastic"])
 def test_tearing_run_matches_cholmod_and_keeps_its_hierarchy(device, mode):
     sizes = {"mesh_grid": 16} if mode == "paper" else {"run_dt": 0.3}
-    sc = make_scenario("pull-apart" if mode == "paper" else "edge-notch", run_device=device, **sizes)
+    sets = PAPER_PULL_APART if mode == "paper" else PAPER_CRITERION
+    sc = make_scenario("pull-apart" if mode == "paper" else "edge-notch", *sets, run_device=device, **sizes)
     runs = {}
     for solver in ("cholmod", "warp-amg"):
         sim = Simulator(sc.model, sc.control, replace(sc.run, solver=solver, device=device))

@@ -5,7 +5,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import reference as ref
-from helpers import device_mesh, linear_system, make_scenario
+from helpers import PAPER_CRITERION, PAPER_PULL_APART, device_mesh, linear_system, make_scenario
 
 from warp_paper import Control, Material, Model, grid_mesh
 from warp_paper.errors import SingularSystemError
@@ -112,7 +112,8 @@ def test_unheld_piece_is_removed_from_the_solve():
 @pytest.mark.parametrize("mode", ["elastic", "paper"])
 def test_low_rank_correction_after_rebuilds_matches_a_fresh_solve(mode):
     sizes = {"mesh_grid": 12} if mode == "paper" else {"mesh_edge_length": 0.02, "run_dt": 0.3}
-    sim = make_scenario("pull-apart" if mode == "paper" else "edge-notch", **sizes).simulator()
+    sets = PAPER_PULL_APART if mode == "paper" else PAPER_CRITERION
+    sim = make_scenario("pull-apart" if mode == "paper" else "edge-notch", *sets, **sizes).simulator()
     always_correct = SolverConfig(cholmod_refactor_below=0, cholmod_refactor_after_rebuild_below=0,
                                   cholmod_refactor_after=1000)
     sim.solver = CholmodSolver(sim.device, always_correct)
@@ -148,7 +149,7 @@ def test_pattern_followed_through_rebuilds_equals_a_fresh_build(monkeypatch):
     updates = []
     updated = StiffnessPattern.updated
     monkeypatch.setattr(StiffnessPattern, "updated", lambda self, *a: updates.append(1) or updated(self, *a))
-    sim = make_scenario("pull-apart", mesh_grid=12, run_device="cpu").simulator()
+    sim = make_scenario("pull-apart", *PAPER_PULL_APART, mesh_grid=12, run_device="cpu").simulator()
     first = sim.model.tri_count
     for _ in range(10):
         sim.step()

@@ -51,6 +51,13 @@ CHECKPOINT_ARRAYS = {
 """name -> (kind, shape in the counts N (nodes), M (triangles), K (crack edges)). Floats are
 float64, integers int32 or int64 (held as int32), booleans bool."""
 
+OPTIONAL_ARRAYS = {
+    "node_fixed_dof": ("bool", ("N", 2)),
+    "edge_traction": ("float", ("S", 6)),
+}
+"""Arrays a checkpoint written before rollers and edge tractions existed lacks: it reads as
+node_fixed fixing both DOFs and node_load the whole load. S is the file's own row count."""
+
 _SIZE_OF = {"N": "node_rest_position", "M": "tri_nodes", "K": "crack_edge_nodes"}
 _INDEX_RANGE = {"tri_nodes": "N", "crack_edge_nodes": "N", "crack_edge_partner": "K"}
 
@@ -59,7 +66,8 @@ CHECKPOINT_META = {
     "detached": "detached", "state_time": "time", "state_step": "count", "wall_seconds": "time",
     "options": "options", "topology_version": "count",
 }
-"""meta key -> the rule its value follows (see _META_RULES); ``stopped`` (bool) is optional."""
+"""meta key -> the rule its value follows (see _META_RULES); ``stopped`` (bool) and
+``pending_load`` (a finite number >= 0, or null) are optional."""
 
 _ZIP_MAGIC = b"PK\x03\x04"
 
@@ -71,6 +79,8 @@ def checkpoint_arrays(model: Model, control: Control, state: State) -> dict:
         **crack_edge_arrays(model.crack_edges), "node_fixed": control.node_fixed, "node_load": control.node_load,
         "node_fixed_displacement": control.node_fixed_displacement, "load_rate": np.array(control.load_rate),
         "node_position": state.node_position, "node_displacement": state.node_displacement,
+        "node_fixed_dof": control.node_fixed_dof,
+        "edge_traction": np.zeros((0, 6)) if control.edge_traction is None else control.edge_traction,
     }
 
 
@@ -128,6 +138,12 @@ def _check_arrays(out: dict) -> None:
         raise CheckpointError("tri_nodes holds no triangle")
     for name, (kind, shape) in CHECKPOINT_ARRAYS.items():
         out[name] = _checked_array(name, out[name], kind, tuple(sizes.get(d, d) for d in shape))
+    for name, (kind, shape) in OPTIONAL_ARRAYS.items():
+        if name in out:
+            sizes["S"] = out[name].shape[0] if out[name].ndim else -1
+            out[name] = _checked_array(name, out[name], kind, tuple(sizes.get(d, d) for d in shape))
+    if "node_fixed_dof" in out and not np.array_equal(out["node_fixed"], out["node_fixed_dof"].all(axis=1)):
+        raise CheckpointError("node_fixed disagrees with node_fixed_dof (node_fixed means both DOFs fixed)")
     for name, symbol in _INDEX_RANGE.items():
         a = out[name]
         if a.size and (a.min() < 0 or a.max() >= sizes[symbol]):
@@ -181,6 +197,8 @@ def _check_meta(raw: np.ndarray, node_count: int) -> dict:
             raise CheckpointError(f"meta.{key} {problem}")
     if not isinstance(meta.get("stopped", False), bool):
         raise CheckpointError(f"meta.stopped must be true or false, got {meta['stopped']!r}")
+    if meta.get("pending_load") is not None and _time(meta["pending_load"]):
+        raise CheckpointError(f"meta.pending_load {_time(meta['pending_load'])}")
     return meta
 
 
@@ -238,7 +256,9 @@ def _sim_events(v, n):
         e = item[1] if ok else {}
         normal = e.get("normal")
         ok = (ok and _is_int(e.get("node")) and 0 <= e["node"] < n and isinstance(normal, list) and len(normal) == 2
-              and all(_is_number(c) for c in normal) and _is_number(e.get("eigenvalue", 0.0)))
+              and all(_is_number(c) for c in normal) and _is_number(e.get("eigenvalue", 0.0))
+              and _is_number(e.get("load_factor", 0.0)) and _is_number(e.get("score", 0.0))
+              and _is_int(e.get("crack", -1)))
         if not ok:
             return f"[{k}] must be [step, {{node in [0, {n}), normal [x, y], eigenvalue}}], got {_repr(item)}"
     return None

@@ -67,6 +67,13 @@ def build_parser() -> argparse.ArgumentParser:
     fig.add_argument("--out", type=Path, required=True, help="directory for the figure's files (others there are kept)")
     fig.add_argument("--overwrite", action="store_true", help="replace this figure's files in --out")
 
+    val = sub.add_parser("validate", help="fracture-mechanics benchmarks of the material criterion: a table and "
+                                          "plots (docs/method.md section 22)")
+    val.add_argument("--quick", action="store_true", help="the quick set (fewer resolutions and cases)")
+    val.add_argument("--out", type=Path, required=True, help="where validate.md, validate.json and the plots go")
+    val.add_argument("--overwrite", action="store_true",
+                     help="replace warp-paper's earlier output in --out (only a directory warp-paper made)")
+
     sweep = sub.add_parser("sweep", help="run the product of --vary lists, one run each, on Dask (sweep.py)")
     add_scenario_options(sweep)
     add_sweep_options(sweep)
@@ -238,6 +245,24 @@ def cmd_figure(args) -> int:
         return figures_cli.run_figure(args.name, args.out, args.overwrite)
 
 
+def cmd_validate(args) -> int:
+    from .outdir import claim
+    from .validate import run_validation
+    from .validate_report import write_report
+
+    with claim(args.out, "validate", args.argv, overwrite=args.overwrite):
+        start = time.perf_counter()
+
+        def progress(name, rows, seconds):
+            bad = sum(not r.passed for r in rows)
+            print(f"{name}: {len(rows) - bad} of {len(rows)} pass ({seconds:.1f} s)", file=sys.stderr, flush=True)
+
+        rows = run_validation(args.quick, progress)
+        summary = write_report(rows, args.out, args.quick, time.perf_counter() - start)
+    print(f"{summary['passed']} of {len(rows)} benchmarks pass; table in {Path(args.out) / 'validate.md'}")
+    return 0 if summary["passed"] == len(rows) else 1
+
+
 def cmd_sweep(args) -> int:
     from .sweep import require_dask, run_sweep
 
@@ -246,10 +271,10 @@ def cmd_sweep(args) -> int:
 
 
 COMMANDS = {"run": cmd_run, "resume": cmd_resume, "scenarios": cmd_scenarios, "view": cmd_view, "demo": cmd_demo,
-            "figure": cmd_figure, "sweep": cmd_sweep}
+            "figure": cmd_figure, "validate": cmd_validate, "sweep": cmd_sweep}
 
 
-WARP_COMMANDS = ("run", "resume", "view", "demo")
+WARP_COMMANDS = ("run", "resume", "view", "demo", "validate")
 """The commands that start Warp (quietly, through warp_init); the others need no Warp."""
 
 

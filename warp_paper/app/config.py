@@ -19,6 +19,7 @@ from importlib import resources
 from pathlib import Path
 
 from ..errors import InputError
+from ..fracture.material import MaterialCriterion
 from ..model import Control, Material, Model
 from ..settings import suggest
 from ..simulation import RunConfig
@@ -55,6 +56,10 @@ class ScenarioConfig:
     run: RunConfig = dataclasses.field(default_factory=RunConfig)
     solver: SolverConfig = dataclasses.field(default_factory=SolverConfig)
     description: str = ""
+
+    def __post_init__(self):
+        if self.run.criterion == "material":  # its inputs, checked with the rest before any work starts
+            MaterialCriterion.check(self.material)
 
     @classmethod
     def from_dict(cls, config: dict) -> "ScenarioConfig":

@@ -1,7 +1,7 @@
 """Output directories: warp-paper writes into a directory it marked, and deletes only its own files.
 
-Every command that writes ``--out`` (run, resume, demo, view --headless, figure) claims it with
-:func:`claim`, which applies one rule:
+Every command that writes ``--out`` (run, resume, demo, view --headless, figure, validate) claims
+it with :func:`claim`, which applies one rule:
 
 - A directory warp-paper creates, or an empty one it is given, gets a marker file
   ``.warp-paper`` (JSON: the command, its command line, the version, the creation time).
@@ -52,7 +52,7 @@ LOCK = ".warp-paper.lock"
 """The lock file, flock-ed for the whole command; it holds the holder's JSON."""
 
 OWNED_FILES = ("summary.json", "run.mp4", "run.gif", "frame_*.png", "noise.png", "noise_*.png",
-               "prescribed_cut.png", "prescribed_cut.json")
+               "prescribed_cut.png", "prescribed_cut.json", "validate.md", "validate.json", "validate_*.png")
 """Files warp-paper writes at the top of an output directory (glob patterns)."""
 OWNED_DIRS = {
     "states": ("step_*.npz",),

@@ -3,7 +3,10 @@ them, and the :class:`~warp_paper.model.Control` they give on a mesh.
 
 A region is a table: ``{ edge = "bottom" }`` (bottom, top, left, right, boundary),
 ``{ box = [x0, y0, x1, y1] }``, ``{ circle = [cx, cy, r] }``, ``{ nodes = [...] }``; several keys
-intersect. A region that selects no node is an error.
+intersect. A region that selects no node is an error. A fixed region (or a prescribed
+displacement) fixes ``dofs = "x"``, ``"y"`` or ``"xy"`` (the default): a roller fixes one
+(docs/method.md section 20). A ``traction`` [N/m] loads the part of the outline inside its region,
+clipped to its box and circle, the same load on every mesh (docs/method.md section 21).
 """
 
 from __future__ import annotations
@@ -13,17 +16,22 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from ..fem.constraints import piece_held_by_dofs
+from ..fem.traction import clip_to_region, traction_loads
 from ..mesh import Mesh
 from ..model import DEFAULT_LOAD_RATE, Control
 from ..settings import Table, number, setting, suggest
 
-__all__ = ["BoundaryConfig", "LoadConfig", "REGION_KEYS", "select_region", "build_control", "floats"]
+__all__ = ["BoundaryConfig", "LoadConfig", "REGION_KEYS", "DOFS", "select_region", "build_control", "floats"]
 
-LOAD_KEYS = ("force", "total_force", "displacement")
-"""What a load region gives: a force on each node, a total force shared along the edge, or a
-prescribed displacement."""
+LOAD_KEYS = ("force", "total_force", "traction", "displacement")
+"""What a load region gives: a force on each node, a total force shared along the edge, a
+traction [N/m] on the part of the outline inside it, or a prescribed displacement."""
 
-REGION_KEYS = {"edge", "box", "circle", "nodes", *LOAD_KEYS}
+DOFS = {"x": (True, False), "y": (False, True), "xy": (True, True)}
+"""A region's ``dofs``: the displacement components it fixes (docs/method.md section 20)."""
+
+REGION_KEYS = {"edge", "box", "circle", "nodes", "dofs", *LOAD_KEYS}
 
 
 def _fixed_regions(where, regions):
@@ -35,6 +43,7 @@ def _fixed_regions(where, regions):
         for key in LOAD_KEYS:
             if isinstance(region, dict) and key in region:
                 raise InputError(f"{where}[{k}].{key}: fixed regions take no {key}; put it under [load]")
+        _region_dofs(region, f"{where}[{k}]")
     return regions
 
 
@@ -42,7 +51,20 @@ def _load_regions(where, regions):
     if not isinstance(regions, list):
         raise InputError(f"{where} must be a list of regions with a force, e.g. loads = [{{ edge = \"top\", "
                          f"total_force = [0.0, 10.0] }}]; got {regions!r}")
+    for k, region in enumerate(regions):
+        if isinstance(region, dict) and "dofs" in region:
+            if "displacement" not in region:
+                raise InputError(f"{where}[{k}].dofs applies to a prescribed displacement only")
+            _region_dofs(region, f"{where}[{k}]")
     return regions
+
+
+def _region_dofs(region, where: str) -> np.ndarray:
+    """(2,) bool the DOFs a region fixes: its ``dofs`` ("x", "y" or "xy", the default)."""
+    name = region.get("dofs", "xy") if isinstance(region, dict) else "xy"
+    if not isinstance(name, str) or name not in DOFS:
+        raise InputError(f"{where}.dofs must be \"x\", \"y\" or \"xy\"; got {name!r}")
+    return np.array(DOFS[name])
 
 
 @dataclass(frozen=True)
@@ -51,8 +73,9 @@ class BoundaryConfig(Table):
 
     TABLE = "boundary"
 
-    fixed: list = setting(None, "regions of fixed nodes, their displacement 0 (at least one)", _fixed_regions,
-                          default_factory=list)
+    fixed: list = setting(None, "regions of fixed nodes, their displacement 0 (at least one); a region's dofs = "
+                          "\"x\", \"y\" or \"xy\" (the default) fixes those components (a roller fixes one)",
+                          _fixed_regions, default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -61,8 +84,9 @@ class LoadConfig(Table):
 
     TABLE = "load"
 
-    loads: list = setting(None, "regions with a force per node or a total_force shared along the edge [N], or a "
-                          "prescribed displacement [m]", _load_regions, default_factory=list)
+    loads: list = setting(None, "regions with a force per node or a total_force shared along the edge [N], a "
+                          "traction on the outline inside them [N/m], or a prescribed displacement [m] (of its "
+                          "dofs)", _load_regions, default_factory=list)
     rate: float = setting(DEFAULT_LOAD_RATE, "elastic mode: growth of the load factor per simulated second",
                           number(positive=True), "1/s")
 
@@ -128,38 +152,79 @@ def floats(value, count: int, where: str) -> np.ndarray:
 
 
 def build_control(boundary: BoundaryConfig, loads: LoadConfig, m: Mesh) -> Control:
-    """Fixed nodes and loads of the mesh ``m`` from the [boundary] and [load] tables."""
+    """Fixed DOFs and loads of the mesh ``m`` from the [boundary] and [load] tables."""
     pos, edge_nodes = m.node_position, m.boundary_nodes()
     n = m.node_count
-    fixed = np.zeros(n, bool)
+    fixed = np.zeros((n, 2), bool)  # per DOF: a region with dofs = "x" or "y" is a roller
     fixed_disp = np.zeros((n, 2))
     load = np.zeros((n, 2))
     for k, region in enumerate(boundary.fixed):
-        fixed[select_region(region, pos, edge_nodes, f"boundary.fixed[{k}]")] = True
+        nodes = select_region(region, pos, edge_nodes, f"boundary.fixed[{k}]")
+        fixed[nodes] |= _region_dofs(region, f"boundary.fixed[{k}]")
+    tractions = []  # (S, 6) rows (x0, y0, x1, y1, tx, ty): the edge tractions, for solves on refined meshes
     for k, region in enumerate(loads.loads):
         where = f"load.loads[{k}]"
-        nodes = select_region(region, pos, edge_nodes, where)
-        given = [key for key in LOAD_KEYS if key in region]
+        given = [key for key in LOAD_KEYS if isinstance(region, dict) and key in region]
         if len(given) != 1:
-            raise InputError(f"{where} needs exactly one of force, total_force, displacement; got {given or 'none'}")
+            select_region(region, pos, edge_nodes, where)  # a region that is no table, or has an unknown key
+            raise InputError(f"{where} needs exactly one of {', '.join(LOAD_KEYS)}; got {given or 'none'}")
         vec = floats(region[given[0]], 2, f"{where}.{given[0]}")
+        if given[0] == "traction":
+            segments = _region_segments(region, m, edge_nodes, where)
+            tractions.append(np.column_stack([segments, np.tile(vec, (len(segments), 1))]))
+            load += traction_loads(pos, m.tri_nodes, tractions[-1])
+            continue
+        nodes = select_region(region, pos, edge_nodes, where)
         if given[0] == "displacement":
-            fixed[nodes] = True
-            fixed_disp[nodes] = vec
+            dofs = _region_dofs(region, where)
+            fixed[nodes] |= dofs
+            fixed_disp[nodes] = np.where(dofs, vec, fixed_disp[nodes])
         elif given[0] == "total_force":
-            load[nodes] += vec * _traction_weights(m, nodes)[:, None]
+            weights, segments = _traction_weights(m, nodes)
+            load[nodes] += vec * weights[:, None]
+            if len(segments):  # the same load as a uniform traction on the edges joining the nodes
+                total = np.linalg.norm(segments[:, 2:] - segments[:, :2], axis=1).sum()
+                tractions.append(np.column_stack([segments, np.tile(vec / total, (len(segments), 1))]))
         else:
             load[nodes] += vec
-    if fixed.sum() < 2:
-        raise InputError(f"boundary.fixed selects {int(fixed.sum())} node(s); at least two are needed to hold "
-                         "the sheet (one fixed node lets it rotate)")
-    return Control(node_fixed=fixed, node_load=load, node_fixed_displacement=fixed_disp, load_rate=loads.rate)
+    both = int(fixed.all(axis=1).sum())
+    if both < 2 and not piece_held_by_dofs(np.zeros(n, np.int64), fixed, pos)[0]:
+        raise InputError(f"boundary.fixed selects {both} node(s) fixed in x and y; at least two are needed to hold "
+                         "the sheet (one fixed node lets it rotate), or rollers that stop its rigid motion "
+                         "(translation in x and y, and rotation)")
+    return Control(node_fixed=fixed.all(axis=1), node_load=load, node_fixed_displacement=fixed_disp,
+                   load_rate=loads.rate, node_fixed_dof=fixed,
+                   edge_traction=np.concatenate(tractions) if tractions else None)
 
 
-def _traction_weights(m: Mesh, nodes: np.ndarray) -> np.ndarray:
+def _region_segments(region: dict, m: Mesh, boundary: np.ndarray, where: str) -> np.ndarray:
+    """(S, 4) the parts (x0, y0, x1, y1) of the outline's boundary edges inside a region: along its
+    edge (a side, or the whole boundary) and its nodes, clipped to its box and circle."""
+    select_region(region, m.node_position, boundary, where)  # its keys and values, checked as any region's
+    a, b = m.boundary_edges()
+    keep = np.ones(a.shape[0], dtype=bool)
+    if "edge" in region or "nodes" in region:
+        nodes = select_region({k: v for k, v in region.items() if k in ("edge", "nodes")}, m.node_position,
+                              boundary, where)
+        member = np.zeros(m.node_count, bool)
+        member[nodes] = True
+        keep &= member[a] & member[b]
+    box = floats(region["box"], 4, f"{where}.box") if "box" in region else None
+    circle = floats(region["circle"], 3, f"{where}.circle") if "circle" in region else None
+    p, q = m.node_position[a], m.node_position[b]
+    lo, hi = clip_to_region(p, q, keep, box, circle)
+    inside = hi > lo + 1e-12
+    if not inside.any():
+        raise InputError(f"{where} = {region!r} covers no part of the boundary")
+    d = q[inside] - p[inside]
+    return np.column_stack([p[inside] + lo[inside, None] * d, p[inside] + hi[inside, None] * d])
+
+
+def _traction_weights(m: Mesh, nodes: np.ndarray) -> tuple:
     """Shares of a total force among ``nodes`` (sum 1): a uniform traction along the boundary
     edges joining them (each edge gives half its length to each end), so the ends of a loaded
-    edge are not overloaded; equal shares when the nodes share no boundary edge."""
+    edge are not overloaded; equal shares when the nodes share no boundary edge. Also returns
+    those edges as (S, 4) segments (x0, y0, x1, y1)."""
     a, b = m.boundary_edges()
     selected = np.zeros(m.node_count, bool)
     selected[nodes] = True
@@ -168,6 +233,5 @@ def _traction_weights(m: Mesh, nodes: np.ndarray) -> np.ndarray:
     length = np.linalg.norm(m.node_position[a] - m.node_position[b], axis=1)
     weight = np.bincount(a, length / 2, m.node_count) + np.bincount(b, length / 2, m.node_count)
     w = weight[nodes]
-    return w / w.sum() if w.sum() > 0 else np.full(len(nodes), 1.0 / len(nodes))
-
-
+    segments = np.column_stack([m.node_position[a], m.node_position[b]])
+    return (w / w.sum(), segments) if w.sum() > 0 else (np.full(len(nodes), 1.0 / len(nodes)), segments[:0])

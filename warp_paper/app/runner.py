@@ -99,7 +99,10 @@ class Run:
     def params(self) -> dict:
         m = self.simulator.model.material
         cfg = self.scenario.run
-        return {"E": m.E, "A": m.A, "t": m.t, "nu": m.nu, "tau": m.tau, "model": cfg.element, "mode": cfg.mode}
+        params = {"E": m.E, "A": m.A, "t": m.t, "nu": m.nu, "tau": m.tau, "model": cfg.element, "mode": cfg.mode}
+        if cfg.criterion == "material":  # only then: the other criteria's state files stay as they were
+            params.update(strength=m.strength, toughness=m.toughness, criterion=cfg.criterion)
+        return params
 
     def execute(self, progress: Optional[Callable] = None) -> dict:
         """Step to the configured count (or the until condition, or :meth:`interrupt`); returns
@@ -199,11 +202,14 @@ class Run:
         for e in rec.events:
             self.events.append({"step": rec.step, "node": e.node, "normal": list(e.normal),
                                 "eigenvalue": e.eigenvalue, "position": rec.state.node_position[e.node].tolist(),
-                                "rest_position": rest[e.node].tolist()})
-        self.steps.append({"step": rec.step, "time": rec.time, "load_factor": rec.load_factor,
-                           "nodes": rec.node_count, "triangles": rec.tri_count, "events": len(rec.events),
-                           "detached": rec.detached_pieces, "pieces": self.simulator.piece_count(),
-                           "timings": rec.timings})
+                                "rest_position": rest[e.node].tolist(), "crack": e.crack,
+                                "load_factor": e.load_factor, "score": e.score})
+        entry = {"step": rec.step, "time": rec.time, "load_factor": rec.load_factor, "nodes": rec.node_count,
+                 "triangles": rec.tri_count, "events": len(rec.events), "detached": rec.detached_pieces,
+                 "pieces": self.simulator.piece_count(), "timings": rec.timings}
+        if rec.solves > 1 or rec.capped:  # equilibrium propagation: its solves, and whether it hit its cap
+            entry.update(solves=rec.solves, capped=rec.capped)
+        self.steps.append(entry)
 
     def _write_step(self, rec: StepRecord) -> None:
         opt = self.options
@@ -258,7 +264,8 @@ class Run:
                 "wall_seconds": self.wall_seconds, "options": {
                     "save_states": self.options.save_states, "save_every": self.options.save_every,
                     "checkpoint_every": self.options.checkpoint_every, "export": list(self.options.export)},
-                "topology_version": snap.topology_version, "stopped": self.stopped}
+                "topology_version": snap.topology_version, "stopped": self.stopped,
+                "pending_load": snap.pending_load}
         arrays["meta"] = np.array(json.dumps(meta))
         path = Path(self.options.out_dir) / "checkpoints" / f"step_{snap.state.step:05d}.npz"
         write_npz(path, arrays)
@@ -294,14 +301,19 @@ def resume(checkpoint: dict, options: RunOptions) -> Run:
         raise InputError(f"the checkpoint's config is invalid: {exc}") from None
     model = Model(checkpoint["node_rest_position"], checkpoint["tri_nodes"], scenario.model.material,
                   crack_edges_from_arrays(checkpoint))
+    # A checkpoint written before rollers and edge tractions existed has neither: node_fixed fixes
+    # both DOFs, and node_load is the whole load.
+    traction = checkpoint.get("edge_traction")
     control = Control(checkpoint["node_fixed"], checkpoint["node_load"], checkpoint["node_fixed_displacement"],
-                      float(checkpoint["load_rate"]))
+                      float(checkpoint["load_rate"]), checkpoint.get("node_fixed_dof"),
+                      traction if traction is not None and len(traction) else None)
     state = State(checkpoint["node_position"], checkpoint["node_displacement"], time=meta["state_time"],
                   step=meta["state_step"])
-    events = tuple((s, FractureEvent(e["node"], tuple(e["normal"]), e["eigenvalue"])) for s, e in meta["sim_events"])
+    events = tuple((s, FractureEvent(e["node"], tuple(e["normal"]), e["eigenvalue"], e.get("load_factor", 0.0),
+                                     e.get("crack", -1), e.get("score", 0.0))) for s, e in meta["sim_events"])
     run = Run(scenario, options)
     run.simulator.restore(SimulatorSnapshot(model, control, state, events, tuple(meta["detached"]),
-                                            meta["topology_version"]))
+                                            meta["topology_version"], meta.get("pending_load")))
     run.steps, run.events, run.wall_seconds = meta["steps"], meta["events"], meta["wall_seconds"]
     run.stopped = bool(meta.get("stopped", False))
     return run

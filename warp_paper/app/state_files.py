@@ -7,16 +7,18 @@ State file schema (``OUT/states/step_00000.npz``), one per analysed step:
 | node_position | (N, 2) f8 | configuration K was assembled on [m] |
 | node_rest_position | (N, 2) f8 | material coordinates [m] |
 | tri_nodes | (M, 3) i4 | counter-clockwise triangles |
-| node_fixed | (N,) bool | fixed nodes |
+| node_fixed | (N,) bool | fixed nodes (both DOFs) |
+| node_fixed_dof | (N, 2) bool | fixed DOFs (x, y): a roller fixes one |
 | node_load | (N, 2) f8 | load applied in this step [N] |
 | node_displacement | (N, 2) f8 | solved displacement [m] |
 | tri_stress, tri_stress_tensile, tri_stress_compressive | (M, 2, 2) | stress and its split [Pa] |
 | node_force_tensile, node_force_compressive | (N, 2) | nodal f+ and f- [N] |
 | node_separation | (N, 2, 2) | separation tensor [N] |
+| node_score | (N,) f8 | the fracture criterion's ratio (fracture where > 1) |
 | fracture_node | (k,) i8 | nodes fractured in this step |
 | fracture_normal | (k, 2) f8 | their crack normals |
 | crack_edge_nodes, crack_edge_partner, crack_edge_crack, crack_edge_arc | | crack edges of the model analysed |
-| params | () str | JSON: E, A, t, nu, tau, model, mode, step, time, load_factor |
+| params | () str | JSON: E, A, t, nu, tau, model, mode, step, time, load_factor (+ strength, toughness, criterion) |
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ STATE_ARRAYS = (
     "node_position", "node_rest_position", "tri_nodes", "node_fixed", "node_load", "node_displacement",
     "tri_stress", "tri_stress_tensile", "tri_stress_compressive", "node_force_tensile",
     "node_force_compressive", "node_separation", "fracture_node", "fracture_normal", "params",
+    "node_fixed_dof", "node_score",
 )
 
 
@@ -58,6 +61,7 @@ def state_arrays(record: StepRecord, model: Model, params: dict) -> dict:
     return {
         "node_position": s.node_position, "node_rest_position": model.node_rest_position,
         "tri_nodes": model.tri_nodes.astype(np.int32), "node_fixed": record.node_fixed,
+        "node_fixed_dof": record.node_fixed_dof, "node_score": f8(record.node_score),
         "node_load": record.node_load, "node_displacement": s.node_displacement,
         "tri_stress": f8(s.tri_stress), "tri_stress_tensile": f8(s.tri_stress_tensile),
         "tri_stress_compressive": f8(s.tri_stress_compressive), "node_force_tensile": f8(s.node_force_tensile),

@@ -7,7 +7,8 @@
 ``sweep.csv`` (and ``sweep.parquet`` when pyarrow is importable) has one row per manifest entry:
 its id, the varied values (a column per key), the exit code and status, then from its
 ``summary.json`` (when it holds the manifest's configuration): the first fracture's step and load
-factor, the events, the final pieces, the step at which the sheet separated and the load factor
+factor (the event's own, the load at which it happened under equilibrium propagation; the step's
+in older summaries), the events, the final pieces, the step at which the sheet separated and the load factor
 there (the failure load; empty when it did not separate), the median step time [ms], the wall
 time [s], and the provenance (versions, git commit, device, solver).
 """
@@ -62,7 +63,7 @@ def summary_row(summary: dict) -> dict:
     step_ms = [1e3 * sum(s.get("timings", {}).values()) for s in steps]
     prov = summary.get("provenance", {})
     row = {"steps_run": summary.get("steps_run"), "first_fracture_step": first,
-           "first_fracture_load_factor": by_step[first]["load_factor"] if first in by_step else None,
+           "first_fracture_load_factor": _first_load(events, by_step),
            "events": len(events), "pieces": summary.get("final", {}).get("pieces"),
            "separated_step": separated["step"] if separated else None,
            "failure_load": separated["load_factor"] if separated else None,
@@ -145,3 +146,13 @@ def arrow_column(values: list) -> list:
     if numbers:
         return values
     return [None if v is None else (v if isinstance(v, str) else json.dumps(v)) for v in values]
+
+
+def _first_load(events: list, by_step: dict):
+    """The first fracture's load factor: its event's, else (an older summary) its step's."""
+    if not events:
+        return None
+    if "load_factor" in events[0]:
+        return events[0]["load_factor"]
+    step = by_step.get(events[0]["step"])
+    return step["load_factor"] if step else None

@@ -66,11 +66,11 @@ class StiffnessPattern:
             self.solved = self.dof_free >= 0
 
     @staticmethod
-    def _dofs(node_solved: np.ndarray, capacity: int):
+    def _dofs(dof_solved: np.ndarray, capacity: int):
         """(dof_free, solved) buffers of ``capacity`` DOFs with the first 2N filled, and the free count."""
-        n = 2 * node_solved.shape[0]
+        n = dof_solved.shape[0]
         solved = np.zeros(capacity, dtype=bool)
-        solved[:n] = np.repeat(node_solved, 2)
+        solved[:n] = dof_solved
         free = int(np.count_nonzero(solved[:n]))
         dof_free = np.full(capacity, -1, dtype=np.int32)
         dof_free[:n][solved[:n]] = np.arange(free, dtype=np.int32)
@@ -78,35 +78,39 @@ class StiffnessPattern:
 
     @classmethod
     def build(cls, tri_nodes: np.ndarray, node_solved: np.ndarray) -> "StiffnessPattern":
-        """Pattern for triangles (M, 3) and the (N,) bool mask of nodes whose DOFs are solved for."""
-        n_dofs = 2 * len(node_solved)
-        dof_free, solved, free = cls._dofs(node_solved, max(16, n_dofs * 5 // 4))
+        """Pattern for triangles (M, 3) and the mask of what is solved for: (N,) bool per node
+        (both DOFs), or (N, 2) bool per DOF (a roller solves one of its node's two DOFs)."""
+        dof_solved = _dof_mask(node_solved)
+        n_dofs = dof_solved.shape[0]
+        dof_free, solved, free = cls._dofs(dof_solved, max(16, n_dofs * 5 // 4))
         capacity = max(16, len(tri_nodes) * 5 // 4) * ENTRIES_PER_TRI
         rows, cols = np.zeros(capacity, np.int32), np.zeros(capacity, np.int32)
         n = len(tri_nodes) * ENTRIES_PER_TRI
-        pattern = cls(len(node_solved), dof_free[:n_dofs], free, rows[:n], cols[:n],
+        pattern = cls(n_dofs // 2, dof_free[:n_dofs], free, rows[:n], cols[:n],
                       PatternBuffers(rows, cols, dof_free, solved),
                       solved[:n_dofs])
         pattern._fill(tri_nodes, np.arange(len(tri_nodes)))
         return pattern
 
     def updated(self, tri_nodes: np.ndarray, node_solved: np.ndarray, changed: np.ndarray) -> "StiffnessPattern":
-        """The pattern after a rebuild that changed or appended the triangles ``changed``.
+        """The pattern after a rebuild that changed or appended the triangles ``changed``
+        (``node_solved`` as in :meth:`build`).
 
         Incremental (the cost of the change) when every old node keeps its solved flag, as when a
         rebuild only appends nodes: the old DOFs keep their reduced indices and the appended ones
         number on from free_count. A full build otherwise. This pattern's buffers are reused (a
         pattern has one successor).
         """
-        n_old, n_new = self.node_count, len(node_solved)
-        if n_new < n_old or not np.array_equal(node_solved[:n_old], self.solved[0: 2 * n_old: 2]):
-            return self.build(tri_nodes, node_solved)
+        dof_solved = _dof_mask(node_solved)
+        n_old, n_new = self.node_count, dof_solved.shape[0] // 2
+        if n_new < n_old or not np.array_equal(dof_solved[: 2 * n_old], self.solved[: 2 * n_old]):
+            return self.build(tri_nodes, dof_solved.reshape(-1, 2))
         held = self.buffers
         rows, cols, dof_buf, solved_buf = held.rows, held.cols, held.dof_free, held.solved
         if dof_buf.shape[0] < 2 * n_new:
             grow = max(2 * n_new, dof_buf.shape[0] * 3 // 2)
             dof_buf, solved_buf = np.resize(dof_buf, grow), np.resize(solved_buf, grow)
-        tail = np.repeat(node_solved[n_old:], 2)
+        tail = dof_solved[2 * n_old:]
         k = int(np.count_nonzero(tail))
         solved_buf[2 * n_old: 2 * n_new] = tail
         dof_buf[2 * n_old: 2 * n_new] = -1
@@ -190,3 +194,9 @@ class StiffnessPattern:
         else:
             np.take(values, self._csr_source, out=self._csr.data)
         return self._csr
+
+
+def _dof_mask(solved: np.ndarray) -> np.ndarray:
+    """(2N,) bool DOF mask of a (N,) node mask (both DOFs) or a (N, 2) DOF mask (rollers)."""
+    solved = np.asarray(solved, dtype=bool)
+    return np.repeat(solved, 2) if solved.ndim == 1 else solved.reshape(-1)

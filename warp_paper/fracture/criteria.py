@@ -1,7 +1,9 @@
-"""Fracture criteria (docs/method.md sections 6 and 11).
+"""Fracture criteria (docs/method.md sections 6, 11 and 15).
 
-A criterion turns the model into a per-node toughness tau_i; a node is a candidate when its
-largest separation eigenvalue v exceeds tau_i (score v / tau_i > 1, computed by a Warp kernel).
+The paper's and the scaled criterion turn the model into a per-node toughness tau_i; a node is a
+candidate when its largest separation eigenvalue v exceeds tau_i (score v / tau_i > 1, computed by
+a Warp kernel). The material criterion (:mod:`.material`) scores the nodes from the solved field
+itself, by strength and toughness; its node_toughness is the paper's tau, for the glyphs only.
 """
 
 from __future__ import annotations
@@ -11,9 +13,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from ..geometry import node_edge_length
 from ..model import Model
+from .material import MaterialCriterion
 
-__all__ = ["CRITERIA", "PaperCriterion", "ScaledCriterion", "make_criterion", "node_edge_length"]
+__all__ = ["CRITERIA", "PaperCriterion", "ScaledCriterion", "make_criterion"]
 
 
 @dataclass(frozen=True)
@@ -48,10 +52,10 @@ class ScaledCriterion:
         return cls(settings.h_ref)
 
     def node_toughness(self, model: Model) -> np.ndarray:
-        return model.material.tau * np.sqrt(node_edge_length(model) / self.h_ref)
+        return model.material.tau * np.sqrt(node_edge_length(model.node_rest_position, model.edges()) / self.h_ref)
 
 
-CRITERIA = {"paper": PaperCriterion, "scaled": ScaledCriterion}
+CRITERIA = {"paper": PaperCriterion, "scaled": ScaledCriterion, "material": MaterialCriterion}
 """Criterion name (``run.criterion``) -> its class. A new criterion is a class here with a
 ``name``, ``from_settings(settings)`` (reading the [run] keys it takes from a RunConfig) and
 ``node_toughness(model)``, and one line in this table."""
@@ -63,14 +67,3 @@ def make_criterion(name: str, settings):
     if name not in CRITERIA:
         raise InputError(f"run.criterion must be one of {', '.join(CRITERIA)}; got {name!r}")
     return CRITERIA[name].from_settings(settings)
-
-
-def node_edge_length(model: Model) -> np.ndarray:
-    """(N,) mean rest length of the edges incident to each node [m]."""
-    e = model.edges()
-    length = np.linalg.norm(model.node_rest_position[e[:, 0]] - model.node_rest_position[e[:, 1]], axis=1)
-    total = np.bincount(e.ravel(), weights=np.repeat(length, 2), minlength=model.node_count)
-    count = np.bincount(e.ravel(), minlength=model.node_count)
-    return total / np.maximum(count, 1)
-
-

@@ -159,11 +159,16 @@ def polygon_area(poly: np.ndarray) -> float:
 
 
 def _zip_rows(lower: np.ndarray, upper: np.ndarray, lo0: int, up0: int):
-    """Triangulate the strip between two sorted rows of nodes sharing both end x-coordinates."""
+    """Triangulate the strip between two sorted rows of nodes sharing both end x-coordinates.
+
+    The row whose next edge has the nearer midpoint advances: a rule that reads the same from
+    either end, so a lattice of mirror-symmetric rows is triangulated mirror-symmetrically (where
+    both rows end at the same x, comparing the next nodes would tie and favour one row)."""
     i = j = 0
     out = []
     while i < len(lower) - 1 or j < len(upper) - 1:
-        advance_lower = j == len(upper) - 1 or (i < len(lower) - 1 and lower[i + 1] <= upper[j + 1])
+        advance_lower = j == len(upper) - 1 or (i < len(lower) - 1
+                                                 and lower[i] + lower[i + 1] <= upper[j] + upper[j + 1])
         if advance_lower:
             out.append((lo0 + i, lo0 + i + 1, up0 + j))
             i += 1

@@ -14,7 +14,7 @@ from ..settings import Table, boolean, integer_at_least, number, one_of, optiona
 from ..solvers import SOLVERS
 from .modes import MODES
 
-__all__ = ["RunConfig", "UNTIL", "check_until", "GPU_SOLVER_FROM"]
+__all__ = ["RunConfig", "UNTIL", "PROPAGATION", "check_until", "GPU_SOLVER_FROM"]
 
 GPU_SOLVER_FROM = 20000
 """On a GPU, the default solver is warp-amg from this many DOFs (2 per node) on, CHOLMOD below."""
@@ -23,6 +23,9 @@ UNTIL = ("steps", "separated", "events")
 """When a run stops: after its step count, once the sheet is in pieces, or after a step without a fracture."""
 
 check_until = one_of(*UNTIL)
+
+PROPAGATION = ("step", "equilibrium")
+"""How fractures follow each other within a step (docs/method.md section 19)."""
 
 
 def _steps(where, value):
@@ -52,7 +55,8 @@ class RunConfig(Table):
     events_per_step: int = setting(1, "at most this many nodes fracture in a step (no two sharing a triangle)",
                                    integer_at_least(1))
     criterion: str = setting("paper", "paper: v > tau; scaled: v > tau sqrt(h / h_ref), comparable across "
-                             "meshes at a crack tip", one_of(*CRITERIA))
+                             "meshes at a crack tip; material: material.strength away from cracks and "
+                             "material.toughness at their tips (elastic CST only)", one_of(*CRITERIA))
     h_ref: float = setting(0.01, "the edge length at which tau applies (criterion 'scaled')", number(positive=True),
                            "m")
     dt: float = setting(1.0, "simulated seconds per step", number(positive=True), "s")
@@ -66,5 +70,29 @@ class RunConfig(Table):
     device: Optional[str] = setting(None, "cpu or cuda; unset: the GPU when Warp sees one", _device)
     deterministic: Optional[bool] = setting(None, "sum nodal forces in a fixed order (bitwise reproducible); "
                                             "unset: on a GPU, where it is also the faster", optional(boolean()))
+    propagation: Optional[str] = setting(None, "step: at most events_per_step fractures a step (the paper's); "
+                                         "equilibrium: after each fracture re-solve and re-test until no node "
+                                         "exceeds (elastic mode only); unset: equilibrium in elastic mode, step in "
+                                         "paper mode", optional(one_of(*PROPAGATION)))
+    equilibrium_cap: int = setting(500, "at most this many fractures a step under equilibrium propagation (a step "
+                                   "that reaches it says so, and the next goes on)", integer_at_least(1))
     max_nodes: int = setting(4_000_000, "refuse a mesh estimated above this many nodes (the refusal estimates "
                              "its memory)", number(positive=True, integer=True))
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.propagation == "equilibrium" and self.mode != "elastic":
+            raise InputError("run.propagation = 'equilibrium' needs run.mode = 'elastic' (paper mode applies its load "
+                             "once per step, so a step cannot be re-solved at a lower load)")
+        if self.criterion == "material" and (self.mode, self.element) != ("elastic", "cst"):
+            raise InputError(f"run.criterion = 'material' needs run.mode = 'elastic' and run.element = 'cst' (the "
+                             f"near-tip field is that of a linear elastic continuum); got {self.mode!r}, "
+                             f"{self.element!r}")
+
+    @property
+    def resolved_propagation(self) -> str:
+        """'equilibrium' or 'step': as set, or unset equilibrium in elastic mode and the paper's one
+        event per step in paper mode (docs/method.md section 19)."""
+        if self.propagation is not None:
+            return self.propagation
+        return "equilibrium" if self.mode == "elastic" else "step"

@@ -7,9 +7,13 @@ advance (the next state). The mode (:mod:`.modes`) answers the few questions whe
 elastic runs differ; everything derived from the topology lives in one :class:`TopologyCache`
 that a rebuild updates.
 
-Pieces held by fewer than two fixed nodes (a rigid body could still move) are taken out of the
-solve and stay where they are; they are reported, never solved into a singular matrix
-(docs/method.md section 12).
+Under equilibrium propagation (docs/method.md section 19, the default in elastic mode) the step
+repeats solve, analyse, select and rebuild until no node exceeds its criterion, each event at the
+load factor it happened at; under the paper's ``step`` propagation it does them once.
+
+Pieces whose fixed DOFs leave a rigid motion free (fewer than two fixed nodes, and rollers that
+do not make up for it, docs/method.md section 20) are taken out of the solve and stay where they
+are; they are reported, never solved into a singular matrix (docs/method.md section 12).
 """
 
 from __future__ import annotations
@@ -24,13 +28,16 @@ import numpy as np
 from warp_paper.kernels.fracture import finite
 
 from ..errors import InputError, SimulationError, SingularSystemError
+from ..fem.constraints import piece_held_by_dofs
 from ..fem.device import resolve_device
 from ..fem.device_mesh import DeviceMesh
 from ..fracture.analysis import AnalysisResult, FractureAnalysis
 from ..fracture.criteria import make_criterion
+from ..fracture.material import MaterialCriterion
+from ..fracture.propagation import events_with_cracks, select_tied
 from ..fracture.rebuild import rebuild
 from ..fracture.selection import select_events
-from ..model import Control, FractureEvent, Model, NodeMap, State
+from ..model import Control, FractureEvent, Model, State
 from ..solvers import SolverConfig, SolveResult, make_solver
 from ..solvers.base import LinearSystem
 from .config import GPU_SOLVER_FROM, RunConfig, check_until
@@ -56,13 +63,19 @@ class StepRecord:
     detached_pieces: list = field(default_factory=list)
     timings: dict = field(default_factory=dict)
     model: Optional[Model] = None
+    node_fixed_dof: Optional[np.ndarray] = None  # (N, 2) bool fixed DOFs (a roller fixes one)
+    node_score: Optional[np.ndarray] = None  # (N,) the criterion's ratio, fracture where > 1
+    solves: int = 1  # solves in the step (more than one under equilibrium propagation)
+    capped: bool = False  # equilibrium propagation stopped at run.equilibrium_cap with candidates left
 
 
 @dataclass(frozen=True)
 class SimulatorSnapshot:
     """Everything a :class:`Simulator` needs to go on from where it is (a checkpoint writes it):
     the model, control and state, the fracture events so far as (step, FractureEvent), the
-    detached pieces, and the count of rebuilds (``topology_version``). Its arrays are copies."""
+    detached pieces, the count of rebuilds (``topology_version``) and, where the last step stopped
+    at its equilibrium cap, the load factor its growth goes on from (``pending_load``). Its arrays
+    are copies."""
 
     model: Model
     control: Control
@@ -70,6 +83,19 @@ class SimulatorSnapshot:
     events: tuple
     detached: tuple
     topology_version: int
+    pending_load: Optional[float] = None
+
+
+@dataclass(eq=False)
+class _Solved:
+    """One solve of a step and what its analysis selected."""
+
+    frame: StepFrame
+    newly_detached: list
+    solution: SolveResult
+    result: AnalysisResult
+    events: list
+    node_score: np.ndarray
 
 
 def default_solver(node_count: int, gpu: bool) -> str:
@@ -121,7 +147,7 @@ class Simulator:
                  solver: SolverConfig = SolverConfig()):
         if control.node_count != model.node_count:
             raise InputError(f"control has {control.node_count} nodes, the model {model.node_count}")
-        if not control.node_fixed.any():
+        if not control.node_fixed_dof.any():
             raise InputError("boundary: no node is fixed; fix at least two nodes so the sheet is held")
         self.config, self.solver_config = config, solver
         self.mode = MODES[config.mode]
@@ -129,6 +155,9 @@ class Simulator:
         self.solver_name = (default_solver(model.node_count, self.device.is_cuda) if config.solver is None
                             else config.solver)
         self.criterion = make_criterion(config.criterion, config)
+        if isinstance(self.criterion, MaterialCriterion):
+            self.criterion.check(model.material)
+        self.propagation = config.resolved_propagation
         self._initial = (model, control)
         self.reset()
 
@@ -145,6 +174,7 @@ class Simulator:
         self.events: list = []
         self.detached: list = []
         self.drag: Optional[tuple] = None
+        self.pending_load: Optional[float] = None  # the load of the last event of a step stopped at its cap
 
     def _derive_anew(self, topology_version: int) -> None:
         self.mesh = DeviceMesh(self.device, self.config.dtype)
@@ -157,7 +187,7 @@ class Simulator:
         s = self.state
         return SimulatorSnapshot(self.model.copy(), self.control.copy(), State(
             s.node_position.copy(), s.node_displacement.copy(), time=s.time, step=s.step), tuple(self.events),
-            tuple(dict(d) for d in self.detached), self.topology.version)
+            tuple(dict(d) for d in self.detached), self.topology.version, self.pending_load)
 
     def restore(self, snapshot: SimulatorSnapshot) -> None:
         """Go on from ``snapshot``: its data, and everything derived made anew (as after a
@@ -166,6 +196,7 @@ class Simulator:
         self._derive_anew(snapshot.topology_version)
         self.model, self.control, self.state = snapshot.model, snapshot.control, snapshot.state
         self.events, self.detached, self.drag = list(snapshot.events), [dict(d) for d in snapshot.detached], None
+        self.pending_load = snapshot.pending_load
 
     def drop_solver_cache(self) -> None:
         """Forget the kept factorization (checkpoints do this so a resumed run matches bit for bit)."""
@@ -181,11 +212,62 @@ class Simulator:
         self.drag = None if node is None else (int(node), np.asarray(target, dtype=np.float64), float(stiffness))
 
     def step(self, keep_model: bool = False) -> StepRecord:
-        """One step: prepare, assemble, solve, analyse, select, rebuild, advance. Returns the
-        analysed step's record (with a copy of the analysed model when ``keep_model``, for writing
-        state files). Timings: prepare, assemble (also the values a solver assembled lazily),
-        solve, kernels (analyse and select), rebuild."""
+        """One step: prepare, assemble, solve, analyse, select, rebuild, advance (under equilibrium
+        propagation, solve to rebuild again until nothing fractures). Returns the analysed step's
+        record (with a copy of the analysed model when ``keep_model``, for writing state files).
+        Timings: prepare, assemble (also the values a solver assembled lazily), solve, kernels
+        (analyse and select), rebuild."""
+        if self.propagation == "equilibrium":
+            return self._equilibrium_step(keep_model)
         timings = _Timings()
+        solved = self._solve_and_select(timings, self.config.events_per_step)
+        record = self._record(solved, solved.events, timings, solved.newly_detached)
+        if keep_model:
+            record.model = self.model.copy()
+        self.mode.check(solved.result.first_inverted, self.state.step)
+        node_map = None
+        with timings.phase("rebuild"):
+            if solved.events:
+                node_map, record.events = self._rebuild(solved.events)
+        self.state = self.mode.advance(self.state, solved.frame, solved.solution.node_displacement, node_map)
+        self.events.extend((record.step, e) for e in record.events)
+        return record
+
+    def _equilibrium_step(self, keep_model: bool) -> StepRecord:
+        """A step of equilibrium propagation (docs/method.md section 19): the record's state is the
+        last solve (at this step's load, on the final mesh), its events every fracture of the step,
+        each at the load factor it happened at (scores are proportional to the load)."""
+        timings, cap = _Timings(rebuild=0.0), self.config.equilibrium_cap
+        # The load reached so far: the previous step's, or where that step stopped at its cap with
+        # candidates left, the load of its last event (the growth it left goes on from there).
+        reached = self.load_factor(self.state.time) if self.pending_load is None else self.pending_load
+        events, detached, solves, capped = [], [], 0, False
+        while True:
+            solved = self._solve_and_select(timings, 1)
+            solves += 1
+            detached.extend(solved.newly_detached)
+            if not solved.events or len(events) >= cap:
+                capped = bool(solved.events)
+                break
+            reached = max(reached, solved.frame.load_factor / max(e.score for e in solved.events))
+            shown = self.mode.shown_displacement(solved.solution.node_displacement, solved.frame, self.state)
+            state = State(self.model.node_rest_position + shown, shown, time=self.state.time, step=self.state.step)
+            with timings.phase("rebuild"):
+                node_map, grown = self._rebuild([replace(e, load_factor=reached) for e in solved.events])
+            self.state = state.remapped(node_map)
+            events.extend(grown)
+        record = self._record(solved, events, timings, detached)
+        record.solves, record.capped = solves, capped
+        self.pending_load = reached if capped else None
+        if keep_model:
+            record.model = self.model.copy()
+        self.state = self.mode.advance(self.state, solved.frame, solved.solution.node_displacement, None)
+        self.events.extend((record.step, e) for e in events)
+        return record
+
+    def _solve_and_select(self, timings: _Timings, max_events: int) -> _Solved:
+        """Prepare, assemble, solve, analyse and select (at most ``max_events`` fractures, or a
+        tie group, with their load factor and score) at the current model and state."""
         with timings.phase("prepare"):
             frame, newly_detached = self._prepare()
         with timings.phase("assemble"):
@@ -195,16 +277,8 @@ class Simulator:
         timings.move(system.assembly_seconds, "solve", "assemble")
         with timings.phase("kernels"):
             result = self._analyse(frame, solution)
-            events = self._select(frame, result)
-        record = self._record(frame, solution, result, events, timings, newly_detached)
-        if keep_model:
-            record.model = self.model.copy()
-        self.mode.check(result.first_inverted, self.state.step)
-        with timings.phase("rebuild"):
-            node_map = self._rebuild(events) if events else None
-        self.state = self.mode.advance(self.state, frame, solution.node_displacement, node_map)
-        self.events.extend((record.step, e) for e in events)
-        return record
+            events, score = self._select(frame, result, max_events)
+        return _Solved(frame, newly_detached, solution, result, events, score)
 
     def next_system(self) -> LinearSystem:
         """The linear system the next step will solve (its pieces, pattern, load and
@@ -253,14 +327,39 @@ class Simulator:
         self._check_finite(result)
         return result
 
-    def _select(self, frame: StepFrame, result: AnalysisResult) -> list[FractureEvent]:
-        """The fracturing nodes: scored on the device, the best chosen on the host."""
+    def _select(self, frame: StepFrame, result: AnalysisResult, max_events: int) -> tuple:
+        """(the fracturing nodes, (N,) the criterion's score): the separation criteria score on the
+        device and choose the best on the host; the material criterion scores from the solved
+        field and chooses without regard to node indices (docs/method.md sections 15 and 19)."""
         eligible = frame.node_solved & ~self.control.node_fixed
+        lam, values = frame.load_factor, _Rows(result, "node_separation_value")
+        if isinstance(self.criterion, MaterialCriterion):
+            scores = self._material_scores(frame, result, eligible)
+            chosen = select_tied(scores.node_score, self.model.node_rest_position, self.model.tri_nodes, max_events)
+            return [FractureEvent(int(i), tuple(float(c) for c in scores.node_normal[i]), float(values[i]), lam, -1,
+                                  float(scores.node_score[i])) for i in chosen], scores.node_score
         value = result.device_array("node_separation_value")
         score = self.analysis.score(result.node_separation_value if value is None else value,
                                     self._node_toughness(), eligible)
-        return select_events(score, _Rows(result, "node_separation_value"), _Rows(result, "node_separation_normal"),
-                             self.model.tri_nodes, self.config.events_per_step)
+        events = select_events(score, values, _Rows(result, "node_separation_normal"), self.model.tri_nodes,
+                               max_events)
+        return [replace(e, load_factor=lam, score=float(score[e.node])) for e in events], score
+
+    def _material_scores(self, frame: StepFrame, result: AnalysisResult, eligible: np.ndarray):
+        """The material criterion's scores of a solved step: its load, eliminated DOFs and edge
+        tractions go to the criterion's solve refined around the tips and stress peaks."""
+        cache, control = self.topology, self.control
+        if cache.criterion_geometry is None:
+            cache.criterion_geometry = self.criterion.geometry(self.model)
+        solved = frame.node_solved[:, None]
+        dof_fixed = control.node_fixed_dof | ~solved
+        dof_value = (np.zeros_like(frame.node_load) if frame.prescribed is None
+                     else np.where(solved, frame.prescribed, 0.0))
+        traction = control.edge_traction
+        if traction is not None:  # scaled with the load, as node_load is (a drag spring is a point load)
+            traction = np.column_stack([traction[:, :4], traction[:, 4:] * frame.load_factor])
+        return self.criterion.evaluate(self.model, cache.criterion_geometry, np.asarray(result.tri_stress, np.float64),
+                                       np.asarray(frame.node_load), traction, dof_fixed, dof_value, eligible)
 
     def _check_finite(self, result: AnalysisResult) -> None:
         """Stop at the first analysed field holding a NaN or an inf (checked on the device)."""
@@ -272,14 +371,14 @@ class Simulator:
             raise SimulationError(f"step {self.state.step}: {name} is not finite (NaN or inf) at {where} "
                                   f"{int(rows[bad[0]])}: a material value or a load is out of range")
 
-    def _record(self, frame: StepFrame, solution: SolveResult, result: AnalysisResult, events, timings,
-                detached) -> StepRecord:
-        s, mode = self.state, self.mode
-        shown = mode.shown_displacement(solution.node_displacement, frame, s)
+    def _record(self, solved: _Solved, events, timings, detached) -> StepRecord:
+        s, mode, frame = self.state, self.mode, solved.frame
+        shown = mode.shown_displacement(solved.solution.node_displacement, frame, s)
         state = State(node_position=mode.recorded_position(frame.x), node_displacement=shown, time=s.time,
-                      step=s.step, analysis=result)
+                      step=s.step, analysis=solved.result)
         return StepRecord(s.step, s.time, frame.load_factor, self.model.node_count, self.model.tri_count, state,
-                          events, frame.node_load, self.control.node_fixed.copy(), list(detached), timings)
+                          events, frame.node_load, self.control.node_fixed.copy(), list(detached), timings,
+                          node_fixed_dof=self.control.node_fixed_dof.copy(), node_score=solved.node_score)
 
     # -- the load --------------------------------------------------------------------------------
     def _load(self, lam: float) -> np.ndarray:
@@ -297,9 +396,10 @@ class Simulator:
         return load
 
     def _prescribed(self, lam: float):
-        """(N, 2) the fixed nodes' prescribed displacements scaled by lam, or None when all are 0
-        (the usual case: then the step skips the K u_p product)."""
-        fixed = np.flatnonzero(self.control.node_fixed)
+        """(N, 2) the fixed DOFs' prescribed displacements scaled by lam, or None when all are 0
+        (the usual case: then the step skips the K u_p product). Per DOF: a roller's free DOF is
+        never prescribed."""
+        fixed = self.control.node_fixed_dof
         given = self.control.node_fixed_displacement[fixed] * lam
         if not np.any(given):
             return None
@@ -317,8 +417,11 @@ class Simulator:
 
     def _held_nodes(self, piece: np.ndarray) -> tuple:
         """(node_solved, the unheld pieces not known as detached yet) of the piece labels."""
-        fixed_per_piece = np.bincount(piece, weights=self.control.node_fixed, minlength=piece.max() + 1)
+        control = self.control
+        fixed_per_piece = np.bincount(piece, weights=control.node_fixed, minlength=piece.max() + 1)
         held = fixed_per_piece >= 2
+        if control.has_rollers:  # a piece on rollers is held when its fixed DOFs stop every rigid motion
+            held |= piece_held_by_dofs(piece, control.node_fixed_dof, self.model.node_rest_position)
         node_solved = held[piece]
         known = {(d["first_node"], d["node_count"]) for d in self.detached}
         unheld = np.flatnonzero(~node_solved)  # one pass over the unheld nodes for every unheld piece
@@ -340,10 +443,13 @@ class Simulator:
             cache.node_toughness, cache.toughness_material = self.criterion.node_toughness(self.model), material
         return cache.node_toughness
 
-    def _rebuild(self, events: list[FractureEvent]) -> NodeMap:
+    def _rebuild(self, events: list[FractureEvent]) -> tuple:
         """Cut the model through ``events`` and follow every per-node and per-triangle array (the
-        state is the mode's to advance onto the new numbering)."""
+        state is the caller's to bring onto the new numbering). Returns the NodeMap and the events
+        with the id of the crack each grew."""
+        crack_count = self.model.crack_edges.count
         self.model, node_map = rebuild(self.model, events)
+        events = events_with_cracks(events, node_map, self.model.crack_edges, crack_count)
         model = self.model
         changed = np.concatenate([node_map.tri_changed, np.arange(node_map.old_tri_count, model.tri_count)])
         # A node's row changes when one of its triangles changed, or when it was cut (its source).
@@ -353,7 +459,7 @@ class Simulator:
         self.solver.notify_topology_changed(node_map, touched)
         self.mesh.update_topology(model.tri_nodes, changed, model.node_count, touched)
         self.topology.rebuilt(model, node_map, changed, touched, self.mesh)
-        return node_map
+        return node_map, events
 
     # -- runs ------------------------------------------------------------------------------------
     def run(self, steps: int, until: str = "steps", callback=None) -> list[StepRecord]:

@@ -26,9 +26,11 @@ class TopologyCache:
 
     version: rebuilds so far (checkpoints record it). stiffness_version: rebuilds that changed a
     stiffness row (K at rest is the same between them). piece: (N,) piece labels; node_solved:
-    (N,) bool, the nodes of held pieces; node_toughness: (N,) the criterion's tau_i; each None
-    until computed for the current topology. new_pieces: the unheld pieces found with node_solved
-    that no step has recorded yet (:meth:`take_new_pieces`).
+    (N,) bool, the nodes of held pieces; node_toughness: (N,) the criterion's tau_i;
+    criterion_geometry: what the material criterion derives from the mesh (its tips, averaging
+    operator and refined solvers); each None until computed for the current topology.
+    new_pieces: the unheld pieces found with node_solved that no step has recorded yet
+    (:meth:`take_new_pieces`).
     """
 
     def __init__(self, version: int = 0):
@@ -37,6 +39,7 @@ class TopologyCache:
         self.piece: Optional[np.ndarray] = None
         self.node_solved: Optional[np.ndarray] = None
         self.node_toughness: Optional[np.ndarray] = None
+        self.criterion_geometry: Optional[tuple] = None
         self.toughness_material: Optional[Material] = None  # the material node_toughness is of
         self.new_pieces: list = []
         self._pattern: Optional[StiffnessPattern] = None  # the last pattern built
@@ -59,7 +62,7 @@ class TopologyCache:
         """The stiffness pattern of the nodes solved for, updated incrementally for the triangles
         the rebuilds changed."""
         if not self._pattern_current:
-            solve_mask = node_solved & ~control.node_fixed
+            solve_mask = node_solved[:, None] & ~control.node_fixed_dof  # per DOF: a roller solves one
             if self._pattern is None or self._changed_tris is None:
                 self._pattern = StiffnessPattern.build(model.tri_nodes, solve_mask)
             else:
@@ -79,6 +82,7 @@ class TopologyCache:
             self._changed_tris = changed if self._changed_tris is None else np.union1d(self._changed_tris, changed)
         self._pattern_current = False
         self.node_toughness = None
+        self.criterion_geometry = None
         labels = None
         if self.piece is not None:
             n = model.node_count
