@@ -23,6 +23,8 @@ from pathlib import Path
 import numpy as np
 
 SMALL_EQUILATERAL = ["--set", "mesh.edge_length=0.02", "--set", "run.dt=0.5"]
+MATERIAL_TEARS = ["--set", "run.dt=2.0"]
+"""A step long enough that the material criterion's presets tear within the cases' steps."""
 PAPER = ["--mode", "paper", "--model", "truss", "--set", "run.criterion=\"paper\""]
 """The pull-apart preset as the paper's tearing scene (the preset itself uses the material criterion)."""
 PULL_PAPER = ["--scenario", "pull-apart", *PAPER]
@@ -52,15 +54,15 @@ CASES = {
                            "--solver", "warp-cg"],
     "pull-apart-warp-amg": [*PULL_PAPER, "--grid", "8", "--steps", "12", "--set", "material.tau=1.0",
                             "--solver", "warp-amg"],
-    "center-crack": ["--scenario", "center-crack", "--steps", "15", *SMALL_EQUILATERAL],
+    "center-crack": ["--scenario", "center-crack", "--steps", "15", *SMALL_EQUILATERAL, *MATERIAL_TEARS],
     "edge-notch-truss-two-events": ["--scenario", "edge-notch", "--steps", "15", "--model", "truss",
                                     "--set", "run.events_per_step=2", "--set", "run.propagation=\"step\"",
                                     *PAPER_CRITERION, *SMALL_EQUILATERAL],
     "edge-notch-warp-amg": ["--scenario", "edge-notch", "--steps", "10", "--solver", "warp-amg",
-                            *SMALL_EQUILATERAL],
+                            *SMALL_EQUILATERAL, *MATERIAL_TEARS],
     "hole-scaled": ["--scenario", "hole", "--steps", "15", "--set", "run.criterion=\"scaled\"",
                     *SMALL_EQUILATERAL],
-    "inclined-crack": ["--scenario", "inclined-crack", "--steps", "15", *SMALL_EQUILATERAL],
+    "inclined-crack": ["--scenario", "inclined-crack", "--steps", "15", *SMALL_EQUILATERAL, *MATERIAL_TEARS],
     "inclined-crack-paper": ["--scenario", "inclined-crack", "--steps", "15", "--mode", "paper",
                              "--set", "mesh.edge_length=0.02", *PAPER_CRITERION],
     "pull-apart-material": ["--scenario", "pull-apart", "--grid", "12", "--steps", "12"],
@@ -76,7 +78,8 @@ TUNED = {
     "pull-apart-cholmod-low-rank": ([*PULL_PAPER, "--grid", "10", "--steps", "15",
                                      "--set", "material.tau=1.0"],
                                     {"refactor_below": 0, "refactor_after_rebuild_below": 0}),
-    "edge-notch-cholmod-low-rank": (["--scenario", "edge-notch", "--steps", "15", *SMALL_EQUILATERAL],
+    "edge-notch-cholmod-low-rank": (["--scenario", "edge-notch", "--steps", "15", *SMALL_EQUILATERAL,
+                                     *MATERIAL_TEARS],
                                     {"refactor_below": 0, "refactor_after_rebuild_below": 0}),
 }
 """case name -> (the options of ``warp-paper run``, CHOLMOD's options): runs through the solver's
