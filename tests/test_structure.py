@@ -189,7 +189,13 @@ def _private_names(tree) -> set:
             names.add(node.target.id)
         elif isinstance(node, ast.arg):
             names.add(node.arg)
-    return {n for n in names if n.startswith("_") and not n.startswith("__")}
+    return {n for n in names if n.startswith("_") and not n.startswith("__") and not _is_display_hook(n)}
+
+
+def _is_display_hook(name: str) -> bool:
+    """IPython's display protocol (``_repr_png_``, ``_repr_html_``): public by convention, as Jupyter
+    calls it on any object."""
+    return name.startswith("_repr_") and name.endswith("_")
 
 
 @lru_cache(maxsize=None)

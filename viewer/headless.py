@@ -8,6 +8,8 @@ from importlib.util import find_spec
 from pathlib import Path
 from typing import Optional
 
+import numpy as np
+
 from warp_paper.viewer.camera import Camera
 from warp_paper.viewer.gpu import headless_context
 from warp_paper.viewer.renderer import Renderer, RenderOptions
@@ -49,17 +51,21 @@ class FrameRenderer:
         self.camera: Optional[Camera] = None
         self.torn: Optional[TornEdgeBuilder] = None
 
+    def image(self, snap: SceneSnapshot) -> np.ndarray:
+        """Render ``snap``: (H, W, 3) uint8 RGB, row 0 at the top."""
+        if self.camera is None:
+            self.camera = Camera.fit(snap.bounds(), *self.size, margin=0.15)
+            self.torn = TornEdgeBuilder(self.camera.pixel_size(), seed=self.seed)
+        self.renderer.render(snap, self.camera, self.options, self.torn.build(snap))
+        return self.renderer.read()
+
     def save(self, snap: SceneSnapshot, path: Path) -> Path:
         """Render ``snap`` and write it to ``path`` (through a temporary file, so a PNG that is
         there is complete); returns ``path``."""
         from PIL import Image
 
-        if self.camera is None:
-            self.camera = Camera.fit(snap.bounds(), *self.size, margin=0.15)
-            self.torn = TornEdgeBuilder(self.camera.pixel_size(), seed=self.seed)
-        self.renderer.render(snap, self.camera, self.options, self.torn.build(snap))
         tmp = path.with_name(f".{path.name}.tmp.png")
-        Image.fromarray(self.renderer.read()).save(tmp)
+        Image.fromarray(self.image(snap)).save(tmp)
         tmp.replace(path)
         return path
 

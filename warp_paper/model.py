@@ -7,6 +7,7 @@ device. Only :func:`warp_paper.fracture.rebuild.rebuild` changes topology.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field, fields, replace
 from typing import TYPE_CHECKING, Optional
 
@@ -20,7 +21,8 @@ if TYPE_CHECKING:  # for annotations only: the model layer imports nothing above
     from .fracture.analysis import AnalysisResult
     from .mesh.topology import Topology
 
-__all__ = ["Material", "CrackEdges", "Model", "Control", "State", "NodeMap", "FractureEvent", "DEFAULT_LOAD_RATE"]
+__all__ = ["Material", "CrackEdges", "Model", "Region", "Regions", "REGION_KINDS", "Control", "State", "NodeMap",
+           "FractureEvent", "DEFAULT_LOAD_RATE"]
 
 DEFAULT_LOAD_RATE = 1.0
 """Growth of the load factor per simulated second in elastic mode [1/s], when none is given."""
@@ -143,6 +145,134 @@ class Model:
         return connected_components(g, directed=False)[1].astype(np.int32)
 
 
+REGION_KINDS = ("fixed", "force", "displacement")
+"""A region's kind: clamped nodes, a force, or a prescribed displacement."""
+
+
+@dataclass(frozen=True)
+class Region:
+    """One region of the configuration (docs/method.md section 23).
+
+    name: its place in the configuration, e.g. 'boundary.fixed[0]', 'load.loads[1]'. kind: one of
+    :data:`REGION_KINDS`. vector: (2,) the region's total force at load factor 1 [N] (force), its
+    prescribed displacement [m] (displacement), (0, 0) for a clamped region.
+    """
+
+    name: str
+    kind: str
+    vector: tuple = (0.0, 0.0)
+
+    @property
+    def supported(self) -> bool:
+        """Its nodes are fixed, so it has a reaction."""
+        return self.kind != "force"
+
+    def describe(self) -> dict:
+        """The region as summary.json lists it."""
+        out = {"name": self.name, "kind": self.kind}
+        if self.kind != "fixed":
+            out[self.kind] = list(self.vector)
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class Regions:
+    """The regions of a sheet and their nodes, in segments: region r holds the nodes
+    ``node[offset[r]:offset[r + 1]]`` with the weights ``weight[...]`` of its mean displacement
+    (summing to one). Never changed once made: a rebuild makes new Regions (:meth:`remapped`).
+
+    regions: tuple of :class:`Region`. node_count: nodes of the mesh the indices refer to.
+    offset: (R + 1,) int64. node: (S,) int64 node indices. weight: (S,) float64.
+    """
+
+    regions: tuple
+    node_count: int
+    offset: np.ndarray
+    node: np.ndarray
+    weight: np.ndarray
+
+    @classmethod
+    def of(cls, selected: list, node_count: int) -> "Regions":
+        """Regions from (Region, node indices) pairs; a region's nodes weigh equally."""
+        nodes = [np.unique(np.asarray(n, dtype=np.int64)) for _, n in selected]
+        counts = np.array([len(n) for n in nodes], dtype=np.int64)
+        weight = np.concatenate([np.full(len(n), 1.0 / len(n)) for n in nodes]) if nodes else np.zeros(0)
+        node = np.concatenate(nodes) if nodes else np.zeros(0, np.int64)
+        return cls(tuple(r for r, _ in selected), int(node_count), np.concatenate([[0], np.cumsum(counts)]),
+                   node, weight)
+
+    @property
+    def entry_region(self) -> np.ndarray:
+        """(S,) the region of each entry."""
+        return np.repeat(np.arange(len(self.regions)), np.diff(self.offset))
+
+    @functools.cached_property
+    def support(self) -> tuple:
+        """(the entries of supported regions, their regions, the fixed nodes they hold, each once)."""
+        flag = np.array([r.supported for r in self.regions], dtype=bool)
+        region = self.entry_region
+        entries = np.flatnonzero(flag[region]) if len(self.regions) else np.zeros(0, np.int64)
+        return entries, region[entries], np.unique(self.node[entries])
+
+    def members(self, k: int) -> np.ndarray:
+        """The nodes of region ``k``."""
+        return self.node[self.offset[k]:self.offset[k + 1]]
+
+    def describe(self) -> list:
+        return [r.describe() for r in self.regions]
+
+    def remapped(self, node_map: "NodeMap") -> "Regions":
+        """The regions on the numbering a rebuild made, by the rules :meth:`Control.remapped`
+        applies to the loads and the fixed nodes (docs/method.md section 23): a copy joins every
+        region of its source and shares the source's weight equally with it; a node inserted on a
+        cut edge joins no force region, and each supported region holding both ends (or, where
+        both ends are fixed but no region holds both, each holding either) with weight zero."""
+        s, w = node_map.node_source, node_map.node_weight
+        n_old = node_map.old_node_count
+        if s.shape[0] == 0:
+            return replace(self, node_count=node_map.new_node_count)
+        is_copy = (s[:, 0] == s[:, 1]) | (w == 0.0)  # Control.remapped's rule
+        src = np.where(w == 0.0, s[:, 0], s[:, 1])
+        region, weight = self.entry_region, self.weight.copy()
+        copies = _copy_entries(self.node, weight, region, n_old + np.flatnonzero(is_copy), src[is_copy])
+        inserted = self._inserted_entries(s[~is_copy], n_old + np.flatnonzero(~is_copy))
+        region_all = np.concatenate([region, copies[0], inserted[0]])
+        order = np.argsort(region_all, kind="stable")
+        node_all = np.concatenate([self.node, copies[1], inserted[1]])[order]
+        weight_all = np.concatenate([weight, copies[2], inserted[2]])[order]
+        offset = np.searchsorted(region_all[order], np.arange(len(self.regions) + 1))
+        return Regions(self.regions, node_map.new_node_count, offset.astype(np.int64), node_all, weight_all)
+
+    def _inserted_entries(self, ends: np.ndarray, new_nodes: np.ndarray) -> tuple:
+        """(regions, nodes, weights) of the entries of the nodes inserted between ``ends`` (K, 2)."""
+        supported = [k for k, r in enumerate(self.regions) if r.supported]
+        if not len(new_nodes) or not supported:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+        in_a = np.array([np.isin(ends[:, 0], self.members(k)) for k in supported])  # (regions, K)
+        in_b = np.array([np.isin(ends[:, 1], self.members(k)) for k in supported])
+        both = in_a & in_b
+        orphan = in_a.any(axis=0) & in_b.any(axis=0) & ~both.any(axis=0)  # fixed, in no region with both ends
+        which, j = np.nonzero(both | (orphan & (in_a | in_b)))
+        return np.asarray(supported, dtype=np.int64)[which], new_nodes[j].astype(np.int64), np.zeros(len(j))
+
+
+def _copy_entries(node, weight, region, copy_node, copy_source) -> tuple:
+    """(regions, nodes, weights) of the copies' entries; the ``weight`` of their sources' entries
+    is divided in place among each source and its copies."""
+    if not len(copy_node):
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+    order = np.argsort(copy_source, kind="stable")
+    source, copy_node = copy_source[order], copy_node[order]
+    lo, hi = np.searchsorted(source, node, "left"), np.searchsorted(source, node, "right")
+    count = hi - lo  # copies of each entry's node
+    entries = np.flatnonzero(count)
+    weight[entries] /= 1.0 + count[entries]
+    repeat = np.repeat(entries, count[entries])
+    first = np.repeat(lo[entries] - np.concatenate([[0], np.cumsum(count[entries])[:-1]]), count[entries])
+    copy_index = first + np.arange(len(repeat))
+    return region[repeat], copy_node[copy_index].astype(np.int64), weight[repeat]
+
+
 @dataclass
 class Control:
     """What drives the sheet.
@@ -154,12 +284,15 @@ class Control:
     node_load: (N, 2) float64 applied nodal force [N] (per step in paper mode; scaled by the load
     factor in elastic mode).
     load_rate: growth of the load factor per simulated second (elastic mode) [1/s].
+    regions: the configuration's fixed and load regions and their nodes (:class:`Regions`, which
+    the load-displacement curves read), None for a control made without a configuration.
     """
 
     node_fixed: np.ndarray
     node_load: np.ndarray
     node_fixed_displacement: Optional[np.ndarray] = None
     load_rate: float = DEFAULT_LOAD_RATE
+    regions: Optional[Regions] = None
 
     def __post_init__(self):
         self.node_fixed = np.ascontiguousarray(self.node_fixed, dtype=bool)
@@ -179,6 +312,8 @@ class Control:
                 raise InputError(f"control.{name} of node {bad} is not finite: {v[bad].tolist()}")
         if not (np.isfinite(self.load_rate) and self.load_rate > 0):
             raise InputError(f"control.load_rate must be positive, got {self.load_rate!r}")
+        if self.regions is not None and self.regions.node_count != n:
+            raise InputError(f"control.regions index {self.regions.node_count} nodes, the control {n}")
 
     @property
     def node_count(self) -> int:
@@ -187,12 +322,13 @@ class Control:
     def copy(self) -> "Control":
         """An independent copy (arrays copied)."""
         return Control(self.node_fixed.copy(), self.node_load.copy(), self.node_fixed_displacement.copy(),
-                       self.load_rate)
+                       self.load_rate, self.regions)  # Regions are never changed: shared
 
     def remapped(self, node_map: "NodeMap") -> "Control":
         """The control after a rebuild: copies of a fixed node stay fixed (with its prescribed
         displacement); a node inserted on an edge between two fixed nodes is fixed; a loaded node's
-        load is divided equally among its copies so that the total load is unchanged."""
+        load is divided equally among its copies so that the total load is unchanged; the regions
+        follow by the same rules (:meth:`Regions.remapped`)."""
         s, w = node_map.node_source, node_map.node_weight
         n_old, k = node_map.old_node_count, int(s.shape[0])
         is_copy = (s[:, 0] == s[:, 1]) | (w == 0.0)
@@ -212,6 +348,7 @@ class Control:
         # Built from a validated control by finite operations: the O(N) checks of __init__ are skipped.
         out = object.__new__(Control)
         out.node_fixed, out.node_load, out.node_fixed_displacement, out.load_rate = fixed, load, disp, self.load_rate
+        out.regions = None if self.regions is None else self.regions.remapped(node_map)
         return out
 
 

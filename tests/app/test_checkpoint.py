@@ -85,3 +85,53 @@ def test_an_out_of_range_crack_edge_is_refused(checkpoint, tmp_path):
 
     with pytest.raises(InputError, match="crack_edge_nodes holds indices outside"):
         load_checkpoint(rewrite(checkpoint, tmp_path / "far.npz", far))
+
+
+def test_a_checkpoint_holds_the_regions_and_a_resumed_run_records_the_same_curves(tmp_path):
+    args = ["run", "--scenario", "pull-apart", "--grid", "8", "--steps", "12", "--quiet"]
+    assert main([*args, "--out", str(tmp_path / "full")]) == 0
+    assert main([*args, "--checkpoint-every", "6", "--out", str(tmp_path / "cut")]) == 0
+    checkpoint = tmp_path / "cut" / "checkpoints" / "step_00006.npz"
+    regions = load_checkpoint(checkpoint)["regions"]
+    assert [r.name for r in regions.regions] == ["boundary.fixed[0]", "load.loads[0]", "load.loads[1]"]
+    assert regions.node_count == len(load_checkpoint(checkpoint)["node_rest_position"])
+    assert main(["resume", str(checkpoint), "--out", str(tmp_path / "resumed"), "--quiet"]) == 0
+    full, resumed = (json.loads((tmp_path / d / "summary.json").read_text()) for d in ("full", "resumed"))
+    assert full["events"] and full["events"] == resumed["events"]
+    assert sum(s["events"] for s in full["steps"][6:]) > 0  # the resumed steps tore: their regions were remapped
+    for a, b in zip(full["steps"], resumed["steps"], strict=True):
+        assert (a["regions"], a["reaction_total"], a["load_total"]) == (b["regions"], b["reaction_total"],
+                                                                         b["load_total"])
+    assert resumed["regions"] == full["regions"]
+
+
+@pytest.mark.parametrize("change, words", [
+    (lambda a: a.__setitem__("region_node", a["region_node"] + 10 ** 6), "region_node holds indices outside"),
+    (lambda a: a.__setitem__("region_weight", -a["region_weight"]), "region_weight holds a negative"),
+    (lambda a: a.__setitem__("region_offset", a["region_offset"][:-1]), "do not describe segments"),
+    (lambda a: a.__setitem__("region_meta", np.array('[["x", "glue", [0, 0]]]')), "names a kind other than"),
+    (lambda a: a.__setitem__("region_meta", np.array("{")), "region_meta is not a list"),
+    (lambda a: a.pop("region_meta"), "but not region_meta"),
+])
+def test_a_checkpoint_with_broken_regions_is_refused_by_name(checkpoint, tmp_path, capsys, change, words):
+    bad = rewrite(checkpoint, tmp_path / "regions.npz", lambda arrays, meta: change(arrays))
+    assert main(["resume", str(bad), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and words in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_checkpoint_without_regions_resumes_without_curves(tmp_path):
+    assert main(["run", "--scenario", "pull-apart", "--grid", "8", "--steps", "8", "--checkpoint-every", "4",
+                 "--out", str(tmp_path / "r"), "--quiet"]) == 0
+
+    def older(arrays, meta):
+        for key in [k for k in arrays if k.startswith("region_")]:
+            del arrays[key]
+
+    bad = rewrite(tmp_path / "r" / "checkpoints" / "step_00004.npz", tmp_path / "older.npz", older)
+    assert load_checkpoint(bad)["regions"] is None
+    assert main(["resume", str(bad), "--out", str(tmp_path / "o"), "--quiet"]) == 0
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["regions"] == [] and len(summary["steps"]) == 8
+    assert all("regions" in s for s in summary["steps"][:4]) and not any("regions" in s for s in summary["steps"][4:])

@@ -75,8 +75,8 @@ def test_a_figure_into_a_file_is_refused(tmp_path, capsys):
 
 
 def test_the_readmes_figure_commands_run_one_after_the_other(tmp_path, monkeypatch):
-    commands = re.findall(r"^warp-paper (figure [^#\n]+)", (ROOT / "README.md").read_text(), re.M)
-    assert len(commands) == 2
+    commands = re.findall(r"^warp-paper (figure (?!curve)[^#\n]+)", (ROOT / "README.md").read_text(), re.M)
+    assert len(commands) == 2  # the texture figures (figure curve reads runs: test_figure_curve.py)
     monkeypatch.chdir(tmp_path)
     outs = []
     for command in commands:

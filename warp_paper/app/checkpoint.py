@@ -11,6 +11,9 @@ never resumed with its corruption copied into new outputs:
   triangle and crack-edge counts N, M, K of the file;
 - floats are finite; indices lie in range (triangle and crack-edge nodes in [0, N), partners in
   [0, K) and paired both ways); the rest mesh passes :func:`~warp_paper.mesh.check_mesh`;
+- the curves' regions (:data:`REGION_ARRAYS`, docs/method.md section 23), where the file holds
+  them, are segments of nodes in range with finite weights, of regions of known kinds (a
+  checkpoint without them resumes without curves);
 - every key of :data:`CHECKPOINT_META` is there with its type and range (counts are integers
   >= 0, times finite and >= 0, fracture events name a node in range with a finite normal).
 """
@@ -29,10 +32,11 @@ import numpy as np
 from ..errors import CheckpointError, MeshError
 from ..files import read_npz
 from ..mesh import check_mesh
-from ..model import Control, Model, State
+from ..model import REGION_KINDS, Control, Model, Region, Regions, State
 from .state_files import crack_edge_arrays
 
-__all__ = ["CHECKPOINT_ARRAYS", "CHECKPOINT_META", "checkpoint_arrays", "load_checkpoint"]
+__all__ = ["CHECKPOINT_ARRAYS", "CHECKPOINT_META", "REGION_ARRAYS", "checkpoint_arrays", "load_checkpoint",
+           "region_arrays", "regions_from_arrays"]
 
 CHECKPOINT_ARRAYS = {
     "node_rest_position": ("float", ("N", 2)),
@@ -61,6 +65,10 @@ CHECKPOINT_META = {
 }
 """meta key -> the rule its value follows (see _META_RULES); ``stopped`` (bool) is optional."""
 
+REGION_ARRAYS = ("region_offset", "region_node", "region_weight", "region_meta")
+"""The control's :class:`~warp_paper.model.Regions`: segment offsets (R + 1,), nodes (S,), weights
+(S,) and a JSON string of [name, kind, [x, y]] per region. All or none."""
+
 _ZIP_MAGIC = b"PK\x03\x04"
 
 
@@ -71,7 +79,52 @@ def checkpoint_arrays(model: Model, control: Control, state: State) -> dict:
         **crack_edge_arrays(model.crack_edges), "node_fixed": control.node_fixed, "node_load": control.node_load,
         "node_fixed_displacement": control.node_fixed_displacement, "load_rate": np.array(control.load_rate),
         "node_position": state.node_position, "node_displacement": state.node_displacement,
+        **region_arrays(control.regions),
     }
+
+
+def region_arrays(regions: Regions | None) -> dict:
+    """The arrays a checkpoint holds for ``regions`` (none when there are none)."""
+    if regions is None:
+        return {}
+    return {"region_offset": regions.offset, "region_node": regions.node, "region_weight": regions.weight,
+            "region_meta": np.array(json.dumps([[r.name, r.kind, list(r.vector)] for r in regions.regions]))}
+
+
+def regions_from_arrays(arrays: dict, node_count: int) -> Regions | None:
+    """The :class:`~warp_paper.model.Regions` of a checkpoint's arrays, None when it holds none (one
+    written before curves were recorded); a CheckpointError says what is wrong with bad ones."""
+    present = [k for k in REGION_ARRAYS if k in arrays]
+    if not present:
+        return None
+    if len(present) != len(REGION_ARRAYS):
+        missing = ", ".join(k for k in REGION_ARRAYS if k not in present)
+        raise CheckpointError(f"holds {', '.join(present)} but not {missing}")
+    offset, node, weight = (np.asarray(arrays[k]) for k in REGION_ARRAYS[:3])
+    regions = _region_meta(arrays["region_meta"])
+    ok = (offset.shape == (len(regions) + 1,) and offset.dtype.kind == "i" and node.ndim == 1
+          and node.dtype.kind == "i" and weight.shape == node.shape and weight.dtype == np.float64
+          and offset[0] == 0 and offset[-1] == len(node) and np.all(np.diff(offset) >= 0))
+    if not ok:
+        raise CheckpointError("region_offset, region_node and region_weight do not describe segments of the regions")
+    if node.size and (node.min() < 0 or node.max() >= node_count):
+        raise CheckpointError(f"region_node holds indices outside [0, {node_count})")
+    if not (np.isfinite(weight).all() and (weight >= 0).all()):
+        raise CheckpointError("region_weight holds a negative or non-finite weight")
+    return Regions(regions, node_count, offset.astype(np.int64), node.astype(np.int64), weight)
+
+
+def _region_meta(raw: np.ndarray) -> tuple:
+    """The Regions' Region tuple from its JSON string."""
+    try:
+        regions = tuple(Region(str(name), kind, (float(v[0]), float(v[1]))) for name, kind, v in
+                        json.loads(str(raw)))
+    except (ValueError, TypeError, IndexError, OverflowError):
+        raise CheckpointError("region_meta is not a list of [name, kind, [x, y]]") from None
+    if any(r.kind not in REGION_KINDS for r in regions) or not all(np.isfinite(r.vector).all() for r in regions):
+        raise CheckpointError(f"region_meta names a kind other than {', '.join(REGION_KINDS)} or a vector that "
+                              "is not finite")
+    return regions
 
 
 def load_checkpoint(path: Path) -> dict:
@@ -83,6 +136,7 @@ def load_checkpoint(path: Path) -> dict:
         out = _read(path)
         _check_arrays(out)
         out["meta"] = _check_meta(out["meta"], len(out["node_rest_position"]))
+        out["regions"] = regions_from_arrays(out, len(out["node_rest_position"]))
     except CheckpointError as exc:
         raise CheckpointError(f"{where}: {exc}") from None
     return out

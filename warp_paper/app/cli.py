@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 from ..errors import InputError, MeshError, SimulationError
 from ..version import __version__
 from .arguments import add_scenario_options, scenario_from_args
+from .log import LEVELS, level_of
+from .log import configure as configure_logging
 from .sweep import add_sweep_options
 
 __all__ = ["main", "build_parser"]
@@ -59,18 +60,35 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--steps-per-frame", type=int, default=1)
     _add_overlay_option(view)
 
-    fig = sub.add_parser("figure", help="the paper's texture figures: noise comparison, a prescribed cut at two "
-                                        "resolutions")
-    fig.add_argument("name", choices=["noise", "prescribed-cut", "mesh-independence"],
+    fig = sub.add_parser("figure", help="the paper's texture figures (noise comparison, a prescribed cut at two "
+                                        "resolutions) and load-displacement curves of runs")
+    fig.add_argument("name", choices=["noise", "prescribed-cut", "mesh-independence", "curve"],
                      help="noise: the paper's noise comparison; prescribed-cut (formerly mesh-independence): one "
-                          "drawn cut rendered from an 8 x 8 and a 24 x 24 grid")
-    fig.add_argument("--out", type=Path, required=True, help="directory for the figure's files (others there are kept)")
+                          "drawn cut rendered from an 8 x 8 and a 24 x 24 grid; curve: load against displacement "
+                          "of the runs RUN_DIR ..., fracture events marked")
+    fig.add_argument("runs", nargs="*", type=Path, metavar="RUN_DIR", help="curve: the --out directories of runs")
+    fig.add_argument("--out", type=Path, required=True,
+                     help="directory for the figure's files (others there are kept); curve: the image file "
+                          "(.png, .svg, .pdf), its data beside it with .json")
+    fig.add_argument("--region", help="curve: the load region to follow, e.g. load.loads[1] (default: the first)")
     fig.add_argument("--overwrite", action="store_true", help="replace this figure's files in --out")
 
     sweep = sub.add_parser("sweep", help="run the product of --vary lists, one run each, on Dask (sweep.py)")
     add_scenario_options(sweep)
     add_sweep_options(sweep)
+    _add_log_options(parser, top=True)
+    for command in sub.choices.values():  # also after the command: warp-paper run ... -v
+        _add_log_options(command, top=False)
     return parser
+
+
+def _add_log_options(p: argparse.ArgumentParser, top: bool) -> None:
+    """-v/--verbose and --log-level (log.py); a command's own copies set nothing unless given."""
+    unset = {} if top else {"default": argparse.SUPPRESS}
+    p.add_argument("-v", "--verbose", action="count", **(unset or {"default": 0}),
+                   help="log more to stderr: -v each fracture and the run's outputs, -vv each step's timings")
+    p.add_argument("--log-level", type=str.lower, choices=LEVELS, metavar="LEVEL", **unset,
+                   help=f"log messages of LEVEL and above ({', '.join(LEVELS)}; default warning)")
 
 
 def _add_overlay_option(p: argparse.ArgumentParser) -> None:
@@ -92,32 +110,6 @@ def _add_output_options(p: argparse.ArgumentParser, inherit: bool = False) -> No
     p.add_argument("--overwrite", action="store_true",
                    help="replace warp-paper's earlier output in --out (only a directory warp-paper made)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-
-
-class Progress:
-    """A one-line progress bar on stderr, shown once a run has taken more than a second."""
-
-    def __init__(self, total: int, enabled: bool = True):
-        self.total, self.enabled = total, enabled
-        self.start = time.perf_counter()
-        self.last = 0.0
-        self.tty = sys.stderr.isatty()
-
-    def __call__(self, run) -> None:
-        now = time.perf_counter() - self.start
-        if not self.enabled or now < 1.0 or (now - self.last < (0.1 if self.tty else 5.0)):
-            return
-        self.last = now
-        sim = run.simulator
-        done = sim.state.step
-        bar = "#" * int(30 * done / max(self.total, 1))
-        line = (f"[{bar:<30}] step {done}/{self.total}  events {len(sim.events)}  nodes {sim.model.node_count}  "
-                f"{len(run.steps) / max(now, 1e-9):.1f} steps/s")
-        print(("\r" + line) if self.tty else line, end="" if self.tty else "\n", file=sys.stderr, flush=True)
-
-    def close(self) -> None:
-        if self.enabled and self.tty and self.last:
-            print(file=sys.stderr)
 
 
 def cmd_run(args) -> int:
@@ -145,9 +137,10 @@ def _export_formats(text: str, unset):
 
 
 def _execute(run, args) -> int:
+    from ..simulation.progress import RunProgress
     from .interrupt import EXIT_INTERRUPTED, interrupted_line, stopping_on_signals
 
-    progress = Progress(run.scenario.steps, enabled=not args.quiet)
+    progress = RunProgress(run.scenario.steps, initial=run.simulator.state.step, enabled=not args.quiet)
     try:
         with stopping_on_signals(run):
             summary = run.execute(progress)
@@ -232,6 +225,13 @@ def cmd_figure(args) -> int:
     from . import figures_cli
     from .outdir import claim
 
+    if args.name == "curve":
+        from .figure_curve import run_curve_figure
+
+        return run_curve_figure(args.runs, args.out, args.region, args.overwrite)
+    if args.runs or args.region is not None:
+        what = f"RUN_DIR {str(args.runs[0])!r}" if args.runs else "--region"
+        raise InputError(f"figure {args.name} takes no {what} (only figure curve reads runs)")
     # A figure's own files are checked before the claim, so a refused figure touches nothing.
     figures_cli.check_out_dir(Path(args.out), figures_cli.figure_files(args.name), args.overwrite)
     with claim(args.out, "figure", args.argv, overwrite=args.overwrite):
@@ -260,6 +260,7 @@ def main(argv=None) -> int:
     except SystemExit as exc:  # argparse: --help (0), or a bad option (2) after printing its one line
         return exc.code
     args.argv = argv
+    configure_logging(level_of(args.verbose, args.log_level))
     if args.command in WARP_COMMANDS:
         from .warp_init import init_warp
 

@@ -97,6 +97,30 @@ class Scenario:
 
         return Simulator(self.model, self.control, self.settings.run, self.settings.solver)
 
+    @classmethod
+    def load(cls, name_or_path: str | Path = DEFAULT_SCENARIO, **tables) -> "Scenario":
+        """A preset by name, or a TOML file (a Path, or a str ending in .toml or holding a /), with
+        keys replaced per table: ``Scenario.load("pull-apart", mesh={"grid": 12},
+        run={"mode": "elastic"})``. Every key is checked as ``--set`` checks it and the whole
+        configuration as :func:`build` does; an InputError names what is wrong."""
+        text = str(name_or_path)
+        as_file = isinstance(name_or_path, Path) or text.endswith(".toml") or "/" in text
+        name, config = load_config(None, name_or_path) if as_file else load_config(text)
+        config = copy.deepcopy(config)
+        for table, keys in tables.items():
+            _check_key(table)
+            if not isinstance(keys, dict):
+                raise InputError(f"Scenario.load({table}=...) takes a dict of keys, e.g. {{'grid': 12}}; got {keys!r}")
+            for key, value in keys.items():
+                _check_key(table, key)
+                config.setdefault(table, {})[key] = value
+        return build(name, config)
+
+    def __repr__(self) -> str:
+        run = self.settings.run
+        return (f"Scenario({self.name!r}: {self.model.node_count} nodes, {self.model.tri_count} triangles, "
+                f"{run.element} {run.mode} mode, {run.steps} steps until {run.until})")
+
 
 def _preset_dir():
     return resources.files("warp_paper.app.scenarios")

@@ -1,8 +1,9 @@
 """Which software and which machine produced a result.
 
-:func:`provenance` is recorded under ``"provenance"`` in every run's ``summary.json`` and read
-back by the sweep's table (``warp_paper/app/sweep.py``), so every number can be traced to the
-versions, the commit and the device that made it. Versions come from the installed
+:func:`provenance` is recorded under ``"provenance"`` in every run's ``summary.json`` and in every
+state file it writes (a JSON string), and read back by the sweep's table
+(``warp_paper/app/sweep.py``), so every number can be traced to the versions, the commit, the
+device and the solver that made it. Versions come from the installed
 distributions' metadata (no package is imported to ask); a package that is not installed gives
 None. The git commit is known only when warp-paper runs from a git checkout of itself.
 """
@@ -25,10 +26,10 @@ GIT_TIMEOUT_S = 5.0
 """A git call slower than this (a hung network file system) gives no commit rather than a stall."""
 
 
-def provenance(device=None) -> dict:
+def provenance(device=None, solver: Optional[str] = None) -> dict:
     """warp-paper's version and git commit, Python's and each dependency's version (None when not
-    installed), and ``device`` (a ``wp.Device``; None when not given) by its alias ('cpu',
-    'cuda:0') and the name of its hardware."""
+    installed), ``device`` (a ``wp.Device``; None when not given) by its alias ('cpu', 'cuda:0')
+    and the name of its hardware, and the linear solver the run chose (None when not given)."""
     from ..version import __version__
 
     commit, dirty = git_commit()
@@ -36,7 +37,7 @@ def provenance(device=None) -> dict:
            "python": platform.python_version()}
     out.update({key: _version(dist) for key, dist in DISTRIBUTIONS.items()})
     out.update({"device": device.alias if device else None, "device_name": device_name(device) if device else None,
-                "host": platform.node() or None})
+                "host": platform.node() or None, "solver": solver})
     return out
 
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..mesh import Mesh
-from ..model import DEFAULT_LOAD_RATE, Control
+from ..model import DEFAULT_LOAD_RATE, Control, Region, Regions
 from ..settings import Table, number, setting, suggest
 
 __all__ = ["BoundaryConfig", "LoadConfig", "REGION_KEYS", "select_region", "build_control", "floats"]
@@ -134,8 +134,11 @@ def build_control(boundary: BoundaryConfig, loads: LoadConfig, m: Mesh) -> Contr
     fixed = np.zeros(n, bool)
     fixed_disp = np.zeros((n, 2))
     load = np.zeros((n, 2))
+    selected = []  # (Region, its nodes) of every region, for the curves (docs/method.md section 23)
     for k, region in enumerate(boundary.fixed):
-        fixed[select_region(region, pos, edge_nodes, f"boundary.fixed[{k}]")] = True
+        nodes = select_region(region, pos, edge_nodes, f"boundary.fixed[{k}]")
+        fixed[nodes] = True
+        selected.append((Region(f"boundary.fixed[{k}]", "fixed"), nodes))
     for k, region in enumerate(loads.loads):
         where = f"load.loads[{k}]"
         nodes = select_region(region, pos, edge_nodes, where)
@@ -150,10 +153,14 @@ def build_control(boundary: BoundaryConfig, loads: LoadConfig, m: Mesh) -> Contr
             load[nodes] += vec * _traction_weights(m, nodes)[:, None]
         else:
             load[nodes] += vec
+        total = vec * len(nodes) if given[0] == "force" else vec  # a force per node: the region's sum
+        selected.append((Region(where, "displacement" if given[0] == "displacement" else "force",
+                                tuple(total.tolist())), nodes))
     if fixed.sum() < 2:
         raise InputError(f"boundary.fixed selects {int(fixed.sum())} node(s); at least two are needed to hold "
                          "the sheet (one fixed node lets it rotate)")
-    return Control(node_fixed=fixed, node_load=load, node_fixed_displacement=fixed_disp, load_rate=loads.rate)
+    return Control(node_fixed=fixed, node_load=load, node_fixed_displacement=fixed_disp, load_rate=loads.rate,
+                   regions=Regions.of(selected, n))
 
 
 def _traction_weights(m: Mesh, nodes: np.ndarray) -> np.ndarray:

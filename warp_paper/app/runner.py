@@ -9,6 +9,7 @@ uninterrupted one bit for bit.
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import json
 import platform
@@ -23,10 +24,12 @@ from ..errors import InputError, SimulationError
 from ..files import atomic_write_text, write_npz
 from ..model import Control, FractureEvent, Model, State
 from ..simulation import Simulator, SimulatorSnapshot, StepRecord
+from ..simulation.curves import record_curves
 from ..version import __version__
 from .checkpoint import checkpoint_arrays, load_checkpoint
 from .config import Scenario, build
 from .export_usd import USD_FORMATS
+from .log import LOGGER, log_run_start, log_step
 from .provenance import provenance
 from .state_files import crack_edges_from_arrays, write_state
 
@@ -95,6 +98,11 @@ class Run:
         if "png" in self.options.export:
             _check_gl()
 
+    @functools.cached_property
+    def provenance(self) -> dict:
+        """The versions, commit, device and solver of this run (summary.json and every state file)."""
+        return provenance(self.simulator.device, self.simulator.solver.name)
+
     @property
     def params(self) -> dict:
         m = self.simulator.model.material
@@ -135,6 +143,7 @@ class Run:
             from .export_usd import UsdStageWriter
 
             self.usd = UsdStageWriter.for_run(self)
+        log_run_start(self)
         t_start = time.perf_counter()
         try:
             while sim.state.step < sc.steps and not self.stopped and self.interrupted is None:
@@ -179,7 +188,9 @@ class Run:
         return {"usd": str(path)}
 
     def _write_summary(self, summary: dict) -> None:
-        atomic_write_text(Path(self.options.out_dir) / "summary.json", json.dumps(summary, indent=1))
+        path = Path(self.options.out_dir) / "summary.json"
+        atomic_write_text(path, json.dumps(summary, indent=1))
+        LOGGER.info("wrote %s (%d steps, %d fracture events)", path, summary["steps_run"], len(summary["events"]))
 
     def _open_frames(self) -> None:
         """The PNG frame writer (an EGL context), opened before the first step so that a machine
@@ -194,6 +205,7 @@ class Run:
             raise InputError(f"--export png: cannot create an OpenGL context ({exc})") from None
 
     def _log(self, rec: StepRecord) -> None:
+        log_step(rec)
         # Existing nodes keep their index and rest position through a rebuild.
         rest = self.simulator.model.node_rest_position
         for e in rec.events:
@@ -203,13 +215,13 @@ class Run:
         self.steps.append({"step": rec.step, "time": rec.time, "load_factor": rec.load_factor,
                            "nodes": rec.node_count, "triangles": rec.tri_count, "events": len(rec.events),
                            "detached": rec.detached_pieces, "pieces": self.simulator.piece_count(),
-                           "timings": rec.timings})
+                           "timings": rec.timings, **record_curves(rec, rest)})
 
     def _write_step(self, rec: StepRecord) -> None:
         opt = self.options
         out = Path(opt.out_dir)
         if opt.save_states:
-            write_state(out / "states" / f"step_{rec.step:05d}.npz", rec, rec.model, self.params)
+            write_state(out / "states" / f"step_{rec.step:05d}.npz", rec, rec.model, self.params, self.provenance)
         meshes = [f for f in opt.export if f in MESH_FORMATS]
         if meshes:
             from .export import write_step
@@ -236,6 +248,7 @@ class Run:
             "final": {"step": sim.state.step, "time": sim.state.time, "nodes": sim.model.node_count,
                       "triangles": sim.model.tri_count, "pieces": sim.piece_count(),
                       "crack_edges": sim.model.crack_edges.count},
+            "regions": [] if sim.control.regions is None else sim.control.regions.describe(),
             "events": self.events,
             "detached_pieces": sim.detached,
             "steps": self.steps,
@@ -245,7 +258,7 @@ class Run:
             "interrupted": self.interrupted is not None,
             **({"signal": self.interrupted, "step_dropped": self.step_dropped} if self.interrupted else {}),
             "versions": {"warp_paper": __version__, "python": platform.python_version(), "numpy": np.__version__},
-            "provenance": provenance(sim.device),
+            "provenance": self.provenance,
         }
 
     # -- checkpoints -------------------------------------------------------------------------
@@ -262,6 +275,7 @@ class Run:
         arrays["meta"] = np.array(json.dumps(meta))
         path = Path(self.options.out_dir) / "checkpoints" / f"step_{snap.state.step:05d}.npz"
         write_npz(path, arrays)
+        LOGGER.info("step %d: checkpoint %s", snap.state.step, path)
         return path
 
 
@@ -295,7 +309,7 @@ def resume(checkpoint: dict, options: RunOptions) -> Run:
     model = Model(checkpoint["node_rest_position"], checkpoint["tri_nodes"], scenario.model.material,
                   crack_edges_from_arrays(checkpoint))
     control = Control(checkpoint["node_fixed"], checkpoint["node_load"], checkpoint["node_fixed_displacement"],
-                      float(checkpoint["load_rate"]))
+                      float(checkpoint["load_rate"]), checkpoint["regions"])
     state = State(checkpoint["node_position"], checkpoint["node_displacement"], time=meta["state_time"],
                   step=meta["state_step"])
     events = tuple((s, FractureEvent(e["node"], tuple(e["normal"]), e["eigenvalue"])) for s, e in meta["sim_events"])

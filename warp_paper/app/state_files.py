@@ -17,6 +17,7 @@ State file schema (``OUT/states/step_00000.npz``), one per analysed step:
 | fracture_normal | (k, 2) f8 | their crack normals |
 | crack_edge_nodes, crack_edge_partner, crack_edge_crack, crack_edge_arc | | crack edges of the model analysed |
 | params | () str | JSON: E, A, t, nu, tau, model, mode, step, time, load_factor |
+| provenance | () str | JSON: versions, git commit, device and solver (warp_paper/app/provenance.py) |
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ __all__ = ["STATE_ARRAYS", "write_state", "read_state", "crack_edge_arrays", "cr
 STATE_ARRAYS = (
     "node_position", "node_rest_position", "tri_nodes", "node_fixed", "node_load", "node_displacement",
     "tri_stress", "tri_stress_tensile", "tri_stress_compressive", "node_force_tensile",
-    "node_force_compressive", "node_separation", "fracture_node", "fracture_normal", "params",
+    "node_force_compressive", "node_separation", "fracture_node", "fracture_normal", "params", "provenance",
 )
 
 
@@ -51,8 +52,9 @@ def crack_edges_from_arrays(arrays: dict) -> CrackEdges:
                       arrays["crack_edge_arc"])
 
 
-def state_arrays(record: StepRecord, model: Model, params: dict) -> dict:
-    """The arrays of one state file (see the module docstring)."""
+def state_arrays(record: StepRecord, model: Model, params: dict, provenance: dict) -> dict:
+    """The arrays of one state file (see the module docstring); ``provenance`` as
+    :func:`~warp_paper.app.provenance.provenance` gives it for the run."""
     s = record.state
     f8 = lambda a: np.asarray(a, dtype=np.float64)  # noqa: E731  (float32 runs too: the schema is f8)
     return {
@@ -67,17 +69,21 @@ def state_arrays(record: StepRecord, model: Model, params: dict) -> dict:
         **crack_edge_arrays(model.crack_edges),
         "params": np.array(json.dumps(dict(params, step=record.step, time=record.time,
                                            load_factor=record.load_factor))),
+        "provenance": np.array(json.dumps(provenance)),
     }
 
 
-def write_state(path: Path, record: StepRecord, model: Model, params: dict) -> None:
+def write_state(path: Path, record: StepRecord, model: Model, params: dict, provenance: dict) -> None:
     """Write one step's state file atomically. ``model`` is the model that step analysed."""
-    write_npz(path, state_arrays(record, model, params))
+    write_npz(path, state_arrays(record, model, params, provenance))
 
 
 def read_state(path: Path) -> dict:
-    """A state file as a dict of arrays (``params`` decoded from JSON); never unpickles."""
+    """A state file as a dict of arrays (``params`` and ``provenance`` decoded from JSON; a file
+    written before provenance was recorded has none); never unpickles."""
     out = read_npz(path)
-    out["params"] = json.loads(str(out["params"]))
+    for key in ("params", "provenance"):
+        if key in out:
+            out[key] = json.loads(str(out[key]))
     return out
 

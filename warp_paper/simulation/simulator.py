@@ -30,11 +30,13 @@ from ..fracture.analysis import AnalysisResult, FractureAnalysis
 from ..fracture.criteria import make_criterion
 from ..fracture.rebuild import rebuild
 from ..fracture.selection import select_events
-from ..model import Control, FractureEvent, Model, NodeMap, State
+from ..model import Control, FractureEvent, Model, NodeMap, Regions, State
 from ..solvers import SolverConfig, SolveResult, make_solver
 from ..solvers.base import LinearSystem
 from .config import GPU_SOLVER_FROM, RunConfig, check_until
+from .display import picture, record_text, simulator_text
 from .modes import MODES, StepFrame
+from .progress import RunProgress
 from .topology_cache import TopologyCache
 
 __all__ = ["Simulator", "StepRecord", "SimulatorSnapshot", "default_solver"]
@@ -56,6 +58,14 @@ class StepRecord:
     detached_pieces: list = field(default_factory=list)
     timings: dict = field(default_factory=dict)
     model: Optional[Model] = None
+    regions: Optional[Regions] = None  # the control's regions, on the analysed numbering (curves.py)
+
+    def __repr__(self) -> str:
+        return record_text(self)
+
+    def _repr_png_(self) -> Optional[bytes]:
+        """Jupyter's picture of the analysed state with its stress (display.py); None without its model."""
+        return picture(self)
 
 
 @dataclass(frozen=True)
@@ -279,7 +289,8 @@ class Simulator:
         state = State(node_position=mode.recorded_position(frame.x), node_displacement=shown, time=s.time,
                       step=s.step, analysis=result)
         return StepRecord(s.step, s.time, frame.load_factor, self.model.node_count, self.model.tri_count, state,
-                          events, frame.node_load, self.control.node_fixed.copy(), list(detached), timings)
+                          events, frame.node_load, self.control.node_fixed.copy(), list(detached), timings,
+                          regions=self.control.regions)
 
     # -- the load --------------------------------------------------------------------------------
     def _load(self, lam: float) -> np.ndarray:
@@ -356,18 +367,30 @@ class Simulator:
         return node_map
 
     # -- runs ------------------------------------------------------------------------------------
-    def run(self, steps: int, until: str = "steps", callback=None) -> list[StepRecord]:
+    def run(self, steps: int, until: str = "steps", callback=None, progress: bool = False,
+            keep_model: bool = True) -> list[StepRecord]:
         """Step ``steps`` times (until='steps'), or stop early once the sheet has separated into
-        pieces (until='separated') or no node fractured in a step (until='events')."""
+        pieces (until='separated') or no node fractured in a step (until='events'); returns the
+        records. progress: a progress bar (progress.py: a widget in a notebook, text on a
+        terminal). keep_model: each record keeps a copy of the model it analysed. Unlike one
+        :meth:`step`, whose caller still has the model the record refers to, a run rebuilds the
+        mesh under the records it returns: without its model a record's per-triangle and per-node
+        arrays index a mesh that no longer exists, and it cannot be drawn or written as a state
+        file."""
         check_until("run.until", until)
+        bar = RunProgress(self.state.step + steps, initial=self.state.step, enabled=progress)
         records = []
-        for _ in range(steps):
-            rec = self.step()
-            records.append(rec)
-            if callback is not None:
-                callback(rec)
-            if self.stops(rec, until):
-                break
+        try:
+            for _ in range(steps):
+                rec = self.step(keep_model=keep_model)
+                records.append(rec)
+                bar.update(self)
+                if callback is not None:
+                    callback(rec)
+                if self.stops(rec, until):
+                    break
+        finally:
+            bar.close()
         return records
 
     def stops(self, record: StepRecord, until: str) -> bool:
@@ -377,3 +400,10 @@ class Simulator:
 
     def piece_count(self) -> int:
         return int(self.topology.piece_labels(self.model).max()) + 1
+
+    def __repr__(self) -> str:
+        return simulator_text(self)
+
+    def _repr_png_(self) -> Optional[bytes]:
+        """Jupyter's picture of the sheet now (display.py)."""
+        return picture(self)
