@@ -3,7 +3,8 @@
 Each case is one ``warp-paper run`` (or ``resume``) command line, run in-process into a fresh
 directory with ``--save-states``. Its digest is the SHA-256 of every array of every state file
 and checkpoint (name, dtype, shape and bytes), and of the deterministic parts of summary.json
-and of each checkpoint's metadata (events, per-step counts, final counts; never timings). The
+and of each checkpoint's metadata (events, per-step counts and curves, final counts; never timings,
+nor the state files' provenance, which names the commit and the host). The
 cases cover every preset (reduced in size, torn several times), both modes, both elements, each
 solver, float32, the fixed-order force sums, the scaled criterion, prescribed displacements,
 several events per step, a run stopped by ``--until separated``, and checkpoints with a resume.
@@ -100,6 +101,10 @@ def run_cases(root: Path, main, cholmod_options) -> dict:
     return digests
 
 
+VOLATILE_ARRAYS = ("provenance",)
+"""Arrays of a state file that name the machine and the commit that made it, not a result."""
+
+
 def array_digest(name: str, array: np.ndarray) -> str:
     h = hashlib.sha256()
     h.update(f"{name}|{array.dtype.str}|{array.shape}|".encode())
@@ -115,6 +120,8 @@ def _npz_digest(path: Path) -> dict:
     out = {}
     with np.load(path, allow_pickle=False) as data:
         for key in sorted(data.files):
+            if key in VOLATILE_ARRAYS:
+                continue
             if key == "meta":
                 meta = json.loads(str(data[key]))
                 out["meta"] = _json_digest({k: meta[k] for k in ("sim_events", "detached", "state_time",
