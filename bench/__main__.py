@@ -12,7 +12,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from bench.common import add_results_option  # noqa: E402
 
-NAMES = ["kernels", "solve", "amg", "analysis", "step", "rebuild", "noise", "viewer", "scaling"]
+NAMES = ["kernels", "solve", "amg", "analysis", "step", "rebuild", "noise", "viewer", "curves", "scaling"]
 
 
 def main(argv=None) -> None:
