@@ -16,7 +16,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench.common import grid_side, machine, median_time, print_table, write_results  # noqa: E402
+from bench.common import add_results_option, grid_side, machine, median_time, print_table, write_results  # noqa: E402
 
 
 def measure(triangles: float, device: str, repeat: int) -> dict:
@@ -52,6 +52,7 @@ def main(argv=None) -> None:
     ap.add_argument("--triangles", default="2e5,1e6")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--repeat", type=int, default=21)
+    add_results_option(ap)
     args = ap.parse_args(argv)
     rows = [measure(float(t), args.device, args.repeat) for t in args.triangles.split(",")]
     table = print_table(rows, [("triangles", "triangles", "d"), ("check_ms", "check ms", ".3f"),
@@ -59,7 +60,8 @@ def main(argv=None) -> None:
                                ("evaluate_ms", "analysis ms", ".2f"), ("step_ms", "step ms", ".1f"),
                                ("check_of_step", "check / step", ".2%")])
     dev = "cuda" if args.device.startswith("cuda") else "cpu"
-    write_results(f"finite_{dev}", {"machine": machine(args.device), "repeat": args.repeat, "rows": rows}, table)
+    write_results(f"finite_{dev}", {"machine": machine(args.device), "repeat": args.repeat, "rows": rows}, table,
+                  results=args.results)
 
 
 if __name__ == "__main__":

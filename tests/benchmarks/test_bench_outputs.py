@@ -48,3 +48,12 @@ def test_warp_paper_has_no_bench_command_to_run_stray_files(tmp_path):
                          text=True, env=env, timeout=120)
     assert out.returncode == 2 and "invalid choice: 'bench'" in out.stderr
     assert not marker.exists()
+
+
+def test_bench_finite_takes_a_results_directory(tmp_path):
+    cmd = [sys.executable, str(ROOT / "bench" / "bench_finite.py"), "--triangles", "500", "--repeat", "3",
+           "--results", str(tmp_path / "r")]
+    out = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    rows = json.loads((tmp_path / "r" / "finite_cpu.json").read_text())["rows"]
+    assert len(rows) == 1 and rows[0]["check_ms"] > 0 and rows[0]["triangles"] >= 500
