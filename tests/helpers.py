@@ -20,12 +20,24 @@ PAPER_PULL_APART = ('run.mode="paper"', 'run.element="truss"', 'run.criterion="p
 separation-tensor criterion): the data-path and solver tests need a scene that tears at once and
 every step, and the presets moved to the material criterion, which tears later and all at once."""
 
+PULL_APART_TOTAL_FORCE = ('load.loads=[{edge="top", box=[0.0, 0.0, 0.0999, 0.2], total_force=[-8.0, 0.0]}, '
+                          '{edge="top", box=[0.1001, 0.0, 0.2, 0.2], total_force=[8.0, 0.0]}]')
+"""The pull-apart preset's loads before it pulled by tractions: 8 N shared by the nodes of each half
+of the top edge (each node in one region, so a region's nodes carry exactly its load)."""
+
 PAPER_PULL_APART_FLAGS = ("--mode", "paper", "--model", "truss", "--set", "run.criterion=paper")
 """The same as command-line flags."""
 
 PAPER_CRITERION = ('run.criterion="paper"', 'run.propagation="step"')
 """The other presets under the paper's criterion, one event per step (the scenes the solver tests
 were written for)."""
+
+CENTER_CRACK_PAPER = (*PAPER_CRITERION, "run.dt=0.02")
+"""The center-crack preset as it was before the material criterion: the paper's criterion, one
+event per step, 0.02 s steps (the scene the curve tests were written for, torn step by step)."""
+
+CENTER_CRACK_PAPER_FLAGS = tuple(flag for s in CENTER_CRACK_PAPER for flag in ("--set", s))
+"""The same as command-line flags."""
 
 
 def make_scenario(name: str, *sets: str, **keys) -> Scenario:

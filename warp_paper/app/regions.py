@@ -19,7 +19,7 @@ from ..errors import InputError
 from ..fem.constraints import piece_held_by_dofs
 from ..fem.traction import clip_to_region, traction_loads
 from ..mesh import Mesh
-from ..model import DEFAULT_LOAD_RATE, Control
+from ..model import DEFAULT_LOAD_RATE, Control, Region, Regions
 from ..settings import Table, number, setting, suggest
 
 __all__ = ["BoundaryConfig", "LoadConfig", "REGION_KEYS", "DOFS", "select_region", "build_control", "floats"]
@@ -158,9 +158,11 @@ def build_control(boundary: BoundaryConfig, loads: LoadConfig, m: Mesh) -> Contr
     fixed = np.zeros((n, 2), bool)  # per DOF: a region with dofs = "x" or "y" is a roller
     fixed_disp = np.zeros((n, 2))
     load = np.zeros((n, 2))
+    selected = []  # (Region, its nodes) of every region, for the curves (docs/method.md section 23)
     for k, region in enumerate(boundary.fixed):
         nodes = select_region(region, pos, edge_nodes, f"boundary.fixed[{k}]")
         fixed[nodes] |= _region_dofs(region, f"boundary.fixed[{k}]")
+        selected.append((Region(f"boundary.fixed[{k}]", "fixed"), nodes))
     tractions = []  # (S, 6) rows (x0, y0, x1, y1, tx, ty): the edge tractions, for solves on refined meshes
     for k, region in enumerate(loads.loads):
         where = f"load.loads[{k}]"
@@ -170,9 +172,11 @@ def build_control(boundary: BoundaryConfig, loads: LoadConfig, m: Mesh) -> Contr
             raise InputError(f"{where} needs exactly one of {', '.join(LOAD_KEYS)}; got {given or 'none'}")
         vec = floats(region[given[0]], 2, f"{where}.{given[0]}")
         if given[0] == "traction":
-            segments = _region_segments(region, m, edge_nodes, where)
+            segments, ends = _region_segments(region, m, edge_nodes, where)
             tractions.append(np.column_stack([segments, np.tile(vec, (len(segments), 1))]))
             load += traction_loads(pos, m.tri_nodes, tractions[-1])
+            length = np.linalg.norm(segments[:, 2:] - segments[:, :2], axis=1).sum()
+            selected.append((Region(where, "force", tuple((vec * length).tolist())), ends))
             continue
         nodes = select_region(region, pos, edge_nodes, where)
         if given[0] == "displacement":
@@ -187,19 +191,23 @@ def build_control(boundary: BoundaryConfig, loads: LoadConfig, m: Mesh) -> Contr
                 tractions.append(np.column_stack([segments, np.tile(vec / total, (len(segments), 1))]))
         else:
             load[nodes] += vec
+        total = vec * len(nodes) if given[0] == "force" else vec  # a force per node: the region's sum
+        selected.append((Region(where, "displacement" if given[0] == "displacement" else "force",
+                                tuple(total.tolist())), nodes))
     both = int(fixed.all(axis=1).sum())
     if both < 2 and not piece_held_by_dofs(np.zeros(n, np.int64), fixed, pos)[0]:
         raise InputError(f"boundary.fixed selects {both} node(s) fixed in x and y; at least two are needed to hold "
                          "the sheet (one fixed node lets it rotate), or rollers that stop its rigid motion "
                          "(translation in x and y, and rotation)")
     return Control(node_fixed=fixed.all(axis=1), node_load=load, node_fixed_displacement=fixed_disp,
-                   load_rate=loads.rate, node_fixed_dof=fixed,
+                   load_rate=loads.rate, regions=Regions.of(selected, n), node_fixed_dof=fixed,
                    edge_traction=np.concatenate(tractions) if tractions else None)
 
 
-def _region_segments(region: dict, m: Mesh, boundary: np.ndarray, where: str) -> np.ndarray:
-    """(S, 4) the parts (x0, y0, x1, y1) of the outline's boundary edges inside a region: along its
-    edge (a side, or the whole boundary) and its nodes, clipped to its box and circle."""
+def _region_segments(region: dict, m: Mesh, boundary: np.ndarray, where: str) -> tuple:
+    """((S, 4) the parts (x0, y0, x1, y1) of the outline's boundary edges inside a region: along its
+    edge (a side, or the whole boundary) and its nodes, clipped to its box and circle; the nodes
+    that carry its load, the ends of those edges)."""
     select_region(region, m.node_position, boundary, where)  # its keys and values, checked as any region's
     a, b = m.boundary_edges()
     keep = np.ones(a.shape[0], dtype=bool)
@@ -217,7 +225,8 @@ def _region_segments(region: dict, m: Mesh, boundary: np.ndarray, where: str) ->
     if not inside.any():
         raise InputError(f"{where} = {region!r} covers no part of the boundary")
     d = q[inside] - p[inside]
-    return np.column_stack([p[inside] + lo[inside, None] * d, p[inside] + hi[inside, None] * d])
+    ends = np.unique(np.concatenate([a[inside], b[inside]]))
+    return np.column_stack([p[inside] + lo[inside, None] * d, p[inside] + hi[inside, None] * d]), ends
 
 
 def _traction_weights(m: Mesh, nodes: np.ndarray) -> tuple:
