@@ -11,7 +11,7 @@ from ..fem.device import check_device_name
 from ..fem.elements import ELEMENTS
 from ..fracture.criteria import CRITERIA
 from ..settings import Table, boolean, integer_at_least, number, one_of, optional, setting
-from ..solvers import SOLVERS
+from ..solvers import SOLVERS, check_installed
 from .modes import MODES
 
 __all__ = ["RunConfig", "UNTIL", "check_until", "GPU_SOLVER_FROM"]
@@ -30,6 +30,11 @@ def _steps(where, value):
     if value < 0:
         raise InputError(f"{where} must be >= 0, got {value}")
     return value
+
+
+def _solver(where, value):
+    """A registered solver's name whose packages are installed."""
+    return check_installed(where, one_of(*SOLVERS)(where, value))
 
 
 def _device(where, value):
@@ -62,7 +67,7 @@ class RunConfig(Table):
                          "events: stop after a step without a fracture", check_until)
     dtype: str = setting("float64", "precision of the kernels", one_of("float32", "float64"))
     solver: Optional[str] = setting(None, f"{', '.join(SOLVERS)}; unset: warp-amg on a GPU for sheets of "
-                                    f"{GPU_SOLVER_FROM} DOFs or more, cholmod otherwise", optional(one_of(*SOLVERS)))
+                                    f"{GPU_SOLVER_FROM} DOFs or more, cholmod otherwise", optional(_solver))
     device: Optional[str] = setting(None, "cpu or cuda; unset: the GPU when Warp sees one", _device)
     deterministic: Optional[bool] = setting(None, "sum nodal forces in a fixed order (bitwise reproducible); "
                                             "unset: on a GPU, where it is also the faster", optional(boolean()))

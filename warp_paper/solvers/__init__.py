@@ -3,9 +3,11 @@ module each behind one interface (:mod:`.base`: a :class:`LinearSystem` in, a
 :class:`SolveResult` out), and the registry that makes one by name.
 
 cholmod: CHOLMOD's sparse Cholesky through cholespy (CPU default), its factor kept and corrected
-after rebuilds. scipy (``spsolve``): scipy.sparse.linalg.spsolve (a reference and a peer).
-warp-cg: Warp's Jacobi-preconditioned CG on the device. warp-amg (``amg``): CG on the device with
-a multigrid preconditioner and a matrix-free fine level (the GPU path).
+after rebuilds. sksparse (``cholmod_update``): CHOLMOD through scikit-sparse (the optional
+'sksparse' extra), one symbolic analysis per pattern and rank updates for the rows a tear changes.
+scipy (``spsolve``): scipy.sparse.linalg.spsolve (a reference and a peer). warp-cg: Warp's
+Jacobi-preconditioned CG on the device. warp-amg (``amg``): CG on the device with a multigrid
+preconditioner and a matrix-free fine level (the GPU path).
 
 A new solver is one module implementing :class:`LinearSolver` (made as ``cls(device, config)``),
 one line in :data:`SOLVERS`, and its options as fields of :class:`SolverConfig`.
@@ -15,18 +17,23 @@ from __future__ import annotations
 
 import warp as wp
 
+from ..errors import InputError
+from . import cholmod_update
 from .amg import WarpAMGSolver
 from .base import LinearSolver, LinearSystem, SolveResult, SolveStats
 from .cholmod import CholmodSolver
+from .cholmod_update import CholmodUpdateSolver
 from .config import SolverConfig
 from .spsolve import ScipySolver
 from .warp_cg import WarpCGSolver
 
-__all__ = ["SOLVERS", "make_solver", "SolverConfig", "LinearSolver", "LinearSystem", "SolveResult", "SolveStats",
-           "CholmodSolver", "ScipySolver", "WarpCGSolver", "WarpAMGSolver"]
+__all__ = ["SOLVERS", "make_solver", "check_installed", "SolverConfig", "LinearSolver", "LinearSystem",
+           "SolveResult", "SolveStats", "CholmodSolver", "CholmodUpdateSolver", "ScipySolver", "WarpCGSolver",
+           "WarpAMGSolver"]
 
 SOLVERS = {
     "cholmod": CholmodSolver,
+    "sksparse": CholmodUpdateSolver,
     "scipy": ScipySolver,
     "warp-cg": WarpCGSolver,
     "warp-amg": WarpAMGSolver,
@@ -40,3 +47,11 @@ def make_solver(name: str, device: wp.Device, config: SolverConfig = SolverConfi
     if name not in SOLVERS:
         raise ValueError(f"solver must be one of {', '.join(SOLVERS)}; got {name!r}")
     return SOLVERS[name](device, config)
+
+
+def check_installed(where: str, name: str) -> str:
+    """``name`` when solver ``name`` can be made here, else InputError naming ``where`` and the
+    package to install (a solver of an optional extra whose package is missing)."""
+    if name == CholmodUpdateSolver.name and not cholmod_update.available():
+        raise InputError(f"{where}: {cholmod_update.MISSING}")
+    return name

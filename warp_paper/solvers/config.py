@@ -1,7 +1,7 @@
 """The [solver] table: the linear solvers' options a user may tune (docs/method.md section 13).
 
-Each solver reads the keys of its prefix (``cholmod_``, ``cg_`` for warp-cg, ``amg_`` for
-warp-amg); the rest of a solver's settings are constants of its module. A new solver's options
+Each solver reads the keys of its prefix (``cholmod_``, ``sksparse_``, ``cg_`` for warp-cg, ``amg_``
+for warp-amg); the rest of a solver's settings are constants of its module. A new solver's options
 are new fields here, named with its prefix.
 """
 
@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..errors import InputError
-from ..settings import Table, integer_at_least, number, one_of, setting
+from ..settings import Table, boolean, integer_at_least, number, one_of, setting
 
 __all__ = ["SolverConfig"]
 
@@ -39,6 +39,19 @@ class SolverConfig(Table):
         512, "cholmod: refactor once the rows changed since the factor exceed this many DOFs", integer_at_least(0))
     cholmod_rtol: float = setting(1e-10, "cholmod: relative residual the stale-factor CG stops at",
                                   number(positive=True))
+    sksparse_rtol: float = setting(1e-10, "sksparse: relative residual CG on the kept factor stops at",
+                                   number(positive=True))
+    sksparse_max_iterations: int = setting(100, "sksparse: CG iterations on the kept factor before it is "
+                                           "refactored", integer_at_least(1))
+    sksparse_spare_min: int = setting(64, "sksparse: spare identity slots a new analysis keeps for the DOFs tears "
+                                      "append (at least)", integer_at_least(0))
+    sksparse_spare_fraction: float = setting(1 / 64, "sksparse: spare slots as a fraction of the DOFs (the larger "
+                                             "of the two counts), in [0, 1)", _fraction)
+    sksparse_simplicial_below: int = setting(50000, "sksparse: systems of fewer DOFs get a simplicial factor, "
+                                             "larger ones a supernodal one", integer_at_least(0))
+    sksparse_adaptive: bool = setting(True, "sksparse: refactor once the kept factor's extra CG iterations have "
+                                      "cost a factorization (timed); false: only where it must, so a run is "
+                                      "bitwise independent of the machine's speed", boolean())
     cg_rtol: float = setting(1e-10, "warp-cg: relative residual CG stops at", number(positive=True))
     cg_max_iterations: int = setting(20000, "warp-cg: iterations before the solve fails", integer_at_least(1))
     amg_rtol: float = setting(1e-9, "warp-amg: relative residual CG stops at", number(positive=True))

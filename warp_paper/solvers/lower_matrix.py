@@ -1,0 +1,133 @@
+"""The reduced stiffness matrix as the lower triangle in CSC, followed through rebuilds.
+
+CHOLMOD takes a CSC matrix with one entry per (row, col), while the assembly writes a COO pattern
+with duplicates (:mod:`warp_paper.fem.pattern`). Sorting the pattern into CSC costs far more than a
+step's solve, so it is done once (:class:`LowerMatrix`) and a rebuild's new pattern is followed
+instead: the COO entries whose (row, col) is unchanged keep their CSC slot, a changed entry that
+lands on an existing slot takes it, and one that lands on a pair the CSC does not hold (rows of the
+DOFs a tear appended) is kept apart and multiplied from its COO triplet. Each step then sums the
+values into the slots (one pass over the entries) and multiplies with the symmetric CSC.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..fem.pattern import StiffnessPattern
+
+__all__ = ["LowerMatrix", "KEY"]
+
+KEY = np.int64(1) << np.int64(32)
+"""An entry (row, col) of the lower triangle is keyed col * KEY + row: keys sort column-major."""
+
+
+class LowerMatrix:
+    """Lower-triangle CSC of K_ff with a slot for every COO entry of the followed pattern.
+
+    size: DOFs the CSC spans. indptr, indices: its structure (sorted rows). slot: (nnz_coo,)
+    the CSC slot of each COO entry, or ``slots`` (one past the last) for the entries kept apart,
+    whose indices are ``apart``. The pattern's rows and cols are copied: a pattern's buffers are
+    reused by its successor (StiffnessPattern.updated).
+    """
+
+    def __init__(self, pattern: StiffnessPattern):
+        rows, cols = pattern.rows.astype(np.int64), pattern.cols.astype(np.int64)
+        key = cols * KEY + rows
+        order = np.argsort(key, kind="stable")
+        ordered = key[order]
+        first = np.ones(ordered.size, dtype=bool)
+        first[1:] = ordered[1:] != ordered[:-1]
+        self.slot = np.empty(key.size, dtype=np.int64)
+        self.slot[order] = np.cumsum(first) - 1
+        self._rows, self._cols = pattern.rows.copy(), pattern.cols.copy()
+        self.apart = np.zeros(0, dtype=np.int64)
+        self._structure(ordered[first], pattern.free_count)
+
+    def _structure(self, keys: np.ndarray, n: int) -> None:
+        """CSC structure of the sorted unique ``keys`` over ``n`` columns."""
+        self._keys, self.size, self.slots = keys, n, int(keys.size)
+        self.indices = (keys % KEY).astype(np.int32)
+        self.indptr = np.zeros(n + 1, dtype=np.int32)
+        np.cumsum(np.bincount((keys // KEY).astype(np.int64), minlength=n), out=self.indptr[1:])
+        self._diagonal = self.indptr[:-1].astype(np.int64)  # each column's first row is its own
+
+    def merge(self, n: int) -> None:
+        """Give the entries kept apart slots of their own, for a CSC over ``n`` DOFs: a merge of
+        their few keys into the sorted ones, and one pass to renumber the slots."""
+        if not self.apart.size and n == self.size:
+            return
+        apart_key = self._cols[self.apart].astype(np.int64) * KEY + self._rows[self.apart]
+        added = np.unique(apart_key)  # none is in _keys: that is why they were kept apart
+        keys = np.insert(self._keys, np.searchsorted(self._keys, added), added)
+        renumber = np.searchsorted(keys, self._keys)
+        held = self.slot < self.slots
+        self.slot[held] = renumber[self.slot[held]]
+        self.slot[self.apart] = np.searchsorted(keys, apart_key)
+        self.apart = np.zeros(0, dtype=np.int64)
+        self._structure(keys, n)
+
+    def follow(self, pattern: StiffnessPattern) -> None:
+        """Take ``pattern``, a rebuild's successor (entries changed or appended, DOFs appended).
+        ValueError for one that is not (fewer entries or DOFs, or most entries renumbered, as
+        after a piece left the solve): build a new LowerMatrix for it."""
+        m_old, m = self._rows.shape[0], pattern.nnz
+        if m < m_old or pattern.free_count < self.size:
+            raise ValueError("the pattern is no successor of the followed one; build a new LowerMatrix")
+        rows, cols = pattern.rows, pattern.cols
+        changed = np.flatnonzero((rows[:m_old] != self._rows) | (cols[:m_old] != self._cols))
+        if changed.size > m_old // 4:
+            raise ValueError("most entries of the pattern changed; build a new LowerMatrix")
+        changed = np.concatenate([changed, np.arange(m_old, m)])
+        if changed.size == 0:
+            return
+        if m > m_old:
+            self._rows = np.concatenate([self._rows, rows[m_old:]])
+            self._cols = np.concatenate([self._cols, cols[m_old:]])
+            self.slot = np.concatenate([self.slot, np.zeros(m - m_old, dtype=np.int64)])
+        self._rows[changed], self._cols[changed] = rows[changed], cols[changed]
+        key = cols[changed].astype(np.int64) * KEY + rows[changed]
+        at = np.minimum(np.searchsorted(self._keys, key), self.slots - 1)
+        held = self._keys[at] == key
+        self.slot[changed] = np.where(held, at, self.slots)
+        self.apart = np.flatnonzero(self.slot == self.slots)
+
+    @property
+    def apart_count(self) -> int:
+        return int(self.apart.size)
+
+    def csc(self, values: np.ndarray, size: int | None = None, spare_diagonal: float | None = None):
+        """The lower CSC with ``values`` summed into their slots, of ``size`` DOFs (>= self.size:
+        the columns past self.size are empty, or hold ``spare_diagonal`` on their diagonal)."""
+        n = self.size if size is None else size
+        data = np.bincount(self.slot, weights=values, minlength=self.slots + 1)[: self.slots]
+        indptr, indices = self.indptr, self.indices
+        if n > self.size:
+            extra = n - self.size
+            if spare_diagonal is None:
+                indptr = np.concatenate([indptr, np.full(extra, indptr[-1], dtype=np.int32)])
+            else:
+                indptr = np.concatenate([indptr, indptr[-1] + np.arange(1, extra + 1, dtype=np.int32)])
+                indices = np.concatenate([indices, np.arange(self.size, n, dtype=np.int32)])
+                data = np.concatenate([data, np.full(extra, spare_diagonal)])
+        return sp.csc_matrix((data, indices, indptr), shape=(n, n))
+
+    def product(self, values: np.ndarray, n: int):
+        """x -> K_ff x for the followed pattern's ``values``, with n = its free count."""
+        lower = self.csc(values, max(n, self.size))
+        diagonal = np.zeros(lower.shape[0])
+        diagonal[: self.size] = lower.data[self._diagonal]
+        upper = lower.T
+        apart = self.apart
+        r, c, v = self._rows[apart].astype(np.int64), self._cols[apart].astype(np.int64), values[apart]
+        off = r != c
+
+        def multiply(x):
+            xp = x if lower.shape[0] == n else np.concatenate([x, np.zeros(lower.shape[0] - n)])
+            y = lower @ xp + upper @ xp - diagonal * xp
+            if apart.size:
+                y += np.bincount(r, weights=v * xp[c], minlength=y.size)
+                y += np.bincount(c[off], weights=v[off] * xp[r[off]], minlength=y.size)
+            return y[:n]
+
+        return multiply
