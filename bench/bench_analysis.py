@@ -38,10 +38,11 @@ def simulator(grid: int, mode: str, device: str, solver: str | None = None, dtyp
 
 
 def solver_phases(stats) -> dict:
-    """Seconds of the last solve's phases where the solver times them (warp-amg), else none."""
+    """Seconds of the last solve's phases where the solver times them (warp-amg, sksparse), else none."""
     from warp_paper.solvers.amg import AMGStats
+    from warp_paper.solvers.cholmod_update import UpdateStats
 
-    return stats.last_phases if isinstance(stats, AMGStats) else {}
+    return stats.last_phases if isinstance(stats, (AMGStats, UpdateStats)) else {}
 
 
 def tear_every_step(sim, first) -> tuple[int, float]:

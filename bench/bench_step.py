@@ -25,6 +25,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from bench.common import SizeMemory, add_results_option, machine, print_table, write_results  # noqa: E402
+from warp_paper.solvers import SOLVERS  # noqa: E402
 
 GRIDS = [8, 12, 16, 20, 24, 100, 317, 708, 1000]
 PAPER_SECONDS = {8: 0.7, 12: 1.8, 16: 4.9, 20: 12.2, 24: 22.2}  # docs/method.md section 9
@@ -94,7 +95,7 @@ def main(argv=None) -> None:
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--grids")
     ap.add_argument("--no-peers", action="store_true")
-    ap.add_argument("--solver", choices=["cholmod", "scipy", "warp-cg", "warp-amg"], help="default: cholmod")
+    ap.add_argument("--solver", choices=list(SOLVERS), help="default: the run's (run.solver unset)")
     ap.add_argument("--sweeps", type=int, help="warp-amg: fine-level Jacobi sweeps per side of the V-cycle")
     ap.add_argument("--amg-precision", choices=["float32", "float64"],
                     help="warp-amg: the hierarchy matrices' value precision (default: the solver's, float32)")

@@ -22,6 +22,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench.bench_analysis import simulator, solver_phases, tear_every_step  # noqa: E402
 from bench.common import add_results_option, machine, write_results  # noqa: E402
+from warp_paper.solvers import SOLVERS  # noqa: E402
 
 
 def profile(grid: int, steps: int, device: str, solver: str | None, top: int) -> tuple[dict, str]:
@@ -69,7 +70,7 @@ def main(argv=None) -> None:
     ap.add_argument("--grid", type=int, default=708)
     ap.add_argument("--steps", type=int, default=4)
     ap.add_argument("--device", default="cpu")
-    ap.add_argument("--solver", choices=["cholmod", "scipy", "warp-cg", "warp-amg"])
+    ap.add_argument("--solver", choices=list(SOLVERS))
     ap.add_argument("--top", type=int, default=30)
     add_results_option(ap)
     args = ap.parse_args(argv)
