@@ -50,11 +50,12 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
     first = sim.step()
     first_s = time.perf_counter() - t0
     ours_node, ours_value = tear_every_step(sim, first)
-    times, phases, events, iterations = [], {}, 0, []
+    times, cpu_times, phases, events, iterations = [], [], {}, 0, []
     for _ in range(steps):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         rec = sim.step()
         times.append(time.perf_counter() - t0)
+        cpu_times.append(time.process_time() - c0)
         events += len(rec.events)
         iterations.append(sim.solver.stats.last_iterations)
         for k, v in solver_phases(sim.solver.stats).items():
@@ -63,7 +64,8 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
             phases.setdefault(k, []).append(v)
         del rec  # as the runner does: an unread record copies nothing to the host
     row = {"grid": grid, "nodes": first.node_count, "triangles": first.tri_count, "steps": steps, "events": events,
-           "step_ms": 1e3 * statistics.median(times), "first_step_s": first_s,
+           "step_ms": 1e3 * statistics.median(times), "step_cpu_ms": 1e3 * statistics.median(cpu_times),
+           "first_step_s": first_s,
            **{f"{k}_ms": 1e3 * statistics.median(v) for k, v in phases.items()},
            **memory.row(first.tri_count), "paper_s": PAPER_SECONDS.get(grid), "solver": sim.solver.name,
            "iterations": statistics.median(iterations), "iterations_max": max(iterations)}
@@ -137,6 +139,7 @@ def main(argv=None) -> None:
         print(f"  {grid} x {grid}: {rows[-1]['step_ms']:.2f} ms/step", file=sys.stderr, flush=True)
     table = print_table(rows, [
         ("grid", "grid", "d"), ("triangles", "triangles", "d"), ("step_ms", "step ms", ".3f"),
+        ("step_cpu_ms", "step CPU ms", ".3f"),
         ("prepare_ms", "prepare", ".3f"), ("assemble_ms", "assemble", ".3f"), ("solve_ms", "solve", ".3f"),
         ("iterations", "CG its", ".0f"),
         ("kernels_ms", "kernels", ".3f"),
