@@ -33,7 +33,8 @@ LOOP_PEER_MAX, VECTOR_PEER_MAX = 24, 317
 
 
 def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None = None,
-           sweeps: int | None = None, dtype: str = "float64", amg_precision: str | None = None) -> dict:
+           sweeps: int | None = None, dtype: str = "float64", amg_precision: str | None = None,
+           sets: tuple = ()) -> dict:
     import warp as wp
 
     import warp_paper.simulation  # noqa: F401  (loaded before the baseline, as are NumPy and Warp)
@@ -45,6 +46,7 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
     memory = SizeMemory()
     amg = [f"solver.amg_sweeps={sweeps}"] if sweeps is not None else []
     amg += [f'solver.amg_precision="{amg_precision}"'] if amg_precision is not None else []
+    amg += list(sets)
     sim = simulator(grid, "paper", device, solver, dtype, amg)
     t0 = time.perf_counter()
     first = sim.step()
@@ -103,6 +105,8 @@ def main(argv=None) -> None:
                     help="warp-amg: the hierarchy matrices' value precision (default: the solver's, float32)")
     ap.add_argument("--dtype", choices=["float64", "float32"], default="float64",
                     help="the analysis kernels' precision (the solve is float64 either way)")
+    ap.add_argument("--set", action="append", default=[], metavar="TABLE.KEY=VALUE",
+                    help="a configuration override, as warp-paper run's --set (repeatable): solver options")
     ap.add_argument("--worker", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--steps", type=int, help=argparse.SUPPRESS)
     add_results_option(ap)
@@ -113,7 +117,7 @@ def main(argv=None) -> None:
         ap.error("--amg-precision needs --solver warp-amg")
     if args.worker:
         print("RESULT " + json.dumps(worker(args.worker, args.steps, args.device, not args.no_peers, args.solver,
-                                            args.sweeps, args.dtype, args.amg_precision)))
+                                            args.sweeps, args.dtype, args.amg_precision, tuple(args.set))))
         return
     grids = [int(g) for g in args.grids.split(",")] if args.grids else [g for g in GRIDS if not args.quick or g <= 100]
     rows = []
@@ -130,6 +134,8 @@ def main(argv=None) -> None:
         cmd += ["--dtype", args.dtype]
         if args.amg_precision is not None:
             cmd += ["--amg-precision", args.amg_precision]
+        for override in args.set:
+            cmd += ["--set", override]
         out = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
         lines = [line for line in out.stdout.splitlines() if line.startswith("RESULT ")]
         if not lines:
@@ -155,7 +161,7 @@ def main(argv=None) -> None:
             + ("_float32" if args.dtype == "float32" else "")
             + (f"_amg{args.amg_precision}" if args.amg_precision is not None else ""))
     write_results(name, {"machine": machine(args.device), "solver": args.solver, "sweeps": args.sweeps,
-                         "amg_precision": args.amg_precision,
+                         "amg_precision": args.amg_precision, "sets": args.set,
                          "dtype": args.dtype, "rows": rows,
                          "peers_agree": agree},
                   table, results=args.results)

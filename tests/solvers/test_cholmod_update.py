@@ -215,11 +215,11 @@ def test_lower_matrix_follows_rebuilds_as_a_fresh_build(rng):
 
 def test_the_solver_table_reaches_it():
     sim = make_scenario("pull-apart", "solver.sksparse_rtol=1e-8", "solver.sksparse_spare_min=5",
-                        "solver.sksparse_adaptive=false", mesh_grid=8, run_device="cpu", run_solver="sksparse",
-                        solver_sksparse_simplicial_below=7).simulator()
+                        "solver.sksparse_adaptive=false", "solver.sksparse_refactor_after=3", mesh_grid=8,
+                        run_device="cpu", run_solver="sksparse", solver_sksparse_simplicial_below=7).simulator()
     s = sim.solver
     assert isinstance(s, CholmodUpdateSolver)
-    assert (s.rtol, s.spare_min, s.adaptive, s.simplicial_below) == (1e-8, 5, False, 7)
+    assert (s.rtol, s.spare_min, s.adaptive, s.simplicial_below, s.refactor_after) == (1e-8, 5, False, 7, 3)
 
 
 def test_without_scikit_sparse_the_solver_is_refused_with_the_package_named(monkeypatch):

@@ -1,5 +1,5 @@
 """CHOLMOD through scikit-sparse: one symbolic analysis per pattern, numeric refactorisation on it,
-and rank updates for the rows a tear changes: the solver 'sksparse' (docs/method.md section 13).
+and rank updates for the rows a tear changes: the solver 'sksparse' (docs/method.md section 13.1).
 
 The factor F is of the extended matrix [K_ff 0; 0 s I]: the reduced system followed by ``spare``
 identity slots (s: the mean diagonal of K_ff). A rebuild numbers the DOFs it appends after the old
@@ -199,9 +199,10 @@ class CholmodUpdateSolver:
     spare_fraction of the DOFs); simplicial_below, systems of fewer DOFs get a simplicial factor
     (faster to factor and to update at that size), larger ones a supernodal one (BLAS on dense
     blocks; the first update turns it simplicial, as updates need); adaptive, refactor when
-    keeping the factor has cost more than refactoring (timed), or, when False, only where it must
-    (a new prefix, no spare slot left, CG not converging), which makes the solver's path, and so
-    a run's every bit, independent of the machine's speed. ``device``: the step's Warp device
+    keeping the factor has cost more than refactoring (timed), or, when False, once CG took more
+    than refactor_after iterations and where it must (a new prefix, no spare slot left, CG not
+    converging), which makes the solver's path, and so a run's every bit, independent of the
+    machine's speed. ``device``: the step's Warp device
     (CHOLMOD runs on the host). InputError where scikit-sparse is not installed.
     """
 
@@ -213,6 +214,7 @@ class CholmodUpdateSolver:
         self.rtol, self.max_iterations = config.sksparse_rtol, config.sksparse_max_iterations
         self.spare_min, self.spare_fraction = config.sksparse_spare_min, config.sksparse_spare_fraction
         self.simplicial_below, self.adaptive = config.sksparse_simplicial_below, config.sksparse_adaptive
+        self.refactor_after = config.sksparse_refactor_after
         self.stats = UpdateStats()
         self._factor: _Factor | None = None
         self._symbolic = None  # CHOLMOD's analysis of _analysed (no numeric values)
@@ -282,8 +284,10 @@ class CholmodUpdateSolver:
         on it (a fresh factor would need about as many) are the factor's staleness: refactor once
         they have cost a factorization. A solve that cost a factorization on its own (small
         systems, where updating and iterating cost more than factoring) means factoring every
-        step, for a number of steps that doubles each time the kept factor is tried again."""
+        step, for a number of steps that doubles each time the kept factor is tried again. Not
+        adaptive: refactor once a solve took more than ``refactor_after`` iterations."""
         if not self.adaptive:
+            self._due = iterations > self.refactor_after
             return
         if self._base_iterations is None:
             self._base_iterations = iterations
