@@ -12,7 +12,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from bench.common import add_results_option  # noqa: E402
 
-NAMES = ["kernels", "solve", "amg", "analysis", "step", "rebuild", "noise", "viewer", "scaling"]
+NAMES = ["kernels", "solve", "solvers", "amg", "analysis", "step", "rebuild", "noise", "viewer", "scaling"]
 
 
 def main(argv=None) -> None:
@@ -27,7 +27,7 @@ def main(argv=None) -> None:
         module = importlib.import_module(f"bench.bench_{name}")
         print(f"== {name}", flush=True)
         extra = ["--quick"] if args.quick else []
-        if name not in ("rebuild", "noise", "viewer"):
+        if name not in ("rebuild", "noise", "viewer", "solvers"):
             extra += ["--device", args.device]
         module.main(extra + ["--results", str(args.results)])
 

@@ -48,3 +48,18 @@ def test_warp_paper_has_no_bench_command_to_run_stray_files(tmp_path):
                          text=True, env=env, timeout=120)
     assert out.returncode == 2 and "invalid choice: 'bench'" in out.stderr
     assert not marker.exists()
+
+
+def test_step_compare_pairs_the_runs_of_each_repetition():
+    from bench.step_compare import aggregate
+
+    def row(rep, grid, ms):
+        return {"rep": rep, "grid": grid, "triangles": 2 * grid * grid, "steps": 3, "events": 3, "step_ms": ms,
+                "step_cpu_ms": ms / 2, "solve_ms": ms / 3, "iterations": 1, "peak_rss_mb": 100}
+
+    runs = {"a": [row(1, 8, 10.0), row(2, 8, 30.0), row(3, 8, 12.0)],
+            "b": [row(1, 8, 11.0), row(2, 8, 20.0), row(3, 8, 13.0)]}
+    rows = {r["variant"]: r for r in aggregate(runs)}
+    assert (rows["a"]["step_ms"], rows["b"]["step_ms"]) == (12.0, 13.0)  # medians of the runs
+    assert (rows["a"]["wins"], rows["b"]["wins"]) == (2, 1)  # repetition 2 went to b
+    assert rows["a"]["step_ms_runs"] == [10.0, 30.0, 12.0] and rows["a"]["step_cpu_ms"] == 6.0
