@@ -56,6 +56,13 @@ def runs_of(folder: Path, variant: str) -> list[dict]:
     return out
 
 
+def _median(rows: list[dict], key: str):
+    """The median of ``key`` over the rows that have it (runs of an older bench_step lack the CPU
+    time), None when none has."""
+    values = [r[key] for r in rows if key in r]
+    return statistics.median(values) if values else None
+
+
 def aggregate(runs: dict) -> list[dict]:
     """Per grid and variant: medians over runs, the runs' medians, paired wins on wall time."""
     rows = []
@@ -70,10 +77,10 @@ def aggregate(runs: dict) -> list[dict]:
                            if o != variant and k in other) for k in reps)
             rows.append({"grid": grid, "triangles": rs[0]["triangles"], "variant": variant, "runs": len(rs),
                          "steps": rs[0]["steps"], "events": statistics.median(r["events"] for r in rs),
-                         **{k: statistics.median(r[k] for r in rs) for k in ("step_ms", "step_cpu_ms", "solve_ms",
-                                                                             "iterations", "peak_rss_mb")},
+                         **{k: _median(rs, k) for k in ("step_ms", "step_cpu_ms", "solve_ms", "iterations",
+                                                         "peak_rss_mb")},
                          "step_ms_runs": [round(r["step_ms"], 1) for r in rs],
-                         "step_cpu_ms_runs": [round(r["step_cpu_ms"], 1) for r in rs],
+                         "step_cpu_ms_runs": [round(r["step_cpu_ms"], 1) for r in rs if "step_cpu_ms" in r],
                          "wins": wins})
     return rows
 

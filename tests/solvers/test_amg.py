@@ -407,7 +407,7 @@ def test_default_solver_is_warp_amg_for_large_sheets_on_a_gpu():
     assert 2 * small.node_count < GPU_SOLVER_FROM <= 2 * large.node_count
     control = Control(node_fixed=small.node_rest_position[:, 1] <= 1e-9, node_load=np.zeros((small.node_count, 2)))
     assert Simulator(small, control, RunConfig(device="cpu")).solver.name == "cholmod"
-    assert default_solver(large.node_count, gpu=False) == "cholmod"  # the CPU: CHOLMOD at every size
+    assert default_solver(large.node_count, gpu=False) == "cholmod"  # the CPU: CHOLMOD below SKSPARSE_FROM
     # the choice on a GPU (no GPU needed to check it)
     assert default_solver(small.node_count, gpu=True) == "cholmod"
     assert default_solver(large.node_count, gpu=True) == "warp-amg"

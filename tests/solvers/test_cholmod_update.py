@@ -261,3 +261,37 @@ def test_cli_resume_with_sksparse_repeats_the_run_and_agrees_with_scipy(tmp_path
         np.testing.assert_array_equal(state["tri_nodes"], scipy[name]["tri_nodes"], err_msg=name)  # the same tears
         u, expected = state["node_displacement"], scipy[name]["node_displacement"]
         np.testing.assert_allclose(u, expected, rtol=0, atol=DISPLACEMENT_TOL * np.abs(expected).max(), err_msg=name)
+
+
+def test_default_on_the_cpu_is_sksparse_for_large_sheets_where_installed(monkeypatch):
+    from warp_paper.simulation.config import GPU_SOLVER_FROM, SKSPARSE_FROM
+    from warp_paper.simulation.simulator import default_solver
+
+    below, at = SKSPARSE_FROM // 2 - 1, SKSPARSE_FROM // 2  # node counts (2 DOFs a node)
+    assert default_solver(below, gpu=False) == "cholmod"
+    assert default_solver(at, gpu=False) == "sksparse"
+    assert default_solver(at, gpu=True) == "warp-amg"  # a GPU keeps its own rule
+    assert default_solver(GPU_SOLVER_FROM // 2 - 1, gpu=True) == "cholmod"
+    monkeypatch.setattr(cholmod_update, "cholmod", None)  # as where scikit-sparse is not installed
+    assert default_solver(at, gpu=False) == "cholmod"
+
+
+def test_cli_without_scikit_sparse_exits_2_with_one_line_and_writes_nothing(tmp_path):
+    """Where scikit-sparse cannot be imported (a stand-in package that raises ImportError is put
+    first on the path), `--solver sksparse` is bad input, named before any work."""
+    import os
+    import subprocess
+    import sys
+
+    blocker = tmp_path / "path" / "sksparse"
+    blocker.mkdir(parents=True)
+    (blocker / "__init__.py").write_text("raise ImportError('scikit-sparse is not installed here')\n")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path / "path"), os.environ.get("PYTHONPATH", "")]))
+    out = tmp_path / "out"
+    done = subprocess.run([sys.executable, "-m", "warp_paper", "run", "--scenario", "pull-apart", "--grid", "8",
+                           "--solver", "sksparse", "--out", str(out)], env=env, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "run.solver" in lines[0] and "pip install 'warp-paper[sksparse]'" in lines[0]
+    assert not out.exists()

@@ -14,10 +14,14 @@ from ..settings import Table, boolean, integer_at_least, number, one_of, optiona
 from ..solvers import SOLVERS, check_installed
 from .modes import MODES
 
-__all__ = ["RunConfig", "UNTIL", "check_until", "GPU_SOLVER_FROM"]
+__all__ = ["RunConfig", "UNTIL", "check_until", "GPU_SOLVER_FROM", "SKSPARSE_FROM"]
 
 GPU_SOLVER_FROM = 20000
 """On a GPU, the default solver is warp-amg from this many DOFs (2 per node) on, CHOLMOD below."""
+
+SKSPARSE_FROM = 100000
+"""On the CPU, the default solver is sksparse from this many DOFs on where scikit-sparse is
+installed, cholmod below and without it."""
 
 UNTIL = ("steps", "separated", "events")
 """When a run stops: after its step count, once the sheet is in pieces, or after a step without a fracture."""
@@ -67,7 +71,8 @@ class RunConfig(Table):
                          "events: stop after a step without a fracture", check_until)
     dtype: str = setting("float64", "precision of the kernels", one_of("float32", "float64"))
     solver: Optional[str] = setting(None, f"{', '.join(SOLVERS)}; unset: warp-amg on a GPU for sheets of "
-                                    f"{GPU_SOLVER_FROM} DOFs or more, cholmod otherwise", optional(_solver))
+                                    f"{GPU_SOLVER_FROM} DOFs or more, on the CPU sksparse from {SKSPARSE_FROM} DOFs "
+                                    "(where installed), cholmod otherwise", optional(_solver))
     device: Optional[str] = setting(None, "cpu or cuda; unset: the GPU when Warp sees one", _device)
     deterministic: Optional[bool] = setting(None, "sum nodal forces in a fixed order (bitwise reproducible); "
                                             "unset: on a GPU, where it is also the faster", optional(boolean()))

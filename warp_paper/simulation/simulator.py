@@ -33,7 +33,8 @@ from ..fracture.selection import select_events
 from ..model import Control, FractureEvent, Model, NodeMap, State
 from ..solvers import SolverConfig, SolveResult, make_solver
 from ..solvers.base import LinearSystem
-from .config import GPU_SOLVER_FROM, RunConfig, check_until
+from ..solvers.cholmod_update import available as sksparse_available
+from .config import GPU_SOLVER_FROM, SKSPARSE_FROM, RunConfig, check_until
 from .modes import MODES, StepFrame
 from .topology_cache import TopologyCache
 
@@ -73,9 +74,14 @@ class SimulatorSnapshot:
 
 
 def default_solver(node_count: int, gpu: bool) -> str:
-    """warp-amg on a GPU for sheets of GPU_SOLVER_FROM DOFs or more, else CHOLMOD on the host
-    (where each is the faster per step: bench/results/step_cuda_warp-amg.md, step_cpu_cholmod.md)."""
-    return "warp-amg" if gpu and 2 * node_count >= GPU_SOLVER_FROM else "cholmod"
+    """warp-amg on a GPU for sheets of GPU_SOLVER_FROM DOFs or more; on the CPU sksparse for
+    sheets of SKSPARSE_FROM DOFs or more where scikit-sparse is installed; else cholmod on the host
+    (where each is the faster per step: bench/results/step_cuda_warp-amg.md, step_cpu_cholmod.md,
+    step_cpu_compare.md, step_cpu_317.md)."""
+    dofs = 2 * node_count
+    if gpu:
+        return "warp-amg" if dofs >= GPU_SOLVER_FROM else "cholmod"
+    return "sksparse" if dofs >= SKSPARSE_FROM and sksparse_available() else "cholmod"
 
 
 class _Rows:
