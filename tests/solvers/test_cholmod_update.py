@@ -27,7 +27,8 @@ DISPLACEMENT_TOL = 1e-7
 MATERIAL = Material(E=3.0e9, A=1.0e-6, t=1.0e-4, nu=0.3, tau=1e30)
 CPU = resolve_device("cpu")
 FIXED_PATH = SolverConfig(sksparse_adaptive=False)
-"""The machine-independent path: refactored only where it must be."""
+"""The machine-independent path (the default): refactored after too many CG iterations and where
+it must be."""
 
 
 class Checked:
@@ -106,7 +107,7 @@ def test_paper_mode_refactors_on_the_kept_analysis_when_the_pattern_is_unchanged
     pattern = StiffnessPattern.build(mesh.tri_nodes, ~fixed)
     rhs = rng.normal(size=pattern.free_count)
     dmesh = device_mesh()
-    solver = CholmodUpdateSolver(CPU)
+    solver = CholmodUpdateSolver(CPU, SolverConfig(sksparse_adaptive=True))
     position = mesh.node_position.copy()
     for k in range(40):  # the nodes drift further each step, as in paper mode
         position += 0.004 * rng.normal(size=position.shape) * (position[:, 1:2] > 0)

@@ -49,10 +49,10 @@ class SolverConfig(Table):
                                              "of the two counts), in [0, 1)", _fraction)
     sksparse_simplicial_below: int = setting(50000, "sksparse: systems of fewer DOFs get a simplicial factor, "
                                              "larger ones a supernodal one", integer_at_least(0))
-    sksparse_adaptive: bool = setting(True, "sksparse: refactor once the kept factor's extra CG iterations have "
-                                      "cost a factorization (timed); false: once CG takes more than "
-                                      "sksparse_refactor_after iterations, so a run is bitwise independent of the "
-                                      "machine's speed", boolean())
+    sksparse_adaptive: bool = setting(False, "sksparse: true: refactor once the kept factor's extra CG iterations "
+                                      "have cost a factorization (timed: faster on small sheets, but a run's bits "
+                                      "then depend on the machine's speed); false: once CG takes more than "
+                                      "sksparse_refactor_after iterations (bitwise reproducible)", boolean())
     sksparse_refactor_after: int = setting(20, "sksparse with sksparse_adaptive false: refactor once CG on the kept "
                                            "factor takes more iterations than this", integer_at_least(1))
     cg_rtol: float = setting(1e-10, "warp-cg: relative residual CG stops at", number(positive=True))
