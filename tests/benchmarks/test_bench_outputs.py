@@ -63,3 +63,12 @@ def test_step_compare_pairs_the_runs_of_each_repetition():
     assert (rows["a"]["step_ms"], rows["b"]["step_ms"]) == (12.0, 13.0)  # medians of the runs
     assert (rows["a"]["wins"], rows["b"]["wins"]) == (2, 1)  # repetition 2 went to b
     assert rows["a"]["step_ms_runs"] == [10.0, 30.0, 12.0] and rows["a"]["step_cpu_ms"] == 6.0
+
+
+def test_bench_finite_takes_a_results_directory(tmp_path):
+    cmd = [sys.executable, str(ROOT / "bench" / "bench_finite.py"), "--triangles", "500", "--repeat", "3",
+           "--results", str(tmp_path / "r")]
+    out = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    rows = json.loads((tmp_path / "r" / "finite_cpu.json").read_text())["rows"]
+    assert len(rows) == 1 and rows[0]["check_ms"] > 0 and rows[0]["triangles"] >= 500
