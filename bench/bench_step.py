@@ -25,6 +25,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from bench.common import SizeMemory, add_results_option, machine, print_table, write_results  # noqa: E402
+from warp_paper.solvers import SOLVERS  # noqa: E402
 
 GRIDS = [8, 12, 16, 20, 24, 100, 317, 708, 1000]
 PAPER_SECONDS = {8: 0.7, 12: 1.8, 16: 4.9, 20: 12.2, 24: 22.2}  # docs/method.md section 9
@@ -32,7 +33,8 @@ LOOP_PEER_MAX, VECTOR_PEER_MAX = 24, 317
 
 
 def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None = None,
-           sweeps: int | None = None, dtype: str = "float64", amg_precision: str | None = None) -> dict:
+           sweeps: int | None = None, dtype: str = "float64", amg_precision: str | None = None,
+           sets: tuple = ()) -> dict:
     import warp as wp
 
     import warp_paper.simulation  # noqa: F401  (loaded before the baseline, as are NumPy and Warp)
@@ -44,16 +46,18 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
     memory = SizeMemory()
     amg = [f"solver.amg_sweeps={sweeps}"] if sweeps is not None else []
     amg += [f'solver.amg_precision="{amg_precision}"'] if amg_precision is not None else []
+    amg += list(sets)
     sim = simulator(grid, "paper", device, solver, dtype, amg)
     t0 = time.perf_counter()
     first = sim.step()
     first_s = time.perf_counter() - t0
     ours_node, ours_value = tear_every_step(sim, first)
-    times, phases, events, iterations = [], {}, 0, []
+    times, cpu_times, phases, events, iterations = [], [], {}, 0, []
     for _ in range(steps):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         rec = sim.step()
         times.append(time.perf_counter() - t0)
+        cpu_times.append(time.process_time() - c0)
         events += len(rec.events)
         iterations.append(sim.solver.stats.last_iterations)
         for k, v in solver_phases(sim.solver.stats).items():
@@ -62,7 +66,8 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
             phases.setdefault(k, []).append(v)
         del rec  # as the runner does: an unread record copies nothing to the host
     row = {"grid": grid, "nodes": first.node_count, "triangles": first.tri_count, "steps": steps, "events": events,
-           "step_ms": 1e3 * statistics.median(times), "first_step_s": first_s,
+           "step_ms": 1e3 * statistics.median(times), "step_cpu_ms": 1e3 * statistics.median(cpu_times),
+           "first_step_s": first_s,
            **{f"{k}_ms": 1e3 * statistics.median(v) for k, v in phases.items()},
            **memory.row(first.tri_count), "paper_s": PAPER_SECONDS.get(grid), "solver": sim.solver.name,
            "iterations": statistics.median(iterations), "iterations_max": max(iterations)}
@@ -94,12 +99,14 @@ def main(argv=None) -> None:
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--grids")
     ap.add_argument("--no-peers", action="store_true")
-    ap.add_argument("--solver", choices=["cholmod", "scipy", "warp-cg", "warp-amg"], help="default: cholmod")
+    ap.add_argument("--solver", choices=list(SOLVERS), help="default: the run's (run.solver unset)")
     ap.add_argument("--sweeps", type=int, help="warp-amg: fine-level Jacobi sweeps per side of the V-cycle")
     ap.add_argument("--amg-precision", choices=["float32", "float64"],
                     help="warp-amg: the hierarchy matrices' value precision (default: the solver's, float32)")
     ap.add_argument("--dtype", choices=["float64", "float32"], default="float64",
                     help="the analysis kernels' precision (the solve is float64 either way)")
+    ap.add_argument("--set", action="append", default=[], metavar="TABLE.KEY=VALUE",
+                    help="a configuration override, as warp-paper run's --set (repeatable): solver options")
     ap.add_argument("--worker", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--steps", type=int, help=argparse.SUPPRESS)
     add_results_option(ap)
@@ -110,7 +117,7 @@ def main(argv=None) -> None:
         ap.error("--amg-precision needs --solver warp-amg")
     if args.worker:
         print("RESULT " + json.dumps(worker(args.worker, args.steps, args.device, not args.no_peers, args.solver,
-                                            args.sweeps, args.dtype, args.amg_precision)))
+                                            args.sweeps, args.dtype, args.amg_precision, tuple(args.set))))
         return
     grids = [int(g) for g in args.grids.split(",")] if args.grids else [g for g in GRIDS if not args.quick or g <= 100]
     rows = []
@@ -127,6 +134,8 @@ def main(argv=None) -> None:
         cmd += ["--dtype", args.dtype]
         if args.amg_precision is not None:
             cmd += ["--amg-precision", args.amg_precision]
+        for override in args.set:
+            cmd += ["--set", override]
         out = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
         lines = [line for line in out.stdout.splitlines() if line.startswith("RESULT ")]
         if not lines:
@@ -136,6 +145,7 @@ def main(argv=None) -> None:
         print(f"  {grid} x {grid}: {rows[-1]['step_ms']:.2f} ms/step", file=sys.stderr, flush=True)
     table = print_table(rows, [
         ("grid", "grid", "d"), ("triangles", "triangles", "d"), ("step_ms", "step ms", ".3f"),
+        ("step_cpu_ms", "step CPU ms", ".3f"),
         ("prepare_ms", "prepare", ".3f"), ("assemble_ms", "assemble", ".3f"), ("solve_ms", "solve", ".3f"),
         ("iterations", "CG its", ".0f"),
         ("kernels_ms", "kernels", ".3f"),
@@ -151,7 +161,7 @@ def main(argv=None) -> None:
             + ("_float32" if args.dtype == "float32" else "")
             + (f"_amg{args.amg_precision}" if args.amg_precision is not None else ""))
     write_results(name, {"machine": machine(args.device), "solver": args.solver, "sweeps": args.sweeps,
-                         "amg_precision": args.amg_precision,
+                         "amg_precision": args.amg_precision, "sets": args.set,
                          "dtype": args.dtype, "rows": rows,
                          "peers_agree": agree},
                   table, results=args.results)

@@ -28,7 +28,7 @@ def test_cst_stress_of_a_linear_field_is_hooke_s_law(rng):
     lam, mu = 2.0e9 * 0.25 / (1 - 0.25 ** 2), 2.0e9 / 2.5
     want = 2 * mu * eps + lam * np.trace(eps) * np.eye(2)
     np.testing.assert_allclose(stress, np.broadcast_to(want, stress.shape), rtol=1e-10, atol=1e-6)
-    assert area.sum() == np.float64(1.0) or abs(area.sum() - 1.0) < 1e-12
+    assert abs(area.sum() - 1.0) < 1e-12  # the unit square
 
 
 def test_principal_stress_against_eigh(rng):
