@@ -5,6 +5,7 @@ import json
 
 import numpy as np
 import pytest
+from helpers import PAPER_PULL_APART_FLAGS
 
 from warp_paper.app.checkpoint import CHECKPOINT_ARRAYS, CHECKPOINT_META, load_checkpoint
 from warp_paper.app.cli import main
@@ -15,7 +16,8 @@ from warp_paper.errors import InputError
 def checkpoint(tmp_path_factory):
     """A checkpoint of a pull-apart run that has torn (it has crack edges)."""
     out = tmp_path_factory.mktemp("ck") / "run"
-    assert main(["run", "--scenario", "pull-apart", "--grid", "8", "--steps", "6", "--checkpoint-every", "6",
+    assert main(["run", "--scenario", "pull-apart", *PAPER_PULL_APART_FLAGS, "--grid", "8", "--steps", "6",
+                 "--checkpoint-every", "6",
                  "--out", str(out), "--quiet"]) == 0
     return out / "checkpoints" / "step_00006.npz"
 
@@ -88,7 +90,7 @@ def test_an_out_of_range_crack_edge_is_refused(checkpoint, tmp_path):
 
 
 def test_a_checkpoint_holds_the_regions_and_a_resumed_run_records_the_same_curves(tmp_path):
-    args = ["run", "--scenario", "pull-apart", "--grid", "8", "--steps", "12", "--quiet"]
+    args = ["run", "--scenario", "pull-apart", *PAPER_PULL_APART_FLAGS, "--grid", "8", "--steps", "12", "--quiet"]
     assert main([*args, "--out", str(tmp_path / "full")]) == 0
     assert main([*args, "--checkpoint-every", "6", "--out", str(tmp_path / "cut")]) == 0
     checkpoint = tmp_path / "cut" / "checkpoints" / "step_00006.npz"

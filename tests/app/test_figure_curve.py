@@ -10,7 +10,7 @@ import sys
 
 import numpy as np
 import pytest
-from helpers import ROOT
+from helpers import CENTER_CRACK_PAPER_FLAGS, PAPER_PULL_APART_FLAGS, ROOT
 
 from warp_paper.app.cli import main
 from warp_paper.app.figure_curve import FIGURE_SIZE_PX
@@ -23,7 +23,8 @@ def runs(tmp_path_factory):
     """The centre-crack scene at two mesh sizes, run until the sheet separates."""
     root = tmp_path_factory.mktemp("curves")
     for h in ("0.02", "0.012"):
-        assert main(["run", "--scenario", "center-crack", "--set", f"mesh.edge_length={h}", "--until", "separated",
+        assert main(["run", "--scenario", "center-crack", *CENTER_CRACK_PAPER_FLAGS, "--set", f"mesh.edge_length={h}",
+                     "--until", "separated",
                      "--out", str(root / f"h{h}"), "--quiet"]) == 0
     return [root / "h0.02", root / "h0.012"]
 
@@ -65,7 +66,8 @@ def test_the_curve_figure_of_a_mesh_study_plots_each_runs_summary(runs, tmp_path
 
 def test_the_curve_ends_where_the_loaded_piece_came_loose(tmp_path):
     run = tmp_path / "long"
-    assert main(["run", "--scenario", "center-crack", "--set", "mesh.edge_length=0.02", "--steps", "40", "--out",
+    assert main(["run", "--scenario", "center-crack", *CENTER_CRACK_PAPER_FLAGS, "--set", "mesh.edge_length=0.02",
+                 "--steps", "40", "--out",
                  str(run), "--quiet"]) == 0
     assert main(["figure", "curve", str(run), "--out", str(tmp_path / "c.png")]) == 0
     summary = json.loads((run / "summary.json").read_text())
@@ -78,11 +80,13 @@ def test_the_curve_ends_where_the_loaded_piece_came_loose(tmp_path):
 
 def test_a_paper_mode_curve_sums_the_steps_loads(tmp_path):
     run = tmp_path / "pa"
-    assert main(["run", "--scenario", "pull-apart", "--grid", "8", "--steps", "6", "--out", str(run), "--quiet"]) == 0
+    assert main(["run", "--scenario", "pull-apart", *PAPER_PULL_APART_FLAGS, "--grid", "8", "--steps", "6", "--out",
+                 str(run), "--quiet"]) == 0
     assert main(["figure", "curve", str(run), "--region", "load.loads[1]", "--out", str(tmp_path / "c.svg")]) == 0
     (plotted,) = json.loads((tmp_path / "c.json").read_text())["runs"]
     assert plotted["mode"] == "paper" and plotted["region"] == "load.loads[1]"
-    np.testing.assert_allclose(plotted["load_n"], 8.0 * np.arange(1, len(plotted["step"]) + 1), rtol=1e-12)
+    # 80 N/m on the part of the top edge inside the region's box, 0.0999 m: 7.992 N a step.
+    np.testing.assert_allclose(plotted["load_n"], 80.0 * 0.0999 * np.arange(1, len(plotted["step"]) + 1), rtol=1e-12)
     assert (tmp_path / "c.svg").read_text().lstrip().startswith("<?xml")
 
 

@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import pytest
+from helpers import PAPER_PULL_APART, PAPER_PULL_APART_FLAGS
 
 from warp_paper.app import log
 from warp_paper.app.cli import main
@@ -19,7 +20,7 @@ class Terminal(io.StringIO):
         return True
 
 
-RUN = ["run", "--scenario", "pull-apart", "--grid", "8", "--steps", "4"]
+RUN = ["run", "--scenario", "pull-apart", *PAPER_PULL_APART_FLAGS, "--grid", "8", "--steps", "4"]
 
 
 @pytest.fixture(autouse=True)
@@ -76,7 +77,7 @@ def test_the_progress_bar_on_a_terminal_counts_steps_with_the_time_left(monkeypa
     terminal = Terminal()
     monkeypatch.setattr(sys, "stderr", terminal)
     monkeypatch.setattr(progress, "BAR_DELAY_S", 0.0)
-    sim = scenario("pull-apart", mesh_grid=8).simulator()
+    sim = scenario("pull-apart", *PAPER_PULL_APART, mesh_grid=8).simulator()
     sim.run(5, progress=True)
     text = terminal.getvalue()
     assert "5/5" in text and "step/s" in text and "events=5" in text and "nodes=" in text

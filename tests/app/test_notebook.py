@@ -57,8 +57,12 @@ def paper_fraction(rgb: np.ndarray) -> float:
     return float((np.abs(rgb - notebook.PAPER_RGB).max(axis=2) < 40).mean())
 
 
+PAPER_SCENE = {"mode": "paper", "element": "truss", "criterion": "paper"}
+"""The pull-apart preset as the paper's tearing scene (the preset uses the material criterion)."""
+
+
 def pull_apart(grid=10):
-    return Scenario.load("pull-apart", mesh={"grid": grid}, run={"steps": 20})
+    return Scenario.load("pull-apart", mesh={"grid": grid}, run={"steps": 20, **PAPER_SCENE})
 
 
 def test_a_simulator_shows_itself_as_the_renderers_picture_before_and_after_a_tear(egl):
@@ -108,7 +112,8 @@ def test_a_record_shows_its_stress_and_one_without_its_model_its_text(gl, reques
 
 
 def test_scenario_load_takes_a_name_or_a_file_and_checks_every_key(tmp_path):
-    sc = Scenario.load("center-crack", mesh={"edge_length": 0.02}, run={"steps": 7, "mode": "paper"})
+    sc = Scenario.load("center-crack", mesh={"edge_length": 0.02}, run={"steps": 7, "mode": "paper",
+                                                                         "criterion": "paper"})
     assert sc.name == "center-crack" and sc.steps == 7 and sc.run.mode == "paper"
     assert sc.config["mesh"]["edge_length"] == 0.02 and repr(sc).startswith("Scenario('center-crack': ")
     path = tmp_path / "mine.toml"
@@ -147,4 +152,5 @@ def test_the_readmes_python_example_runs_as_written(tmp_path, monkeypatch):
     exec(compile(block, "README.md", "exec"), namespace)
     assert namespace["records"] and namespace["stress"].shape == (namespace["last"].tri_count, 2, 2)
     assert (tmp_path / "runs" / "api" / "summary.json").is_file()
-    assert namespace["summary"]["steps"][-1]["regions"]["load.loads[0]"]["load"] == [-8.0, 0.0]
+    last = namespace["summary"]["steps"][-1]  # 80 N/m on 0.0999 m of the top edge, times the load factor
+    assert last["regions"]["load.loads[0]"]["load"] == pytest.approx([-80.0 * 0.0999 * last["load_factor"], 0.0])

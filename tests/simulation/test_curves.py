@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from helpers import CENTER_CRACK_PAPER, PAPER_PULL_APART, PULL_APART_TOTAL_FORCE
 
 from warp_paper.app.config import build
 from warp_paper.app.runner import Run, RunOptions
@@ -28,7 +29,8 @@ def held_steps(summary):
 @pytest.mark.parametrize("edge_length", [0.02, 0.016])
 def test_the_reactions_balance_the_applied_load_at_every_step_of_a_tearing_elastic_run(scenario, element,
                                                                                          edge_length):
-    _, summary = run_summary(scenario("center-crack", mesh_edge_length=edge_length, run_element=element,
+    _, summary = run_summary(scenario("center-crack", *CENTER_CRACK_PAPER, mesh_edge_length=edge_length,
+                                      run_element=element,
                                       run_steps=70))
     steps = held_steps(summary)
     assert len(steps) >= 20 and sum(e["step"] < steps[-1]["step"] for e in summary["events"]) >= 3  # torn steps too
@@ -44,7 +46,8 @@ def test_the_reactions_balance_the_applied_load_at_every_step_of_a_tearing_elast
 
 
 def test_paper_mode_balances_each_steps_load_too(scenario):
-    _, summary = run_summary(scenario("pull-apart", mesh_grid=10, run_steps=12))
+    _, summary = run_summary(scenario("pull-apart", *PAPER_PULL_APART, PULL_APART_TOTAL_FORCE, mesh_grid=10,
+                                      run_steps=12))
     assert summary["events"]
     for s in held_steps(summary):
         loads = [np.array(s["regions"][f"load.loads[{k}]"]["load"]) for k in (0, 1)]
@@ -54,7 +57,8 @@ def test_paper_mode_balances_each_steps_load_too(scenario):
 
 @pytest.mark.parametrize("edge_length", [0.02, 0.016])
 def test_the_curve_is_linear_in_the_load_factor_before_the_first_fracture(scenario, edge_length):
-    _, summary = run_summary(scenario("center-crack", mesh_edge_length=edge_length, run_steps=40))
+    _, summary = run_summary(scenario("center-crack", *CENTER_CRACK_PAPER, mesh_edge_length=edge_length,
+                                      run_steps=40))
     first = summary["events"][0]["step"]
     assert first >= 5
     before = summary["steps"][:first + 1]  # the fracturing step's analysis is still the untorn sheet
@@ -124,7 +128,7 @@ def test_a_per_node_force_counts_once_per_node_in_the_regions_total(scenario):
 def test_the_regions_follow_every_rebuild(scenario):
     """Through a run that tears the loaded edge: every fixed node, and only those, is in the fixed
     region; each region's weights sum to one; each load region's nodes carry exactly its load."""
-    sim = scenario("pull-apart", mesh_grid=10).simulator()
+    sim = scenario("pull-apart", *PAPER_PULL_APART, PULL_APART_TOTAL_FORCE, mesh_grid=10).simulator()
     start = np.diff(sim.control.regions.offset)
     for _ in range(25):
         sim.step()
@@ -163,7 +167,7 @@ def test_the_remap_rules_on_a_hand_made_rebuild():
 
 
 def test_a_python_run_keeps_each_records_model_and_a_single_step_does_not(scenario):
-    sim = scenario("pull-apart", mesh_grid=8).simulator()
+    sim = scenario("pull-apart", *PAPER_PULL_APART, mesh_grid=8).simulator()
     records = sim.run(6)
     assert all(r.model is not None and r.model.tri_count == r.tri_count for r in records)
     assert records[0].model.node_count < sim.model.node_count  # the run tore the mesh under its records

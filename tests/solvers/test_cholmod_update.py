@@ -121,7 +121,8 @@ def test_paper_mode_refactors_on_the_kept_analysis_when_the_pattern_is_unchanged
 
 
 def test_elastic_mode_tears_are_rank_updates_and_the_solve_stays_direct():
-    checked, _, events = _checked_run("edge-notch", 10, FIXED_PATH, mesh_edge_length=0.02, run_dt=0.3)
+    checked, _, events = _checked_run("edge-notch", 10, FIXED_PATH, mesh_edge_length=0.02, run_dt=0.3,
+                                      run_criterion="paper", run_propagation="step")  # _tearing sets tau
     assert events >= 5
     _assert_every_step_matches(checked)
     s = checked.inner.stats
@@ -143,7 +144,8 @@ def test_resumed_run_matches_scipy_and_repeats_the_uninterrupted_one(mode):
     """A checkpoint drops the kept factor (Simulator.drop_solver_cache) and a resume restores the
     snapshot with a fresh solver: every step after it still equals scipy's solve, and on the
     machine-independent path the resumed run repeats the uninterrupted one bit for bit."""
-    sizes = {"mesh_grid": 12} if mode == "paper" else {"mesh_edge_length": 0.02, "run_dt": 0.3}
+    sizes = {"mesh_grid": 12} if mode == "paper" else {"mesh_edge_length": 0.02, "run_dt": 0.3,
+                                                       "run_criterion": "paper", "run_propagation": "step"}
     name = "paper-fig1b" if mode == "paper" else "edge-notch"
 
     def simulator():
@@ -160,7 +162,8 @@ def test_resumed_run_matches_scipy_and_repeats_the_uninterrupted_one(mode):
     assert isinstance(resumed.solver, CholmodUpdateSolver)
     resumed.solver = checked = Checked(resumed.solver)
     again = [resumed.step().state.node_displacement for _ in range(5)]
-    assert events >= 3 and resumed.model.tri_count > snapshot.model.tri_count  # it tore before and after
+    # It tore before and after (counted by crack edges: a cut along lattice lines adds no triangle).
+    assert events >= 3 and resumed.model.crack_edges.count > snapshot.model.crack_edges.count
     _assert_every_step_matches(checked)
     assert checked.inner.stats.updates >= 1  # tears after the resume went into the fresh factor
     for a, b in zip(after, again):
