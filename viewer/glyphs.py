@@ -11,10 +11,11 @@ import numpy as np
 
 from warp_paper.viewer.snapshot import SceneSnapshot, sym2_max_eig
 
-__all__ = ["DOUBLE_ARROW", "ARROW", "SQUARE", "DIAMOND", "INSTANCE_FLOATS", "separation_glyphs",
-           "fixed_node_markers", "load_arrows", "crack_tip_markers", "drag_markers"]
+__all__ = ["DOUBLE_ARROW", "ARROW", "SQUARE", "DIAMOND", "INSTANCE_FLOATS", "VERTEX_FLOATS", "separation_glyphs",
+           "fixed_node_markers", "load_arrows", "crack_tip_markers", "drag_markers", "world_vertices"]
 
 INSTANCE_FLOATS = 10
+VERTEX_FLOATS = 6  # a world_vertices row: x, y [m], r, g, b, a
 
 
 def _triangles(*tris) -> np.ndarray:
@@ -48,6 +49,21 @@ def _rows(center, axis, length, width, color) -> np.ndarray:
     out[:, 5] = width
     out[:, 6:10] = color
     return out
+
+
+def world_vertices(rows: np.ndarray, template: np.ndarray) -> np.ndarray:
+    """(K * T, VERTEX_FLOATS) float32 triangle vertices of K world-unit instance rows placed as
+    the instanced glyph shader places them (center + x length axis + y width across). Drawn as
+    one plain vertex array: a software rasteriser runs its whole pipeline once per instance, so
+    thousands of instances cost far more than the same triangles in one array."""
+    center, axis = rows[:, None, 0:2].astype(np.float64), rows[:, None, 2:4].astype(np.float64)
+    across = np.stack([-axis[..., 1], axis[..., 0]], axis=-1)
+    shape = template.astype(np.float64)[None]
+    position = center + shape[..., 0:1] * rows[:, None, 4:5] * axis + shape[..., 1:2] * rows[:, None, 5:6] * across
+    out = np.empty((len(rows), len(template), VERTEX_FLOATS), np.float32)
+    out[..., 0:2] = position
+    out[..., 2:6] = rows[:, None, 6:10]
+    return out.reshape(-1, VERTEX_FLOATS)
 
 
 def separation_glyphs(snap: SceneSnapshot) -> np.ndarray:

@@ -1,12 +1,15 @@
-"""Small moderngl helpers: the headless context, streamed buffers, textures from NumPy arrays."""
+"""Small moderngl helpers: the headless context, streamed buffers, textures from NumPy arrays, and
+the software rasteriser's thread count beside a running simulation."""
 
 from __future__ import annotations
+
+import os
 
 import numpy as np
 
 from warp_paper.errors import GLUnavailable
 
-__all__ = ["headless_context", "Stream", "texture_from_array"]
+__all__ = ["headless_context", "leave_a_core_to_the_simulation", "Stream", "texture_from_array"]
 
 
 def headless_context():
@@ -19,6 +22,15 @@ def headless_context():
         return moderngl.create_standalone_context(backend="egl", require=330)
     except Exception as exc:  # moderngl/glcontext raise plain Exceptions for a missing EGL
         raise GLUnavailable(f"no EGL OpenGL 3.3 context: {exc}") from None
+
+
+def leave_a_core_to_the_simulation() -> None:
+    """Call before creating a GL context that draws while a simulation steps. Mesa's llvmpipe
+    rasterises on as many threads as there are cores; beside a simulation that keeps one core
+    busy, those threads take turns on the simulation's core and slow its steps more than they
+    speed the frame, so the rasteriser is given the other cores (LP_NUM_THREADS, which a user's
+    own setting overrides; other drivers ignore it)."""
+    os.environ.setdefault("LP_NUM_THREADS", str(max(1, (os.cpu_count() or 1) - 1)))
 
 
 class Stream:

@@ -8,7 +8,7 @@ import numpy as np
 
 from warp_paper.viewer.snapshot import sym2_max_eigenvalue
 
-__all__ = ["colormap", "stress_range", "legend_image", "max_principal_stress"]
+__all__ = ["colormap", "stress_range", "stress_rgb", "legend_image", "max_principal_stress"]
 
 # Moreland's cool-warm diverging map: compression blue, zero grey, tension red.
 _COOLWARM = np.array([[0.230, 0.299, 0.754], [0.552, 0.690, 0.996], [0.865, 0.865, 0.865],
@@ -29,6 +29,22 @@ def max_principal_stress(tri_stress: np.ndarray) -> np.ndarray:
     """(M,) float32 largest principal stress [Pa] (what tears paper); NO_DATA where unknown."""
     value = sym2_max_eigenvalue(tri_stress)
     return np.where(np.isfinite(value), value, NO_DATA).astype(np.float32)
+
+
+def stress_rgb(value: np.ndarray, value_range: float, paper) -> np.ndarray:
+    """(M, 3) float32 colour of each value [Pa]: the colormap() sampled as a linear-filtered
+    texture with clamped edges at 0.5 + 0.5 * clamp(value / value_range, -1, 1), and ``paper``
+    where the value is NO_DATA."""
+    table = colormap()[:, :3].astype(np.float64) / 255.0
+    u = 0.5 + 0.5 * np.clip(value / value_range, -1.0, 1.0)
+    x = u * table.shape[0] - 0.5  # texel-centre coordinates
+    low = np.floor(x)
+    frac = (x - low)[:, None]
+    i0 = np.clip(low.astype(np.int64), 0, table.shape[0] - 1)
+    i1 = np.clip(low.astype(np.int64) + 1, 0, table.shape[0] - 1)
+    rgb = table[i0] * (1.0 - frac) + table[i1] * frac
+    rgb[value >= NO_DATA] = paper
+    return rgb.astype(np.float32)
 
 
 def stress_range(value: np.ndarray) -> float:

@@ -1,13 +1,18 @@
 """The moderngl renderer: a :class:`SceneSnapshot` (and its torn edges) -> an RGBA framebuffer.
 
-Passes, in order, into an offscreen target cleared to (0, 0, 0, 0):
+Passes, in order, into an offscreen target cleared to the background:
 
-1. sheet: premultiplied paper (colour, coverage 1), with procedural grain or the stress map;
-2. torn edges (docs/method.md section 8, :mod:`warp_paper.texture.atlas`): inner-half strips scale the coverage by
-   the mask (blend dst *= src), outer-half strips add it (dst += src, clamped at 1), so the two
-   halves of a closed crack sum to full paper and an open crack shows its torn fibres;
-3. background under the result (dst += background * (1 - coverage)): the crack shows it;
-4. overlays, alpha-blended: wireframe, separation glyphs, nodes and crack tips, the legend.
+1. sheet: opaque paper, with procedural grain or the stress map;
+2. torn edges (docs/method.md section 8, :mod:`warp_paper.texture.atlas`), as coverage c of paper
+   over background, the colour being paper * c + background * (1 - c): the inner-half strips
+   scale the paper's coverage by the mask k (dst = dst * k + background * (1 - k)), the
+   outer-half strips add it (dst += (paper - background) * k), so the two halves of a closed
+   crack sum to full paper and an open crack shows its torn fibres with the background between
+   them;
+3. overlays, alpha-blended: wireframe, separation glyphs, nodes and crack tips, the legend.
+
+(Tracking the colour itself, not a premultiplied coverage with the background blended under it
+at the end, spares a full-frame pass, which on a software rasteriser is a good part of a frame.)
 
 The same code serves the window (the target is copied to the screen) and headless rendering
 (the target is read back). The window draws at up to 60 frames per second while snapshots come
@@ -30,7 +35,7 @@ from warp_paper.viewer import glyphs, shaders
 from warp_paper.viewer.camera import Camera
 from warp_paper.viewer.gpu import Stream, texture_from_array
 from warp_paper.viewer.grain import paper_grain
-from warp_paper.viewer.legend import colormap, legend_image, max_principal_stress, stress_range
+from warp_paper.viewer.legend import legend_image, max_principal_stress, stress_range, stress_rgb
 from warp_paper.viewer.snapshot import SceneSnapshot
 from warp_paper.viewer.torn import TornEdges
 
@@ -39,8 +44,9 @@ __all__ = ["RenderOptions", "Renderer", "BACKGROUND", "PAPER"]
 BACKGROUND = (0.13, 0.15, 0.19)  # dark slate, far from any paper or stress colour
 PAPER = (0.96, 0.94, 0.88)
 WIRE_COLOR = (0.20, 0.22, 0.30, 0.55)
-TRI_VALUE_WIDTH = 1024  # columns of the per-triangle value texture
+TRI_VALUE_WIDTH = 1024  # columns of the per-triangle colour texture
 GRAIN_OCTAVES = 5       # turbulence octaves of the paper grain
+GRAIN_MIP_FROM = 0.5    # grain mipmap level from which the sheet samples two levels (trilinear)
 
 
 @dataclass
@@ -74,16 +80,15 @@ class Renderer:
         self.target = None
         self.resize(width, height)
         p = self._programs = _build_programs(ctx)
-        self._sheet = _SheetBuffers(ctx, p["sheet"], p["wire"])
+        self._sheet = _SheetBuffers(ctx, p["sheet"], p["stress"], p["wire"])
         self._torn = _TornBuffers(ctx, p["torn"])
         # One batch per kind of row (the drag's spring and handle have their own), so each keeps
         # its rows on the GPU until its snapshot (or, for the drag, the pixel size) changes.
         self._glyphs = {name: _GlyphBatch(ctx, p["glyph"], tpl) for name, tpl in
-                        (("separation", glyphs.DOUBLE_ARROW), ("fixed", glyphs.SQUARE), ("load", glyphs.ARROW),
-                         ("tips", glyphs.DIAMOND), ("spring", glyphs.ARROW), ("handle", glyphs.SQUARE))}
+                        (("fixed", glyphs.SQUARE), ("load", glyphs.ARROW), ("tips", glyphs.DIAMOND),
+                         ("spring", glyphs.ARROW), ("handle", glyphs.SQUARE))}
+        self._separation = _WorldGlyphs(ctx, p["world_glyph"])
         self._panel = _Panel(ctx, p["panel"])
-        self._fullscreen = ctx.vertex_array(p["under"], [])
-        self._colormap = texture_from_array(ctx, colormap()[None, :, :])
         self._grain = texture_from_array(ctx, np.round(paper_grain(256, GRAIN_OCTAVES) * 255).astype(np.uint8),
                                          repeat=True)
         self._grain.build_mipmaps()  # grain finer than a pixel must average out, not alias
@@ -94,6 +99,11 @@ class Renderer:
     @property
     def size(self) -> tuple[int, int]:
         return self.target.size
+
+    @property
+    def torn_mask_texture(self):
+        """The torn-edge mask as the GPU holds it (None before torn edges were drawn)."""
+        return self._torn.mask
 
     def resize(self, width: int, height: int) -> None:
         if self.target is not None and self.target.size == (width, height):
@@ -112,17 +122,14 @@ class Renderer:
             self._stale = {"stress", "separation", "nodes", "drag"}
         self.target.use()
         ctx.viewport = (0, 0) + self.size
-        self.target.clear(0.0, 0.0, 0.0, 0.0)
+        self.target.clear(*options.background, 1.0)
         view = camera.matrix().tobytes()
         ctx.disable(moderngl.BLEND)
-        self._draw_sheet(view, options)
+        self._draw_sheet(camera, view, options)
         if options.torn and torn is not None:
-            self._torn.draw(torn, view, options.paper)
+            self._torn.draw(torn, view, options.paper, options.background)
         ctx.enable(moderngl.BLEND)
         ctx.blend_equation = moderngl.FUNC_ADD
-        ctx.blend_func = moderngl.ONE_MINUS_DST_ALPHA, moderngl.ONE
-        self._programs["under"]["u_color"].value = (*options.background, 1.0)
-        self._fullscreen.render(moderngl.TRIANGLES, vertices=3)
         ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
         self._draw_overlays(camera, view, options)
         ctx.disable(moderngl.BLEND)
@@ -140,21 +147,30 @@ class Renderer:
         self._stale.discard(part)
         return True
 
-    def _draw_sheet(self, view: bytes, options: RenderOptions) -> None:
-        prog = self._programs["sheet"]
+    def _draw_sheet(self, camera: Camera, view: bytes, options: RenderOptions) -> None:
+        prog = self._programs["stress" if options.stress else "sheet"]
         prog["u_view"].write(view)
-        prog["u_paper"].value = tuple(options.paper)
         prog["u_grain_tile"].value = options.grain_tile
         prog["u_grain_strength"].value = options.grain_strength if options.grain else 0.0
-        prog["u_stress"].value = options.stress
+        self._grain_level(prog, camera.pixel_size() / options.grain_tile)
         self._grain.use(0)
-        self._colormap.use(1)
         if options.stress:
-            if self._fresh("stress"):
-                self._sheet.upload_stress(self._snap)
-            self._sheet.tri_value.use(2)
-            prog["u_value_range"].value = self._sheet.value_range
-        self._sheet.draw()
+            if self._fresh("stress") or tuple(options.paper) != self._sheet.stress_paper:
+                self._sheet.upload_stress(self._snap, options.paper)
+            self._sheet.tri_color.use(1)
+        else:
+            prog["u_paper"].value = tuple(options.paper)
+        self._sheet.draw(options.stress)
+
+    def _grain_level(self, prog, tiles_per_pixel: float) -> None:
+        """The level automatic mipmapping picks at rest scale (log2 of grain texels per pixel).
+        Below GRAIN_MIP_FROM a texel covers most of a pixel and nothing aliases: the grain is
+        sampled from its full-size level alone, four texels a pixel instead of eight."""
+        level = float(np.log2(max(tiles_per_pixel * self._grain.width, 1e-12)))
+        prog["u_grain_lod"].value = level
+        wanted = (moderngl.LINEAR_MIPMAP_LINEAR if level >= GRAIN_MIP_FROM else moderngl.LINEAR, moderngl.LINEAR)
+        if self._grain.filter != wanted:
+            self._grain.filter = wanted
 
     def _draw_overlays(self, camera: Camera, view: bytes, options: RenderOptions) -> None:
         if options.wireframe:
@@ -167,8 +183,8 @@ class Renderer:
         snap, batch = self._snap, self._glyphs
         if options.glyphs:
             if self._fresh("separation"):
-                batch["separation"].upload(glyphs.separation_glyphs(snap))
-            batch["separation"].draw(pixels=False)
+                self._separation.upload(glyphs.world_vertices(glyphs.separation_glyphs(snap), glyphs.DOUBLE_ARROW))
+            self._separation.draw(view)
         if options.nodes:
             if self._fresh("nodes"):
                 batch["fixed"].upload(glyphs.fixed_node_markers(snap))
@@ -194,9 +210,9 @@ class Renderer:
 
     def release(self) -> None:
         """Free every GPU object (the context itself belongs to the caller)."""
-        for obj in (self.target, self._grain, self._colormap, self._fullscreen):
+        for obj in (self.target, self._grain):
             obj.release()
-        for part in (self._sheet, self._torn, self._panel, *self._glyphs.values()):
+        for part in (self._sheet, self._torn, self._panel, self._separation, *self._glyphs.values()):
             part.release()
         for prog in self._programs.values():
             prog.release()
@@ -206,30 +222,32 @@ def _build_programs(ctx) -> dict:
     s = shaders
     programs = {
         "sheet": ctx.program(vertex_shader=s.WORLD_UV_VERTEX, fragment_shader=s.SHEET_FRAGMENT),
+        "stress": ctx.program(vertex_shader=s.WORLD_UV_VERTEX, fragment_shader=s.STRESS_FRAGMENT),
         "wire": ctx.program(vertex_shader=s.WORLD_VERTEX, fragment_shader=s.UNIFORM_FRAGMENT),
         "torn": ctx.program(vertex_shader=s.WORLD_UV_VERTEX, fragment_shader=s.TORN_FRAGMENT),
-        "under": ctx.program(vertex_shader=s.FULLSCREEN_VERTEX, fragment_shader=s.UNIFORM_FRAGMENT),
         "glyph": ctx.program(vertex_shader=s.GLYPH_VERTEX, fragment_shader=s.COLOR_FRAGMENT),
+        "world_glyph": ctx.program(vertex_shader=s.WORLD_COLOR_VERTEX, fragment_shader=s.COLOR_FRAGMENT),
         "panel": ctx.program(vertex_shader=s.PANEL_VERTEX, fragment_shader=s.PANEL_FRAGMENT),
     }
     programs["sheet"]["u_grain"].value = 0
-    programs["sheet"]["u_colormap"].value = 1
-    programs["sheet"]["u_tri_value"].value = 2
+    programs["stress"]["u_grain"].value = 0
+    programs["stress"]["u_tri_color"].value = 1
     return programs
 
 
 class _SheetBuffers:
     """The sheet's vertex, index and per-triangle value data on the GPU."""
 
-    def __init__(self, ctx, sheet_prog, wire_prog):
+    def __init__(self, ctx, sheet_prog, stress_prog, wire_prog):
         self.ctx = ctx
         self.position, self.rest, self.tris, self.edges = (Stream(ctx) for _ in range(4))
-        self.vao = ctx.vertex_array(sheet_prog, [(self.position.buffer, "2f", "in_position"),
-                                                 (self.rest.buffer, "2f", "in_uv")],
-                                    index_buffer=self.tris.buffer, index_element_size=4)
+        self.vao, self.stress_vao = (
+            ctx.vertex_array(prog, [(self.position.buffer, "2f", "in_position"), (self.rest.buffer, "2f", "in_uv")],
+                             index_buffer=self.tris.buffer, index_element_size=4) for prog in (sheet_prog, stress_prog))
         self.wire_vao = ctx.vertex_array(wire_prog, [(self.position.buffer, "2f", "in_position")],
                                          index_buffer=self.edges.buffer, index_element_size=4)
-        self.tri_value = None
+        self.tri_color = None
+        self.stress_paper = None  # the paper colour of triangles without a stress, as uploaded
         self.value_range = 1.0
         self._topology = None
         self._tri_count = 0
@@ -250,37 +268,41 @@ class _SheetBuffers:
         self.edges.write(snap.edge_nodes.astype(np.int32, copy=False))
         self._edge_count = int(snap.edge_nodes.shape[0])
 
-    def upload_stress(self, snap: SceneSnapshot) -> None:
-        """Write the per-triangle max principal stress and set value_range, its colour range [Pa]."""
+    def upload_stress(self, snap: SceneSnapshot, paper: tuple) -> None:
+        """Write each triangle's colour for its max principal stress (``paper`` where it has
+        none) and set value_range, the colour range [Pa]."""
         value = max_principal_stress(snap.tri_stress)
-        rows = max(1, -(-value.size // TRI_VALUE_WIDTH))
-        padded = np.zeros(rows * TRI_VALUE_WIDTH, np.float32)
-        padded[:value.size] = value
-        if self.tri_value is None or self.tri_value.size != (TRI_VALUE_WIDTH, rows):
-            if self.tri_value is not None:
-                self.tri_value.release()
-            self.tri_value = self.ctx.texture((TRI_VALUE_WIDTH, rows), 1, dtype="f4")
-            self.tri_value.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        self.tri_value.write(padded.tobytes())
         self.value_range = stress_range(value)
+        rows = max(1, -(-value.size // TRI_VALUE_WIDTH))
+        padded = np.zeros((rows * TRI_VALUE_WIDTH, 3), np.float32)
+        padded[:value.size] = stress_rgb(value, self.value_range, paper)
+        if self.tri_color is None or self.tri_color.size != (TRI_VALUE_WIDTH, rows):
+            if self.tri_color is not None:
+                self.tri_color.release()
+            self.tri_color = self.ctx.texture((TRI_VALUE_WIDTH, rows), 3, dtype="f4")
+            self.tri_color.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self.tri_color.write(padded.tobytes())
+        self.stress_paper = tuple(paper)
 
-    def draw(self) -> None:
+    def draw(self, stress: bool = False) -> None:
         if self._tri_count:
-            self.vao.render(moderngl.TRIANGLES, vertices=3 * self._tri_count)
+            (self.stress_vao if stress else self.vao).render(moderngl.TRIANGLES, vertices=3 * self._tri_count)
 
     def draw_wire(self) -> None:
         if self._edge_count:
             self.wire_vao.render(moderngl.LINES, vertices=2 * self._edge_count)
 
     def release(self) -> None:
-        for obj in (self.vao, self.wire_vao, self.position, self.rest, self.tris, self.edges, self.tri_value):
+        for obj in (self.vao, self.stress_vao, self.wire_vao, self.position, self.rest, self.tris, self.edges,
+                    self.tri_color):
             if obj is not None:
                 obj.release()
 
 
 class _TornBuffers:
     """Strip geometry and the mask texture, re-uploaded when the TornEdges object changes (the
-    mask only when its version changes too)."""
+    mask only when its version changes too, and then only the rectangles that changed when the
+    version held is the one they changed from)."""
 
     def __init__(self, ctx, prog):
         self.ctx, self.prog = ctx, prog
@@ -294,32 +316,50 @@ class _TornBuffers:
 
     def _upload(self, torn: TornEdges) -> None:
         if torn.mask_version != self._version:
-            if self.mask is not None:
-                self.mask.release()
-            self.mask = texture_from_array(self.ctx, torn.mask.astype(np.float32, copy=False))
+            self._upload_mask(torn)
             self._version = torn.mask_version
         self.position.write(torn.vertex_position.astype(np.float32, copy=False))
         self.texcoord.write(torn.vertex_texcoord.astype(np.float32, copy=False))
         self.tris.write(torn.tri_vertices.astype(np.int32, copy=False))
         self._torn = torn
 
-    def draw(self, torn: TornEdges, view: bytes, paper: tuple) -> None:
+    def _upload_mask(self, torn: TornEdges) -> None:
+        """Rewrite only the rectangles that changed since the version held, else the whole mask."""
+        mask = torn.mask
+        if torn.mask_base is not None and torn.mask_base == self._version:
+            for row0, row1, col0, col1 in torn.mask_rects:
+                block = np.ascontiguousarray(mask[row0:row1, col0:col1], dtype=np.float32)
+                self.mask.write(block.tobytes(), viewport=(col0, row0, col1 - col0, row1 - row0))
+            return
+        if self.mask is not None:
+            self.mask.release()
+        self.mask = texture_from_array(self.ctx, mask.astype(np.float32, copy=False))
+
+    def draw(self, torn: TornEdges, view: bytes, paper: tuple, background: tuple) -> None:
+        """The erase pass, then the add pass (its part of each sign: a blend adds no negative
+        colour). The alpha channel stays 1 (src * 0 + dst * 1)."""
         if torn is not self._torn:
             self._upload(torn)
         self.prog["u_view"].write(view)
-        self.prog["u_paper"].value = tuple(paper)
         self.mask.use(0)
         ctx, erase, total = self.ctx, torn.erase_tri_count, torn.tri_vertices.shape[0]
         ctx.enable(moderngl.BLEND)
         ctx.blend_equation = moderngl.FUNC_ADD
         self.prog["u_erase"].value = True
-        ctx.blend_func = moderngl.ZERO, moderngl.SRC_COLOR
+        self.prog["u_color"].value = tuple(background)
+        ctx.blend_func = moderngl.ONE, moderngl.SRC_ALPHA, moderngl.ZERO, moderngl.ONE
         if erase:
             self.vao.render(moderngl.TRIANGLES, vertices=3 * erase)
         self.prog["u_erase"].value = False
-        ctx.blend_func = moderngl.ONE, moderngl.ONE
-        if total > erase:
-            self.vao.render(moderngl.TRIANGLES, vertices=3 * (total - erase), first=3 * erase)
+        ctx.blend_func = moderngl.ONE, moderngl.ONE, moderngl.ZERO, moderngl.ONE
+        gain = np.asarray(paper, np.float64) - np.asarray(background, np.float64)
+        for part, equation in ((np.maximum(gain, 0.0), moderngl.FUNC_ADD),
+                               (np.maximum(-gain, 0.0), moderngl.FUNC_REVERSE_SUBTRACT)):
+            if total > erase and part.any():
+                ctx.blend_equation = equation
+                self.prog["u_color"].value = tuple(part)
+                self.vao.render(moderngl.TRIANGLES, vertices=3 * (total - erase), first=3 * erase)
+        ctx.blend_equation = moderngl.FUNC_ADD
         ctx.disable(moderngl.BLEND)
 
     def release(self) -> None:
@@ -356,6 +396,30 @@ class _GlyphBatch:
     def release(self) -> None:
         for obj in (self.vao, self.template, self.instances):
             obj.release()
+
+
+class _WorldGlyphs:
+    """Glyphs placed in world units on the host (glyphs.world_vertices), drawn as one array."""
+
+    def __init__(self, ctx, prog):
+        self.prog = prog
+        self.vertices = Stream(ctx)
+        self.vertex_count = 0
+        self.vao = ctx.vertex_array(prog, [(self.vertices.buffer, "2f 4f", "in_position", "in_color")])
+
+    def upload(self, vertices: np.ndarray) -> None:
+        self.vertex_count = len(vertices)
+        if self.vertex_count:
+            self.vertices.write(vertices)
+
+    def draw(self, view: bytes) -> None:
+        if self.vertex_count:
+            self.prog["u_view"].write(view)
+            self.vao.render(moderngl.TRIANGLES, vertices=self.vertex_count)
+
+    def release(self) -> None:
+        self.vao.release()
+        self.vertices.release()
 
 
 class _Panel:

@@ -4,13 +4,18 @@ snapshots, reporting fractures and stopping cleanly when the simulation cannot g
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from typing import Optional
 
 from warp_paper.errors import SimulationError
 from warp_paper.simulation import Simulator, StepRecord
 from warp_paper.viewer.snapshot import SceneSnapshot, SnapshotTaker
 
-__all__ = ["SimSession", "default_drag_stiffness", "describe_step"]
+__all__ = ["SimSession", "SessionStatus", "COMMANDS", "default_drag_stiffness", "describe_step"]
+
+COMMANDS = ("advance", "reset", "set_drag")
+"""The SimSession methods a window may ask its simulation worker to run, by name (a name and
+plain arguments travel to another process where a function would not)."""
 
 
 def default_drag_stiffness(sim: Simulator, edge_length: float) -> float:
@@ -28,6 +33,23 @@ def describe_step(record: StepRecord) -> str:
     parts = [f"node {e.node} fractured (v = {e.eigenvalue:.3g} N)" for e in record.events]
     parts += [f"a piece of {d['node_count']} nodes came loose" for d in record.detached_pieces]
     return f"step {record.step}: " + ", ".join(parts) if parts else ""
+
+
+@dataclass(frozen=True)
+class SessionStatus:
+    """What a window shows of a session besides its snapshot (see SimSession): fracture_count,
+    steps_per_second, halted, end, resets (how many times the session was reset); finished: the
+    run is over."""
+
+    fracture_count: int = 0
+    steps_per_second: float = 0.0
+    halted: bool = False
+    end: str = ""
+    resets: int = 0
+
+    @property
+    def finished(self) -> bool:
+        return bool(self.end)
 
 
 class SimSession:
@@ -70,6 +92,15 @@ class SimSession:
     def over(self) -> bool:
         """No more steps: the run is finished or the simulation halted."""
         return self.finished or self.halted
+
+    def status(self) -> SessionStatus:
+        return SessionStatus(self.fracture_count, self.steps_per_second, self.halted, self.end, self.resets)
+
+    def run_command(self, name: str, *args):
+        """Run the method ``name`` of :data:`COMMANDS` with ``args``; any other name is refused."""
+        if name not in COMMANDS:
+            raise ValueError(f"unknown session command {name!r}; choose from {', '.join(COMMANDS)}")
+        return getattr(self, name)(*args)
 
     def advance(self, steps: Optional[int] = None) -> SceneSnapshot:
         """Run up to ``steps`` (default steps_per_frame) steps within the time budget."""

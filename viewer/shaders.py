@@ -1,8 +1,8 @@
 """GLSL 3.30 core programs of the renderer, one (vertex, fragment) pair per pass.
 
-Coverage compositing (see :mod:`warp_paper.viewer.renderer`): the sheet and the torn edges draw
-premultiplied paper (rgb * coverage, coverage) into a cleared target, the background goes under it
-at the end, and the overlays are blended over the result.
+Coverage compositing (see :mod:`warp_paper.viewer.renderer`): the sheet draws paper over the
+background the target is cleared to, the torn edges blend paper and background by the mask's
+coverage, and the overlays are blended over the result.
 """
 
 WORLD_VERTEX = """
@@ -28,59 +28,63 @@ void main() {
 }
 """
 
-# Per-triangle stress lives in a float texture indexed by gl_PrimitiveID, so the sheet keeps one
-# shared vertex per node (indexed drawing) and still shows flat per-element colours.
+# The paper: grain in material coordinates. The grain's mipmap level is a uniform (the camera's
+# pixel size in grain texels) rather than the derivatives of v_uv: the sheet is drawn at its rest
+# scale up to its strain, and the derivatives cost a software rasteriser more than the sampling.
 SHEET_FRAGMENT = """
 #version 330
 uniform vec3 u_paper;
 uniform sampler2D u_grain;
 uniform float u_grain_tile;      // world size of one grain tile [m]
 uniform float u_grain_strength;  // 0: flat paper
-uniform bool u_stress;
-uniform sampler2D u_tri_value;   // R32F, row-major by triangle index
-uniform sampler2D u_colormap;    // 256 x 1, value -1 .. 1 left to right
-uniform float u_value_range;
+uniform float u_grain_lod;       // mipmap level of the grain at the camera's pixel size
 in vec2 v_uv;                    // rest position [m]
 out vec4 f_color;
 void main() {
-    float grain = texture(u_grain, v_uv / u_grain_tile).r - 0.5;
-    vec3 base = u_paper;
-    if (u_stress) {
-        int width = textureSize(u_tri_value, 0).x;
-        float s = texelFetch(u_tri_value, ivec2(gl_PrimitiveID % width, gl_PrimitiveID / width), 0).r;
-        if (s < 1e29) {  // larger values mark triangles without an analysed stress
-            base = texture(u_colormap, vec2(0.5 + 0.5 * clamp(s / u_value_range, -1.0, 1.0), 0.5)).rgb;
-        }
-    }
+    float grain = textureLod(u_grain, v_uv / u_grain_tile, u_grain_lod).r - 0.5;
+    f_color = vec4(u_paper * (1.0 + u_grain_strength * grain), 1.0);
+}
+"""
+
+# The stress map, a program of its own (a branch in the paper's shader would cost every frame):
+# each triangle's colour (legend.stress_rgb) lives in a float texture indexed by gl_PrimitiveID, so
+# the sheet keeps one shared vertex per node (indexed drawing) and still shows flat per-element
+# colours.
+STRESS_FRAGMENT = """
+#version 330
+uniform sampler2D u_grain;
+uniform float u_grain_tile;
+uniform float u_grain_strength;
+uniform float u_grain_lod;
+uniform sampler2D u_tri_color;   // RGB32F, row-major by triangle index
+in vec2 v_uv;
+out vec4 f_color;
+void main() {
+    float grain = textureLod(u_grain, v_uv / u_grain_tile, u_grain_lod).r - 0.5;
+    int width = textureSize(u_tri_color, 0).x;
+    vec3 base = texelFetch(u_tri_color, ivec2(gl_PrimitiveID % width, gl_PrimitiveID / width), 0).rgb;
     f_color = vec4(base * (1.0 + u_grain_strength * grain), 1.0);
 }
 """
 
-# Erase pass (blend dst *= src): the inner halves scale the paper under them by the mask. Add pass
-# (blend dst += src): the outer halves add premultiplied paper where fibres reach into the gap.
+# Erase pass (blend dst = src + dst * keep): the inner halves turn the paper under them into
+# background where the mask has no fibres, u_color = background. Add pass (blend dst += src, or
+# dst -= src): the outer halves turn background into paper by the fibres reaching into the gap,
+# u_color = one signed part of (paper - background).
 TORN_FRAGMENT = """
 #version 330
 uniform sampler2D u_mask;
-uniform vec3 u_paper;
+uniform vec3 u_color;
 uniform bool u_erase;
 in vec2 v_uv;                    // mask coordinates
 out vec4 f_color;
 void main() {
     float keep = texture(u_mask, v_uv).r;
-    f_color = u_erase ? vec4(keep) : vec4(u_paper * keep, keep);
+    f_color = vec4(u_color * (u_erase ? 1.0 - keep : keep), keep);
 }
 """
 
-FULLSCREEN_VERTEX = """
-#version 330
-void main() {
-    // One triangle covering the viewport, no vertex buffer needed.
-    vec2 p = vec2(float((gl_VertexID << 1) & 2), float(gl_VertexID & 2));
-    gl_Position = vec4(2.0 * p - 1.0, 0.0, 1.0);
-}
-"""
-
-# The wireframe, and the background under the sheet (u_color = (background, 1)).
+# The wireframe.
 UNIFORM_FRAGMENT = """
 #version 330
 uniform vec4 u_color;
@@ -109,6 +113,19 @@ void main() {
     vec2 clip = u_pixels ? (u_view * vec3(in_center, 1.0)).xy + offset * 2.0 / u_viewport
                          : (u_view * vec3(in_center + offset, 1.0)).xy;
     gl_Position = vec4(clip, 0.0, 1.0);
+    v_color = in_color;
+}
+"""
+
+# Glyphs already placed in world units (glyphs.world_vertices), one vertex array for all.
+WORLD_COLOR_VERTEX = """
+#version 330
+uniform mat3 u_view;
+in vec2 in_position;
+in vec4 in_color;
+out vec4 v_color;
+void main() {
+    gl_Position = vec4((u_view * vec3(in_position, 1.0)).xy, 0.0, 1.0);
     v_color = in_color;
 }
 """

@@ -33,6 +33,9 @@ class TornEdges:
     erase_tri_count: the first this many triangles lie over their own paper and scale its
     coverage by the mask; the rest lie in the gap and add the mask's coverage.
     mask: (H, W) float32 paper coverage in [0, 1]. mask_version: changes whenever ``mask`` does.
+    mask_base, mask_rects: the mask of version mask_base (same shape) differs from this one only
+    in the (row0, row1, col0, col1) rectangles mask_rects, so a renderer holding that version
+    rewrites just them; mask_base None: the mask is new as a whole.
     """
 
     vertex_position: np.ndarray
@@ -41,6 +44,8 @@ class TornEdges:
     erase_tri_count: int
     mask: np.ndarray
     mask_version: int
+    mask_base: Optional[int] = None
+    mask_rects: tuple = ()
 
 
 class TornEdgeBuilder:
@@ -85,6 +90,7 @@ class TornEdgeBuilder:
         self.backend = self.atlas.backend
         self._cracks = None
         self._version = next(_mask_versions)
+        self._base, self._rects = None, ()
 
     def build(self, snap: SceneSnapshot) -> Optional[TornEdges]:
         """The strips of the snapshot's cracks at its drawn positions, or None without a crack.
@@ -96,13 +102,26 @@ class TornEdgeBuilder:
         if cracks.count == 0:
             return None
         if cracks is not self._cracks:
-            if self.atlas.update(cracks):
-                self._version = next(_mask_versions)
-            self._cracks = cracks
+            self._update_atlas(cracks)
         if cracks is not self._chained:
             self._polylines = crack_polylines(cracks, snap.node_position)
             self._chained = cracks
         half = self.style.half_width
         strips = strip_mesh(self._polylines.at(snap.node_position), half, half)
         return TornEdges(strips.vertex_position.astype(np.float32), self.atlas.texcoord(strips).astype(np.float32),
-                         strips.tri_vertices, strips.erase_tri_count, self.atlas.mask, self._version)
+                         strips.tri_vertices, strips.erase_tri_count, self.atlas.mask, self._version,
+                         self._base, self._rects)
+
+    def _update_atlas(self, cracks) -> None:
+        """Compute the mask's new columns. A new version records the rectangles rewritten, or
+        none when more changed: the mask's shape (a new crack, a wider atlas) or where a crack's
+        columns start (a crack re-centred in its slot, the rest of which is cleared)."""
+        shape, origin = self.atlas.mask.shape, self.atlas.origin.copy()
+        rects = self.atlas.update(cracks)
+        self._cracks = cracks
+        if not rects:
+            return
+        in_place = self.atlas.mask.shape == shape and np.array_equal(self.atlas.origin, origin)
+        self._base = self._version if in_place else None
+        self._rects = tuple((r.row0, r.row1, r.col0, r.col1) for r in rects) if in_place else ()
+        self._version = next(_mask_versions)

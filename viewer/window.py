@@ -1,4 +1,5 @@
-"""The interactive GLFW window: the simulation steps on its own thread while this one draws.
+"""The interactive GLFW window: the simulation steps in a worker (its own process by default,
+:mod:`.sim_process`) while this thread draws.
 
 Input goes through the callbacks below (GLFW calls them; a test script may call them too, which
 is how the window test drags a node). The mouse drags the nearest free node with a spring
@@ -14,22 +15,18 @@ from typing import Callable, Optional
 import numpy as np
 
 from warp_paper.errors import GLUnavailable
-from warp_paper.viewer.camera import Camera
-from warp_paper.viewer.renderer import Renderer, RenderOptions
-from warp_paper.viewer.session import SimSession, default_drag_stiffness
-from warp_paper.viewer.torn import TornEdgeBuilder
-from warp_paper.viewer.worker import SimThread
+from warp_paper.viewer.gpu import leave_a_core_to_the_simulation
+from warp_paper.viewer.renderer import RenderOptions
+from warp_paper.viewer.session import default_drag_stiffness
+from warp_paper.viewer.view import SheetView
+from warp_paper.viewer.worker import start_worker
 
 __all__ = ["ViewerWindow", "KEYS", "help_text"]
 
 FRAME_S = 1.0 / 60.0      # frame cap (Xvfb and some drivers have no vsync)
-BATCH_S = 1.0 / 20.0      # at most 20 batches of steps per second, so a tear can be watched
 PICK_RADIUS_PX = 40.0     # a press farther than this from every free node drags nothing
 ZOOM_STEP = 1.15
-TEXEL_RETUNE = 2.0        # zoom factor after which the torn-edge mask is rebuilt
-MAX_MASK_COLUMNS = 8000   # the mask's texel stops shrinking at sheet size / this
 TITLE_EVERY_S = 0.25
-
 KEYS = (
     ("space", "pause / run the simulation"), ("n", "one step"), ("r", "reset the sheet"),
     ("1", "wireframe"), ("2", "stress colour map and legend"), ("3", "separation-tensor glyphs"),
@@ -48,27 +45,32 @@ class ViewerWindow:
     """A window on one Simulator. Raises GLUnavailable when no OpenGL 3.3 window can be made.
 
     steps_per_frame: most steps per batch; a batch runs at most every BATCH_S and stops after
-    budget_s, on the simulation thread, while this one draws at up to 60 frames per second.
+    budget_s, in the simulation worker, while this thread draws at up to 60 frames per second.
     steps, until: the run's length and stop condition (see SimSession); the sheet stays as it
     is once the run is over, until r resets it. options: the overlays drawn at the start.
+    worker: where the simulation steps (:data:`~.worker.WORKERS`; see :func:`~.worker.start_worker`);
+    prepare: what a simulation process runs first (a picklable callable, the application's Warp
+    start-up).
     script: optional ``script(window)`` generator, advanced once per frame (scripted input).
     """
 
     def __init__(self, sim, size=(960, 720), steps_per_frame: int = 1, paused: bool = False, seed: int = 0,
                  screenshot_dir: Path = Path("."), drag_stiffness: Optional[float] = None,
                  budget_s: float = 1.0 / 30.0, script: Optional[Callable] = None, steps: Optional[int] = None,
-                 until: str = "steps", options: Optional[RenderOptions] = None):
+                 until: str = "steps", options: Optional[RenderOptions] = None, worker: str = "process",
+                 prepare: Optional[Callable] = None):
         self.glfw = _open_glfw()
+        leave_a_core_to_the_simulation()
         self.window, self.ctx = _create_window(self.glfw, size)
         width, height = self.glfw.get_framebuffer_size(self.window)
-        self.renderer = Renderer(self.ctx, width, height)
-        self.session = SimSession(sim, steps_per_frame, budget_s, steps, until)
-        self.sim_thread = SimThread(self.session, paused)
-        self.camera = Camera.fit(self.session.snapshot.bounds(), width, height, margin=0.15)
-        self.torn = TornEdgeBuilder(self.camera.pixel_size(), seed=seed)
-        self._min_texel = float(np.ptp(self.session.snapshot.bounds(), axis=0).max()) / MAX_MASK_COLUMNS
-        self.options = RenderOptions() if options is None else options
-        self.drag_stiffness = drag_stiffness or default_drag_stiffness(sim, self.session.snapshot.edge_length)
+        self.worker = start_worker(sim, worker, paused, prepare, steps_per_frame=steps_per_frame,
+                                   budget_s=budget_s, steps=steps, until=until)
+        try:
+            self.view = SheetView(self.ctx, width, height, self.worker, options, seed)
+        except BaseException:
+            self.worker.stop()
+            raise
+        self.drag_stiffness = drag_stiffness or default_drag_stiffness(sim, self.worker.snapshot.edge_length)
         self.screenshot_dir = Path(screenshot_dir)
         self.screenshots: list = []
         self._script = script(self) if script else None
@@ -76,60 +78,50 @@ class ViewerWindow:
         self._drag_node: Optional[int] = None
         self._drag_sent = None
         self._pan_from: Optional[np.ndarray] = None
-        self._drawn = (None, None)
         self._title_at, self._title_step = time.perf_counter(), 0
-        self._next_batch_at = 0.0
         self._install_callbacks()
+
+    @property
+    def camera(self):
+        return self.view.camera
+
+    @property
+    def options(self) -> RenderOptions:
+        return self.view.options
+
+    @property
+    def torn(self):
+        return self.view.torn
 
     # -- main loop ---------------------------------------------------------------------------
     def run(self) -> int:
-        """Draw until the window closes; returns 0."""
+        """Draw until the window closes; returns 0. The simulation worker is stopped on the way
+        out, however the loop ends."""
         glfw = self.glfw
-        self.sim_thread.start()
         print("warp-paper viewer: press h for the keys", flush=True)
         try:
             while not glfw.window_should_close(self.window):
                 start = time.perf_counter()
                 glfw.poll_events()
                 self._advance_script()
-                self.sim_thread.raise_failure()
                 self._send_drag()
-                self.draw()
-                glfw.swap_buffers(self.window)
-                if start >= self._next_batch_at:
-                    self._next_batch_at = start + BATCH_S
-                    self.sim_thread.request_frame()
+                if self.view.tick(start):
+                    self.ctx.copy_framebuffer(self.ctx.screen, self.view.renderer.target)
+                    glfw.swap_buffers(self.window)
                 self._update_title()
                 rest = FRAME_S - (time.perf_counter() - start)
                 if rest > 0:
                     glfw.wait_events_timeout(rest)
         finally:
-            self.sim_thread.stop()
-            self.renderer.release()
+            self.worker.stop()
+            self.view.release()
             glfw.destroy_window(self.window)
             glfw.terminate()
         return 0
 
-    def draw(self) -> None:
-        """Render the latest snapshot into the window's back buffer."""
-        snap = self.sim_thread.snapshot
-        self._match_texels_to_pixels()
-        if self._drawn[0] is not snap:
-            self._drawn = (snap, self.torn.build(snap))
-        self.renderer.render(snap, self.camera, self.options, self._drawn[1])
-        self.ctx.copy_framebuffer(self.ctx.screen, self.renderer.target)
-
     def close(self) -> None:
         """Close the window after this frame."""
         self.glfw.set_window_should_close(self.window, True)
-
-    def _match_texels_to_pixels(self) -> None:
-        """After zooming by more than TEXEL_RETUNE, rebuild the torn-edge mask at the new pixel
-        size (docs/method.md section 8: detail finer than a pixel is wasted, coarser looks blocky)."""
-        texel = max(self.camera.pixel_size(), self._min_texel)
-        if not 1.0 / TEXEL_RETUNE < texel / self.torn.texel_world_size < TEXEL_RETUNE:
-            self.torn.set_texel_world_size(texel)
-            self._drawn = (None, None)
 
     def _advance_script(self) -> None:
         if self._script is not None and next(self._script, StopIteration) is StopIteration:
@@ -140,15 +132,16 @@ class ViewerWindow:
         now = time.perf_counter()
         if now - self._title_at < TITLE_EVERY_S:
             return
-        s = self.sim_thread.snapshot
+        s, status = self.worker.snapshot, self.worker.status
         rate = max(s.step - self._title_step, 0) / (now - self._title_at)
         self._title_at, self._title_step = now, s.step
-        parts = ["warp-paper", f"{rate:.0f} steps/s (up to {self.session.steps_per_second:.0f})",
+        parts = ["warp-paper", f"{rate:.0f} steps/s (up to {status.steps_per_second:.0f})",
                  f"{s.node_count} nodes", f"{s.tri_count} triangles", f"step {s.step}"]
         parts += [s.message] if s.message else []
-        parts += ["halted, press r to reset"] if self.session.halted else []
-        parts += ["press r to reset"] if self.session.finished else []
-        parts += ["paused"] if self.sim_thread.paused else []
+        parts += ["starting the simulation"] if not self.worker.ready else []
+        parts += ["halted, press r to reset"] if status.halted else []
+        parts += ["press r to reset"] if status.finished else []
+        parts += ["paused"] if self.worker.paused else []
         self.glfw.set_window_title(self.window, " | ".join(parts))
 
     # -- actions -------------------------------------------------------------------------------
@@ -157,28 +150,25 @@ class ViewerWindow:
         from PIL import Image
 
         self.screenshot_dir.mkdir(parents=True, exist_ok=True)
-        step = self.sim_thread.snapshot.step
+        step = self.worker.snapshot.step
         path = self.screenshot_dir / f"warp-paper-step{step:05d}-{len(self.screenshots):03d}.png"
-        Image.fromarray(self.renderer.read()).save(path)
+        Image.fromarray(self.view.renderer.read()).save(path)
         self.screenshots.append(path)
         print(f"screenshot: {path}", flush=True)
         return path
 
     def change_octaves(self, delta: int) -> None:
         """More or fewer turbulence octaves n in the torn edges (docs/method.md section 8, the paper's Fig. 12)."""
-        n = int(np.clip(self.torn.octaves + delta, 1, 10))
-        self.torn.set_octaves(n)
-        self._drawn = (None, None)
-        print(f"noise octaves: {n}", flush=True)
+        self.view.set_octaves(self.torn.octaves + delta)
+        print(f"noise octaves: {self.torn.octaves}", flush=True)
 
     def _toggle(self, name: str) -> None:
         setattr(self.options, name, not getattr(self.options, name))
 
     def _actions(self) -> dict:
-        t = self.sim_thread
+        w = self.worker
         return {
-            " ": t.toggle_pause, "n": lambda: t.submit(lambda s: s.advance(1)),
-            "r": lambda: t.submit(SimSession.reset),
+            " ": w.toggle_pause, "n": lambda: w.submit("advance", 1), "r": lambda: w.submit("reset"),
             "1": lambda: self._toggle("wireframe"), "2": lambda: self._toggle("stress"),
             "3": lambda: self._toggle("glyphs"), "4": lambda: self._toggle("nodes"),
             "g": lambda: self._toggle("grain"), "t": lambda: self._toggle("torn"),
@@ -196,6 +186,7 @@ class ViewerWindow:
         g.set_cursor_pos_callback(w, self.on_cursor_pos)
         g.set_scroll_callback(w, self.on_scroll)
         g.set_framebuffer_size_callback(w, self.on_framebuffer_size)
+        g.set_window_refresh_callback(w, self.on_refresh)
 
     def on_char(self, window, codepoint: int) -> None:
         action = self._actions().get(chr(codepoint).lower())
@@ -228,28 +219,30 @@ class ViewerWindow:
 
     def on_framebuffer_size(self, window, width: int, height: int) -> None:
         if width and height:
-            self.renderer.resize(width, height)
-            self.camera.resize(width, height)
+            self.view.resize(width, height)
+
+    def on_refresh(self, window) -> None:
+        """The window's contents were damaged: draw the next frame even if nothing changed."""
+        self.view.invalidate()
 
     def _pick_node(self) -> Optional[int]:
         """The free node nearest the cursor, if one lies within PICK_RADIUS_PX."""
-        snap = self.sim_thread.snapshot
+        snap = self.worker.snapshot
         dist = np.linalg.norm(snap.node_position - self.camera.to_world(*self._cursor), axis=1)
         dist[snap.node_fixed] = np.inf
         node = int(np.argmin(dist))
         return node if dist[node] <= PICK_RADIUS_PX * self.camera.pixel_size() else None
 
     def _send_drag(self) -> None:
-        """Pass the drag to the simulation thread once per frame (cursor events come faster)."""
+        """Pass the drag to the simulation worker once per frame (cursor events come faster)."""
         want = None if self._drag_node is None else (self._drag_node, tuple(self.camera.to_world(*self._cursor)))
         if want == self._drag_sent:
             return
         self._drag_sent = want
-        k = self.drag_stiffness
         if want is None:
-            self.sim_thread.submit(lambda s: s.set_drag(None))
+            self.worker.submit("set_drag", None)
         else:
-            self.sim_thread.submit(lambda s: s.set_drag(want[0], want[1], k))
+            self.worker.submit("set_drag", want[0], want[1], self.drag_stiffness)
 
 
 def _open_glfw():

@@ -84,31 +84,38 @@ def test_viewer_session_resets_after_a_tear():
     assert session.fracture_count == fresh.fracture_count > 0
 
 
-def test_the_windows_reset_key_path_survives_a_tear():
-    """The r key submits SimSession.reset to the simulation thread; after a tear the thread must
-    keep stepping (it used to die with an IndexError in pieces.py)."""
-    from warp_paper.viewer.session import SimSession
-    from warp_paper.viewer.worker import SimThread
+@pytest.mark.parametrize("worker_kind", ["process", "thread"])
+def test_the_windows_reset_key_path_survives_a_tear(worker_kind):
+    """The r key submits the session command "reset" to the window's simulation worker (a
+    process of its own by default, a thread on request); after a tear the worker must keep
+    stepping (the thread used to die with an IndexError in pieces.py)."""
+    from warp_paper.app.warp_init import init_warp
+    from warp_paper.viewer.sim_process import SimProcess
+    from warp_paper.viewer.worker import SimThread, start_worker
 
-    session = SimSession(simulator("pull-apart", ["mesh.grid=10"], "cholmod"), steps_per_frame=4)
-    thread = SimThread(session)
-    thread.start()
+    worker = start_worker(simulator("pull-apart", ["mesh.grid=10"], "cholmod"), worker_kind, prepare=init_warp,
+                          steps_per_frame=4)
+    assert isinstance(worker, SimProcess if worker_kind == "process" else SimThread)
     try:
         def wait_for(condition, what):
-            deadline = time.monotonic() + 60.0
-            while not condition():
-                thread.raise_failure()
+            deadline = time.monotonic() + 120.0
+            while True:
+                worker.poll()
+                worker.raise_failure()
+                if condition():
+                    return
+                status = worker.status
                 assert time.monotonic() < deadline, (
-                    f"timed out waiting for {what}: step {thread.snapshot.step}, busy {thread.busy}, "
-                    f"resets {session.resets}, message {session.message!r}, halted {session.halted}")
-                thread.request_frame()
+                    f"timed out waiting for {what}: step {worker.snapshot.step}, busy {worker.busy}, "
+                    f"resets {status.resets}, message {worker.snapshot.message!r}, halted {status.halted}")
+                worker.request_frame()
                 time.sleep(0.01)
 
-        wait_for(lambda: session.fracture_count > 0 and thread.snapshot.step >= 8, "a tear")
-        thread.submit(SimSession.reset)
-        wait_for(lambda: session.resets == 1, "the reset")
-        wait_for(lambda: session.fracture_count > 0 and thread.snapshot.step >= 8, "a tear after the reset")
-        thread.raise_failure()
-        assert not session.halted, session.message
+        wait_for(lambda: worker.status.fracture_count > 0 and worker.snapshot.step >= 8, "a tear")
+        worker.submit("reset")  # what the window's r key does (ViewerWindow's actions)
+        wait_for(lambda: worker.status.resets == 1, "the reset")
+        wait_for(lambda: worker.status.fracture_count > 0 and worker.snapshot.step >= 8, "a tear after the reset")
+        assert not worker.status.halted, worker.snapshot.message
+        assert worker.status.resets == 1
     finally:
-        thread.stop()
+        worker.stop()

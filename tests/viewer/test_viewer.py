@@ -190,6 +190,35 @@ def test_sym2_max_eig_matches_eigh(rng):
     np.testing.assert_allclose(np.abs(np.einsum("ki,ki->k", vector, v[:, :, 1])), 1.0, rtol=1e-10)
 
 
+def test_stress_colours_sample_the_colour_map_as_a_linear_texture():
+    """legend.stress_rgb is what the GL colour-map texture gave: the map's ends at -range and
+    +range (and beyond), its middle at 0, a linear blend between texel centres, paper for NO_DATA."""
+    from warp_paper.viewer.legend import NO_DATA, colormap, stress_rgb
+
+    table = colormap()[:, :3] / 255.0
+    paper = (0.96, 0.94, 0.88)
+    value = np.array([-3e6, -1e6, 0.0, 1e6, 5e6, NO_DATA])
+    rgb = stress_rgb(value, 1e6, paper)
+    np.testing.assert_allclose(rgb[[0, 1]], table[[0, 0]], atol=1e-6)
+    np.testing.assert_allclose(rgb[[3, 4]], table[[-1, -1]], atol=1e-6)
+    np.testing.assert_allclose(rgb[2], 0.5 * (table[127] + table[128]), atol=1e-6)
+    np.testing.assert_allclose(rgb[5], paper, atol=1e-6)
+    centre_of_texel_10 = (10.5 / 256 - 0.5) / 0.5 * 1e6
+    np.testing.assert_allclose(stress_rgb(np.array([centre_of_texel_10]), 1e6, paper)[0], table[10], atol=1e-6)
+
+
+def test_world_glyph_vertices_place_the_template_as_the_instanced_shader_does():
+    from warp_paper.viewer.glyphs import ARROW, INSTANCE_FLOATS, world_vertices
+
+    row = np.zeros((1, INSTANCE_FLOATS), np.float32)
+    row[0, :6] = [0.1, 0.2, 0.0, 1.0, 0.03, 0.002]  # centre, axis +y, length, width
+    row[0, 6:] = [0.9, 0.1, 0.0, 0.5]
+    out = world_vertices(row, ARROW)
+    expected = np.array([0.1, 0.2]) + ARROW[:, :1] * 0.03 * [0.0, 1.0] + ARROW[:, 1:] * 0.002 * [-1.0, 0.0]
+    np.testing.assert_allclose(out[:, :2], expected, rtol=1e-6)
+    np.testing.assert_allclose(out[:, 2:], np.tile(row[0, 6:], (len(ARROW), 1)))
+
+
 def test_unique_edges_of_a_grid():
     model = grid_model(5)
     # A one-diagonal n x n grid has 2 n (n - 1) axis edges and (n - 1)^2 diagonals.
@@ -259,7 +288,8 @@ def test_session_halts_when_the_simulation_cannot_go_on(monkeypatch):
 
 def test_the_core_never_imports_moderngl_or_glfw():
     code = ("import sys, warp_paper, warp_paper.app.cli, warp_paper.simulation, warp_paper.app.runner, "
-            "warp_paper.app.viewer_launch, warp_paper.viewer.snapshot, warp_paper.viewer.session; "
+            "warp_paper.app.viewer_launch, warp_paper.viewer.snapshot, warp_paper.viewer.session, "
+            "warp_paper.viewer.worker, warp_paper.viewer.sim_process, warp_paper.viewer.transport; "
             "print(sorted({'moderngl', 'glfw'} & set(sys.modules)))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"

@@ -87,8 +87,11 @@ def _render_options(overlays: tuple):
 def _open_window(scenario, steps_per_frame: int, overlays: tuple = ()) -> int:
     from warp_paper.viewer.window import ViewerWindow
 
+    from .warp_init import init_warp
+
     return ViewerWindow(scenario.simulator(), steps_per_frame=steps_per_frame, seed=scenario.seed,
-                        steps=scenario.steps, until=scenario.until, options=_render_options(overlays)).run()
+                        steps=scenario.steps, until=scenario.until, options=_render_options(overlays),
+                        prepare=init_warp).run()
 
 
 def _render_headless(scenario, out: Path, frames: int, steps_per_frame: int, claim_args: tuple,
