@@ -439,6 +439,26 @@ def versions(ctx) -> dict:
             "tree_modified": bool(git("status", "--porcelain", "--untracked-files=no"))}
 
 
+def measure_all_running(args, names, size, seconds: float, warmup_s: float, repeat: int) -> tuple:
+    """(headless rows, window rows, the baseline's commit or None) of the running cases."""
+    cameras, layers = args.cameras.split(","), args.layers.split(",")
+    with tempfile.TemporaryDirectory(prefix="warp-paper-before-") as tmp:
+        before = None
+        if args.before:
+            from bench.viewer_before import old_package
+
+            before = old_package(args.before, Path(tmp) / "package")
+        old_path = None if before is None else before[0]
+        cases = running_cases(names, args.workers.split(","), cameras, layers, before=before is not None)
+        running = running_rows(size, cases, seconds, warmup_s, repeat, old_path=old_path)
+        in_window = []
+        if args.window:
+            with xvfb_display():  # the window's own worker only: the thread rows above show the difference
+                cases = running_cases(names, ["process"], cameras, layers, window=True, before=before is not None)
+                in_window = running_rows(size, cases, seconds, warmup_s, repeat, window=True, old_path=old_path)
+    return running, in_window, None if before is None else before[1]
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats, shorter runs")
@@ -475,21 +495,7 @@ def main(argv=None) -> None:
                                ("fps_textures", "fps (textures)", ".1f"), ("ms_textures", "ms/frame", ".1f"),
                                ("fps_overlays", "fps (+ all overlays)", ".1f"), ("ms_overlays", "ms/frame", ".1f"),
                                ("strips_ms", "strips ms", ".2f")]) if rows else ""
-    cameras, layers = args.cameras.split(","), args.layers.split(",")
-    with tempfile.TemporaryDirectory(prefix="warp-paper-before-") as tmp:
-        before = None
-        if args.before:
-            from bench.viewer_before import old_package
-
-            before = old_package(args.before, Path(tmp) / "package")
-        old_path = None if before is None else before[0]
-        cases = running_cases(names, args.workers.split(","), cameras, layers, before=before is not None)
-        running = running_rows(size, cases, seconds, warmup_s, repeat, old_path=old_path)
-        in_window = []
-        if args.window:
-            with xvfb_display():  # the window's own worker only: the thread rows above show the difference
-                cases = running_cases(names, ["process"], cameras, layers, window=True, before=before is not None)
-                in_window = running_rows(size, cases, seconds, warmup_s, repeat, window=True, old_path=old_path)
+    running, in_window, before_commit = measure_all_running(args, names, size, seconds, warmup_s, repeat)
     goal, goal_window = goal_rows(running), goal_rows(in_window)
     tables = [("Goal: 2e4 triangles, the simulation running, the camera moving (every frame drawn), headless (EGL)",
                print_table(goal, GOAL_COLUMNS) if goal else ""),
@@ -500,7 +506,7 @@ def main(argv=None) -> None:
               ("With the simulation running, in a GLFW window under Xvfb (GLX)",
                print_table(in_window, RUNNING_COLUMNS) if in_window else "")]
     payload = {"machine": machine("cpu"), **versions(ctx), "load_average_1min": os.getloadavg()[0],  # a shared machine
-               "before_commit": None if before is None else before[1],
+               "before_commit": before_commit,
                "lp_num_threads": os.environ.get("LP_NUM_THREADS"),
                "running_lp_num_threads": sorted({str(r.get("lp_num_threads")) for r in running + in_window}),
                "size": list(size), "goal": GOAL, "rows": rows, "running": running, "window": in_window,

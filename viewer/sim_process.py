@@ -9,8 +9,10 @@ multiprocessing's spawn would run again) is copied into it. It runs the caller's
 simulation) and builds its own Simulator from a picklable factory. Messages, in order, over a
 socket pair (multiprocessing Connections):
 
-- window -> simulation: the window's sys.path; ("start", prepare, factory, session options,
-  paused);
+- window -> simulation: the window's sys.path; ("start", path, inline): the pickle of (prepare,
+  factory, session options, paused), in a shared-memory file (:func:`~.transport.write_shared`)
+  so the window does not wait the new interpreter's start-up for it to read a model through the
+  socket, or inline where no file can be written;
   then ("frame",) a batch is wanted; ("pause", flag); ("command", name, args) a session command
   (:data:`~.session.COMMANDS`); ("stop",).
 - simulation -> window: ("snapshot", message, status, acked) after each batch, command or pause
@@ -36,11 +38,19 @@ import subprocess
 import sys
 import traceback
 from multiprocessing.connection import Connection
+from pathlib import Path
 from typing import Callable, Optional
 
 from warp_paper.viewer.session import SessionStatus, SimSession
 from warp_paper.viewer.snapshot import SceneSnapshot, SnapshotTaker
-from warp_paper.viewer.transport import SHARED_DIR, SnapshotReceiver, SnapshotSender, file_prefix
+from warp_paper.viewer.transport import (
+    SHARED_DIR,
+    SnapshotReceiver,
+    SnapshotSender,
+    file_prefix,
+    take_shared,
+    write_shared,
+)
 
 __all__ = ["SimProcess", "simulator_factory", "can_rebuild"]
 
@@ -88,7 +98,8 @@ class SimProcess:
     def __init__(self, factory: Callable, snapshot: SceneSnapshot, paused: bool = False,
                  prepare: Optional[Callable] = None, **session_options):
         # Pickled here, so an unpicklable factory fails in the window, not in the process.
-        self._start_message = pickle.dumps(("start", prepare, factory, session_options, paused))
+        self._start_message = pickle.dumps((prepare, factory, session_options, paused))
+        self._start_path: Optional[str] = None
         self.snapshot = snapshot
         self.status = SessionStatus()
         self.paused = paused
@@ -132,7 +143,11 @@ class SimProcess:
                                              pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL)
         self._conn = Connection(ours.detach())
         self._send(list(sys.path))
-        self._conn.send_bytes(self._start_message)
+        try:
+            self._start_path = write_shared(self._start_message)
+            self._send(("start", self._start_path, None))
+        except OSError:  # no room for the file: the connection carries it, once the process reads
+            self._send(("start", None, self._start_message))
 
     def stop(self, timeout: float = STOP_WAIT_S) -> None:
         """Ask the process to finish after its current step; end it if it has not within
@@ -150,6 +165,8 @@ class SimProcess:
             self._process.wait()
         self._discard_unread()
         self._conn.close()
+        if self._start_path is not None:  # the process never read it
+            Path(self._start_path).unlink(missing_ok=True)
         for path in SHARED_DIR.glob(file_prefix(self._process.pid) + "*"):  # written, never announced
             path.unlink(missing_ok=True)
 
@@ -229,7 +246,8 @@ def main(argv=None) -> None:
     conn = Connection(int((sys.argv[1:] if argv is None else argv)[0]))
     try:
         sys.path[:0] = [p for p in conn.recv() if p not in sys.path]
-        _, prepare, factory, session_options, paused = conn.recv()
+        _, path, inline = conn.recv()
+        prepare, factory, session_options, paused = pickle.loads(inline if path is None else take_shared(path))
         if prepare is not None:
             prepare()
         _Server(conn, SimSession(factory(), **session_options), paused).run()

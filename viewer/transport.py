@@ -26,7 +26,8 @@ import numpy as np
 
 from warp_paper.viewer.snapshot import SceneSnapshot
 
-__all__ = ["TOPOLOGY_FIELDS", "SHARED_DIR", "SnapshotSender", "SnapshotReceiver", "file_prefix"]
+__all__ = ["TOPOLOGY_FIELDS", "SHARED_DIR", "SnapshotSender", "SnapshotReceiver", "file_prefix", "write_shared",
+           "take_shared"]
 
 TOPOLOGY_FIELDS = ("node_rest_position", "tri_nodes", "edge_nodes", "node_toughness", "node_fixed",
                    "node_load", "crack_tips", "crack_edges", "edge_length")
@@ -62,6 +63,21 @@ class SnapshotSender:
             message["inline"] = b"".join(raws)
         self._sent_topology = snap.tri_nodes
         return message
+
+
+def write_shared(payload: bytes) -> str:
+    """The path of a new file in SHARED_DIR (named by this process, :func:`file_prefix`) holding
+    ``payload``: a message too large to wait for in a socket's buffer. OSError where none can be
+    written."""
+    return _write_file([memoryview(payload)])
+
+
+def take_shared(path: str) -> bytes:
+    """The bytes of a :func:`write_shared` file, which is removed."""
+    try:
+        return Path(path).read_bytes()
+    finally:
+        os.unlink(path)
 
 
 def _write_file(raws: list) -> str:

@@ -227,6 +227,7 @@ def test_stop_ends_the_process_even_mid_step_and_leaves_no_files():
     worker.stop(timeout=0.5)
     assert worker.returncode is not None, "the process is gone"
     assert not list(SHARED_DIR.glob(file_prefix(worker.pid) + "*"))
+    assert not list(SHARED_DIR.glob(file_prefix(os.getpid()) + "*")), "the start message's file is gone too"
     worker.stop()  # a second stop does nothing
 
 
