@@ -512,8 +512,22 @@ def main(argv=None) -> None:
                "size": list(size), "goal": GOAL, "rows": rows, "running": running, "window": in_window,
                "goal_rows": goal, "goal_rows_window": goal_window, "command": " ".join(sys.argv),
                "seconds": time.perf_counter() - started}
-    text = "\n\n".join(f"## {title}\n\n{body}" for title, body in tables if body)
+    text = "\n\n".join([conditions(payload), *(f"## {title}\n\n{body}" for title, body in tables if body)])
     write_results("viewer_cpu", payload, text, results=args.results)
+
+
+def conditions(payload: dict) -> str:
+    """What the figures were measured on and beside: the commits, the renderer, the versions, and
+    the machine's load (the CPU VM is shared, so the load of other work is part of the figure)."""
+    loads = [r[k] for r in payload["running"] + payload["window"]
+             for k in ("load_average_before", "load_average_1min") if r.get(k) is not None]
+    load = f"{min(loads):.1f} to {max(loads):.1f}" if loads else "-"
+    before = f", before: {payload['before_commit']}" if payload["before_commit"] else ""
+    return (f"Commit {payload['commit']}{' (modified)' if payload['tree_modified'] else ''}{before}; "
+            f"{payload['gl_renderer']}, OpenGL {payload['gl_version']}, moderngl {payload['moderngl']}, "
+            f"warp {payload['machine']['warp']}; {payload['size'][0]} x {payload['size'][1]} pixels. "
+            f"The 1-minute load average around the running passes: {load} "
+            f"(on {payload['machine']['cores']} cores, other work included).\n\n`{payload['command']}`")
 
 
 if __name__ == "__main__":
