@@ -111,19 +111,6 @@ def test_an_unknown_overlay_is_refused_by_name(argv, tmp_path, capsys):
 
 # -- headless frames (EGL) ---------------------------------------------------------------------------
 
-@pytest.fixture(scope="module")
-def gl():
-    pytest.importorskip("moderngl", reason="moderngl is not installed (pip install 'warp-paper[viewer]')")
-    from warp_paper.errors import GLUnavailable
-    from warp_paper.viewer.gpu import headless_context
-
-    try:
-        ctx = headless_context()
-    except GLUnavailable as exc:
-        pytest.skip(f"no EGL OpenGL 3.3 context on this machine: {exc}")
-    ctx.release()
-
-
 def frame(path: Path) -> np.ndarray:
     from PIL import Image
 

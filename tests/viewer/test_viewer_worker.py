@@ -273,19 +273,6 @@ def test_transport_round_trip_inline_and_discard(monkeypatch, tmp_path):
 
 # -- the SheetView and the mask texture (EGL) --------------------------------------------------------
 
-@pytest.fixture(scope="module")
-def gl():
-    pytest.importorskip("moderngl", reason="moderngl is not installed (pip install 'warp-paper[viewer]')")
-    from warp_paper.viewer.gpu import GLUnavailable, headless_context
-
-    try:
-        ctx = headless_context()
-    except GLUnavailable as exc:
-        pytest.skip(f"no EGL OpenGL 3.3 context on this machine: {exc}")
-    yield ctx
-    ctx.release()
-
-
 class StillWorker:
     """A worker whose snapshot the test sets; counts the batches asked for."""
 
