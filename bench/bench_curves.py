@@ -30,15 +30,13 @@ from bench.common import add_results_option, grid_side, machine, median_time, pr
 def measure(triangles: float, device: str, repeat: int) -> dict:
     import warp as wp
 
-    from warp_paper.app.config import apply_overrides, build, load_config
+    from bench.bench_analysis import simulator
     from warp_paper.fracture.rebuild import copy_model, rebuild
     from warp_paper.model import FractureEvent
     from warp_paper.simulation.curves import record_curves
 
     n = grid_side(triangles)
-    name, cfg = load_config("paper-fig1b")
-    sc = build(name, apply_overrides(cfg, [f"mesh.grid={n}", "material.tau=1e30", f'run.device="{device}"']))
-    sim = sc.simulator()
+    sim = simulator(n, "paper", device)  # the paper's scene, toughness out of reach
     sim.step()
     sync = wp.synchronize_device if device.startswith("cuda") else None
     record = sim.step()

@@ -22,13 +22,11 @@ from bench.common import add_results_option, grid_side, machine, median_time, pr
 def measure(triangles: float, device: str, repeat: int) -> dict:
     import warp as wp
 
-    from warp_paper.app.config import apply_overrides, build, load_config
+    from bench.bench_analysis import simulator
     from warp_paper.kernels.fracture import finite
 
     n = grid_side(triangles)
-    name, cfg = load_config("paper-fig1b")
-    sc = build(name, apply_overrides(cfg, [f"mesh.grid={n}", "material.tau=1e30", f'run.device="{device}"']))
-    sim = sc.simulator()
+    sim = simulator(n, "paper", device)  # the paper's scene, toughness out of reach
     sim.step()
     model, an, dev = sim.model, sim.analysis, sim.device
     x, u = sim.state.node_position, sim.state.node_displacement
