@@ -309,9 +309,9 @@ def row(case: str, size, seconds: float, warmup_s: float, window: bool) -> None:
 
         result.update(measure_before(size, running_scenario(name), LAYERS[layer], seconds, warmup_s))
     else:
-        from warp_paper.viewer.gpu import headless_context, leave_a_core_to_the_simulation
+        from warp_paper.viewer.gpu import headless_context, share_cores_with_the_simulation
 
-        leave_a_core_to_the_simulation()  # as the window does before it makes its context
+        share_cores_with_the_simulation(worker)  # as the window does before it makes its context
         ctx = headless_context()
         result.update(measure_running(ctx, size, name, worker, camera, LAYERS[layer], seconds, warmup_s))
         result["gl_renderer"] = ctx.info["GL_RENDERER"]

@@ -9,7 +9,7 @@ import numpy as np
 
 from warp_paper.errors import GLUnavailable
 
-__all__ = ["headless_context", "leave_a_core_to_the_simulation", "Stream", "texture_from_array"]
+__all__ = ["headless_context", "share_cores_with_the_simulation", "Stream", "texture_from_array"]
 
 
 def headless_context():
@@ -24,13 +24,17 @@ def headless_context():
         raise GLUnavailable(f"no EGL OpenGL 3.3 context: {exc}") from None
 
 
-def leave_a_core_to_the_simulation() -> None:
-    """Call before creating a GL context that draws while a simulation steps. Mesa's llvmpipe
-    rasterises on as many threads as there are cores; beside a simulation that keeps one core
-    busy, those threads take turns on the simulation's core and slow its steps more than they
-    speed the frame, so the rasteriser is given the other cores (LP_NUM_THREADS, which a user's
-    own setting overrides; other drivers ignore it)."""
-    os.environ.setdefault("LP_NUM_THREADS", str(max(1, (os.cpu_count() or 1) - 1)))
+def share_cores_with_the_simulation(worker: str) -> None:
+    """Call before creating a GL context that draws while a simulation steps in ``worker``
+    ("process" or "thread", :data:`~.worker.WORKERS`). Mesa's llvmpipe rasterises on as many
+    threads as LP_NUM_THREADS says (a user's own setting wins; other drivers ignore it). A
+    simulation process runs at a lower priority (:data:`~.sim_process.SIMULATION_NICE`), so the
+    rasteriser takes every core and the simulation the time the frames leave. A simulation thread
+    shares this process's priority: there the rasteriser is given the other cores, since its
+    threads taking turns on the simulation's core slow the steps more than they speed the frame."""
+    cores = os.cpu_count() or 1
+    threads = cores if worker == "process" else max(1, cores - 1)
+    os.environ.setdefault("LP_NUM_THREADS", str(threads))
 
 
 class Stream:

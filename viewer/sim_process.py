@@ -52,8 +52,12 @@ from warp_paper.viewer.transport import (
     write_shared,
 )
 
-__all__ = ["SimProcess", "simulator_factory", "can_rebuild"]
+__all__ = ["SimProcess", "simulator_factory", "can_rebuild", "SIMULATION_NICE"]
 
+SIMULATION_NICE = 10
+"""How much lower the simulation process's scheduling priority is than the window's (os.nice): on
+a machine with few cores the frames come first, and the simulation steps in the CPU time they leave
+(bench/bench_viewer.py measures both the frame rate and the steps per second)."""
 STOP_WAIT_S = 3.0  # on close, a step still running gets this long before the process is ended
 
 
@@ -243,6 +247,7 @@ def main(argv=None) -> None:
     """The simulation process: ``python -m warp_paper.viewer.sim_process FD`` (FD: its end of the
     socket pair). Takes the window's sys.path, builds the session and serves the window."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    os.nice(SIMULATION_NICE)
     conn = Connection(int((sys.argv[1:] if argv is None else argv)[0]))
     try:
         sys.path[:0] = [p for p in conn.recv() if p not in sys.path]

@@ -15,7 +15,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from warp_paper.errors import GLUnavailable
-from warp_paper.viewer.gpu import leave_a_core_to_the_simulation
+from warp_paper.viewer.gpu import share_cores_with_the_simulation
 from warp_paper.viewer.renderer import RenderOptions
 from warp_paper.viewer.session import default_drag_stiffness
 from warp_paper.viewer.view import SheetView
@@ -60,7 +60,7 @@ class ViewerWindow:
                  until: str = "steps", options: Optional[RenderOptions] = None, worker: str = "process",
                  prepare: Optional[Callable] = None):
         self.glfw = _open_glfw()
-        leave_a_core_to_the_simulation()
+        share_cores_with_the_simulation(worker)
         self.window, self.ctx = _create_window(self.glfw, size)
         width, height = self.glfw.get_framebuffer_size(self.window)
         self.worker = start_worker(sim, worker, paused, prepare, steps_per_frame=steps_per_frame,

@@ -169,6 +169,31 @@ def test_pause_and_frames_reach_the_process():
         worker.stop()
 
 
+def test_the_simulation_process_runs_below_the_windows_priority_and_the_rasteriser_gets_the_cores(monkeypatch):
+    """The frames come first: the simulation process is niced by SIMULATION_NICE (capped at the
+    lowest priority, 19), and llvmpipe is given every core beside it (the other cores beside a
+    simulation thread, which shares the window's priority); a user's LP_NUM_THREADS wins."""
+    from warp_paper.viewer.gpu import share_cores_with_the_simulation
+    from warp_paper.viewer.sim_process import SIMULATION_NICE
+    from warp_paper.viewer.worker import start_worker
+
+    worker = start_worker(simulator(Simulator, "material.tau=1e9"), "process", paused=True)
+    try:
+        wait_until(worker, lambda: worker.ready, "ready")
+        ours = os.getpriority(os.PRIO_PROCESS, 0)
+        assert os.getpriority(os.PRIO_PROCESS, worker.pid) == min(ours + SIMULATION_NICE, 19)
+    finally:
+        worker.stop()
+    cores = os.cpu_count() or 1
+    for kind, threads in (("process", cores), ("thread", max(1, cores - 1))):
+        monkeypatch.delenv("LP_NUM_THREADS", raising=False)
+        share_cores_with_the_simulation(kind)
+        assert os.environ["LP_NUM_THREADS"] == str(threads)
+    monkeypatch.setenv("LP_NUM_THREADS", "7")
+    share_cores_with_the_simulation("process")
+    assert os.environ["LP_NUM_THREADS"] == "7"
+
+
 def test_a_simulation_error_halts_the_process_session_without_failing_it():
     from warp_paper.viewer.worker import start_worker
 
