@@ -24,9 +24,12 @@ MAX_DRAG_FRAMES = 240
 
 @contextmanager
 def xvfb_display():
-    """The name (":N") of a fresh Xvfb on a free display number, stopped on exit."""
+    """The name (":N") of a fresh Xvfb on a free display number, stopped on exit. -noreset: the server
+    would otherwise reset when its last client leaves (the first window closing), and a window opened
+    during that reset fails to connect."""
     read_end, write_end = os.pipe()
-    proc = subprocess.Popen(["Xvfb", "-displayfd", str(write_end), "-screen", "0", "800x600x24", "-nolisten", "tcp"],
+    proc = subprocess.Popen(["Xvfb", "-displayfd", str(write_end), "-screen", "0", "800x600x24", "-nolisten", "tcp",
+                             "-noreset"],
                             pass_fds=(write_end,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     os.close(write_end)
     try:
