@@ -17,9 +17,10 @@ from warp_paper.kernels.fem.material import make_material_params
 from warp_paper.kernels.solvers import krylov
 from warp_paper.kernels.solvers.krylov import Product
 from warp_paper.simulation import RunConfig, Simulator
-from warp_paper.simulation.config import GPU_SOLVER_FROM
+from warp_paper.simulation.config import GPU_SOLVER_FROM, SKSPARSE_FROM
 from warp_paper.simulation.simulator import default_solver
 from warp_paper.solvers import CholmodSolver, SolverConfig, WarpAMGSolver
+from warp_paper.solvers.cholmod_update import available as sksparse_available
 
 MATERIAL = Material(E=3.0e9, A=1.0e-6, t=1.0e-4, nu=0.3, tau=1e30)
 
@@ -408,7 +409,9 @@ def test_default_solver_is_warp_amg_for_large_sheets_on_a_gpu():
     assert 2 * small.node_count < GPU_SOLVER_FROM <= 2 * large.node_count
     control = Control(node_fixed=small.node_rest_position[:, 1] <= 1e-9, node_load=np.zeros((small.node_count, 2)))
     assert Simulator(small, control, RunConfig(device="cpu")).solver.name == "cholmod"
-    assert default_solver(large.node_count, gpu=False) == "cholmod"  # the CPU: CHOLMOD below SKSPARSE_FROM
+    assert 2 * small.node_count < SKSPARSE_FROM <= 2 * large.node_count
+    # the CPU: CHOLMOD below SKSPARSE_FROM, sksparse from there where installed
+    assert default_solver(large.node_count, gpu=False) == ("sksparse" if sksparse_available() else "cholmod")
     # the choice on a GPU (no GPU needed to check it)
     assert default_solver(small.node_count, gpu=True) == "cholmod"
     assert default_solver(large.node_count, gpu=True) == "warp-amg"

@@ -274,8 +274,10 @@ def test_default_on_the_cpu_is_sksparse_for_large_sheets_where_installed(monkeyp
     below, at = SKSPARSE_FROM // 2 - 1, SKSPARSE_FROM // 2  # node counts (2 DOFs a node)
     assert default_solver(below, gpu=False) == "cholmod"
     assert default_solver(at, gpu=False) == "sksparse"
-    assert default_solver(at, gpu=True) == "warp-amg"  # a GPU keeps its own rule
+    assert SKSPARSE_FROM < GPU_SOLVER_FROM  # a GPU keeps its own rule: host CHOLMOD below GPU_SOLVER_FROM
+    assert default_solver(at, gpu=True) == "cholmod"
     assert default_solver(GPU_SOLVER_FROM // 2 - 1, gpu=True) == "cholmod"
+    assert default_solver(GPU_SOLVER_FROM // 2, gpu=True) == "warp-amg"
     monkeypatch.setattr(cholmod_update, "cholmod", None)  # as where scikit-sparse is not installed
     assert default_solver(at, gpu=False) == "cholmod"
 
