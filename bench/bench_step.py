@@ -3,7 +3,8 @@ timings and the obvious peers (bench/peers.py), with the peak memory of each siz
 
 Each size runs in its own process so its peak resident memory is its own: the table gives the
 process's peak and the part above the process's memory once Python, NumPy and Warp are loaded
-(bench.common.SizeMemory), per triangle. The toughness is set
+(bench.common.SizeMemory), per triangle; on a GPU also the device's peak (the high-water mark of
+Warp's memory pool there), per triangle. The toughness is set
 to 0.9 of the first step's largest separation eigenvalue, so that the sheet tears every step.
 
     python bench/bench_step.py [--quick] [--device cpu|cuda] [--grids 8,24,317] [--results DIR]
@@ -71,6 +72,9 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
            **{f"{k}_ms": 1e3 * statistics.median(v) for k, v in phases.items()},
            **memory.row(first.tri_count), "paper_s": PAPER_SECONDS.get(grid), "solver": sim.solver.name,
            "iterations": statistics.median(iterations), "iterations_max": max(iterations)}
+    if sim.device.is_cuda:  # the GPU's own peak: the high-water mark of Warp's memory pool on it
+        peak = wp.get_mempool_used_mem_high(sim.device) / 2 ** 20
+        row.update(device_peak_mb=peak, device_bytes_per_triangle=peak * 2 ** 20 / first.tri_count)
     if isinstance(sim.solver.stats, AMGStats):
         row.update(setups=sim.solver.stats.setups, setup_s=sim.solver.stats.setup_seconds,
                    levels=list(sim.solver.stats.level_sizes))
@@ -152,7 +156,9 @@ def main(argv=None) -> None:
         ("rebuild_ms", "rebuild", ".3f"), ("paper_s", "paper s", ""), ("vs_paper", "x paper", ".0f"),
         ("loop_ms", "loop peer ms", ".1f"), ("vs_loop", "x loop", ".0f"), ("scipy_ms", "scipy peer ms", ".1f"),
         ("vs_scipy", "x scipy", ".1f"), ("peak_rss_mb", "peak MiB", ".0f"), ("bytes_per_triangle", "B/tri", ".0f"),
-        ("size_peak_mb", "own MiB", ".0f"), ("size_bytes_per_triangle", "own B/tri", ".0f")])
+        ("size_peak_mb", "own MiB", ".0f"), ("size_bytes_per_triangle", "own B/tri", ".0f"),
+        *([("device_peak_mb", "GPU peak MiB", ".0f"), ("device_bytes_per_triangle", "GPU B/tri", ".0f")]
+          if args.device.startswith("cuda") else [])])
     agree = all(r.get(f"{p}_same_node", True) and r.get(f"{p}_value_rel_err", 0) < 1e-6
                 for r in rows for p in ("loop", "scipy"))
     print(f"peers agree (same fracture node, eigenvalue to 1e-6): {agree}")
