@@ -368,7 +368,12 @@ def _directed_keys(tri: np.ndarray) -> tuple:
 def boundary_half_edges(tri: np.ndarray) -> tuple:
     """(u, w) int64 arrays of the half-edges u -> w whose twin w -> u is in no triangle."""
     u, w, key = _directed_keys(tri)
-    edge = ~np.isin((w << 32) | u, key)
+    if key.size == 0:
+        return u, w
+    key = np.sort(key)
+    twin = (w << 32) | u
+    at = np.minimum(np.searchsorted(key, twin), key.size - 1)
+    edge = key[at] != twin  # a sorted search: a hash set over every half-edge costs several times more
     return u[edge], w[edge]
 
 
