@@ -47,7 +47,7 @@ def cst_stiffness(node_position: np.ndarray, tri_nodes: np.ndarray, material: Ma
     B[:, 2, 0::2], B[:, 2, 1::2] = g[:, :, 1], g[:, :, 0]
     E, nu = material.E, material.nu
     D = E / (1.0 - nu * nu) * np.array([[1.0, nu, 0.0], [nu, 1.0, 0.0], [0.0, 0.0, 0.5 * (1.0 - nu)]])
-    ke = np.einsum("mki,kl,mlj->mij", B, D, B) * (0.5 * det * material.t)[:, None, None]
+    ke = (np.swapaxes(B, 1, 2) @ (D @ B)) * (0.5 * det * material.t)[:, None, None]  # B' D B, batched
     dofs = np.stack([2 * tri_nodes, 2 * tri_nodes + 1], axis=2).reshape(-1, 6).astype(np.int64)
     rows, cols = np.repeat(dofs, 6, axis=1).reshape(-1), np.tile(dofs, (1, 6)).reshape(-1)
     n = 2 * node_position.shape[0]

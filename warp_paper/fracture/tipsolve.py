@@ -6,7 +6,8 @@ loads, fixed DOFs and prescribed displacements apply to the same nodes; an appen
 midpoint) is fixed in a DOF where both its sources are and takes the mean of their prescribed
 displacements. Edge tractions are integrated anew on the refined boundary (:mod:`warp_paper.fem.traction`);
 point loads stay on their nodes. Plane-stress constant-strain triangles, assembled with NumPy and
-factored with CHOLMOD (cholespy) each time the sheet's topology changes.
+factored with CHOLMOD (through scikit-sparse where installed, else cholespy) each time the sheet's
+topology changes.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import SingularSystemError
+from ..fem.cholesky import cholmod, singular_pivots
 from ..fem.plane_stress import cst_stiffness
 from ..fem.traction import traction_loads
 from ..mesh.refine import RefinedMesh, refine_near
@@ -77,7 +79,11 @@ class RefinedSolver:
 
 
 def _factor(K: sp.csr_matrix, free: np.ndarray):
-    """CHOLMOD's factor of K[free, free] (its lower triangle)."""
+    """CHOLMOD's factor of K[free, free] (its lower triangle): through scikit-sparse where it is
+    installed (its supernodal factorisation, chosen by CHOLMOD for a system of this size, takes
+    about half cholespy's time), else through cholespy. Either has ``solve(rhs, x)``."""
+    if cholmod is not None:
+        return _SksparseFactor(sp.tril(K[free][:, free], format="csc"))
     from cholespy import CholeskySolverD, MatrixType
 
     K_ff = K[free][:, free].tocoo()
@@ -86,8 +92,27 @@ def _factor(K: sp.csr_matrix, free: np.ndarray):
         return CholeskySolverD(free.size, K_ff.row[lower].astype(np.int32), K_ff.col[lower].astype(np.int32),
                                np.ascontiguousarray(K_ff.data[lower]), MatrixType.COO)
     except (RuntimeError, ValueError) as exc:
-        raise SingularSystemError(f"the refined stiffness near the crack tips is not positive definite "
-                                  f"({exc})") from exc
+        raise _not_definite(exc) from exc
+
+
+def _not_definite(reason) -> SingularSystemError:
+    return SingularSystemError(f"the refined stiffness near the crack tips is not positive definite ({reason})")
+
+
+class _SksparseFactor:
+    """A CHOLMOD factor through scikit-sparse, with cholespy's ``solve(rhs, x)``."""
+
+    def __init__(self, lower: sp.csc_matrix):
+        try:
+            self.factor = cholmod.cholesky(lower)
+        except cholmod.CholmodNotPositiveDefiniteError as exc:
+            raise _not_definite(exc) from exc
+        singular = singular_pivots(self.factor)
+        if singular is not None:
+            raise _not_definite(singular)
+
+    def solve(self, rhs: np.ndarray, x: np.ndarray) -> None:
+        x[:] = self.factor.solve_A(rhs)
 
 
 def solve_refined(node_position: np.ndarray, tri_nodes: np.ndarray, material: Material, node_load: np.ndarray,

@@ -39,17 +39,13 @@ import scipy.sparse as sp
 import warp as wp
 
 from ..errors import InputError, SingularSystemError
+from ..fem.cholesky import cholmod, singular_pivots  # cholmod: None without the 'sksparse' extra
 from ..fem.pattern import StiffnessPattern
 from ..model import NodeMap
 from .base import LinearSystem, SolveResult
 from .cholmod import MATRIX_FREE_ABOVE, FactorStats
 from .config import SolverConfig
 from .lower_matrix import KEY, LowerMatrix
-
-try:
-    from sksparse import cholmod
-except ImportError:  # the optional 'sksparse' extra: the solver then refuses to be made (available())
-    cholmod = None
 
 __all__ = ["CholmodUpdateSolver", "UpdateStats", "available", "MISSING"]
 
@@ -59,10 +55,6 @@ MISSING = ("solver 'sksparse' needs scikit-sparse: pip install 'warp-paper[skspa
 
 MAX_FRESH_RUN = 64
 """The longest run of steps factored afresh before the kept factor is tried again."""
-
-SINGULAR_PIVOT = 1e-12
-"""A factorization whose smallest LDL' pivot is at most this fraction of the largest is of a
-singular (or indefinite) matrix: a rigid-body mode left in the solve has a pivot at rounding level."""
 
 def available() -> bool:
     """Whether scikit-sparse's CHOLMOD binding can be imported."""
@@ -115,10 +107,9 @@ class _Factor:
     def __init__(self, symbolic, lower_ext, covered: int):
         self.factor = symbolic.copy()
         self.factor.cholesky_inplace(lower_ext)
-        pivot = self.factor.D()  # LDL' pivots (a simplicial LDL' factorization does not fail on them)
-        if not pivot.min() > SINGULAR_PIVOT * pivot.max():
-            raise cholmod.CholmodNotPositiveDefiniteError(
-                f"smallest pivot {pivot.min():.3g}, largest {pivot.max():.3g}")
+        singular = singular_pivots(self.factor)
+        if singular is not None:
+            raise cholmod.CholmodNotPositiveDefiniteError(singular)
         self.size = lower_ext.shape[0]
         self.covered = covered  # DOFs whose real rows F holds; the slots past them are spare
         column = np.repeat(np.arange(self.size, dtype=np.int64), np.diff(lower_ext.indptr))
