@@ -12,17 +12,28 @@ table the host keeps up to date through rebuilds), so its sums are bitwise repro
 
 
 import functools
+from types import SimpleNamespace
 
 import warp as wp
 
 from ..fem.material import material_struct
 from ..types import linalg
 
-__all__ = ["accumulate_node_forces", "gather_node_forces"]
+__all__ = ["force_funcs", "accumulate_node_forces", "gather_node_forces"]
 
 
 @functools.lru_cache(maxsize=None)
-def _kernel(scalar):
+def force_funcs(scalar) -> SimpleNamespace:
+    """``wp.func`` helpers for one scalar type, shared by these kernels and the fused analysis
+    (kernels/fracture/fused.py):
+
+    scatter_tri_forces(i0, i1, i2, g0, g1, g2, area, params, sigma_plus, sigma_minus, f+, f-, m+, m-):
+        add one triangle's corner forces f+ = -s t sigma+ g_k, f- (and m(f+), m(f-)) to the (N,)
+        accumulators of its nodes i0, i1, i2, corner by corner; g_k and the signed area s from
+        la.shape_gradients;
+    gather_node_forces(i, x, tri, params, sigma+, sigma-, count, corners) -> (f+, f-, m+, m-):
+        the same four sums for node i, walking its corners in the table's order.
+    """
     la = linalg(scalar)
     vec2, mat22 = la.vec2, la.mat22
     Params = material_struct(scalar)
@@ -36,22 +47,14 @@ def _kernel(scalar):
         wp.atomic_add(node_tensile_outer, i, la.outer_over_norm(fp))
         wp.atomic_add(node_compressive_outer, i, la.outer_over_norm(fm))
 
-    @wp.kernel(module="unique")
-    def accumulate_node_forces_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
-                                      params: Params, tri_stress_tensile: wp.array(dtype=mat22),
-                                      tri_stress_compressive: wp.array(dtype=mat22),
-                                      node_force_tensile: wp.array(dtype=vec2),
-                                      node_force_compressive: wp.array(dtype=vec2),
-                                      node_tensile_outer: wp.array(dtype=mat22),
-                                      node_compressive_outer: wp.array(dtype=mat22)):
-        t = wp.tid()
-        i0 = tri_nodes[t, 0]
-        i1 = tri_nodes[t, 1]
-        i2 = tri_nodes[t, 2]
-        g0, g1, g2, area = la.shape_gradients(node_position[i0], node_position[i1], node_position[i2])
+    @wp.func
+    def scatter_tri_forces(i0: int, i1: int, i2: int, g0: vec2, g1: vec2, g2: vec2, area: scalar, params: Params,
+                           sigma_plus: mat22, sigma_minus: mat22, node_force_tensile: wp.array(dtype=vec2),
+                           node_force_compressive: wp.array(dtype=vec2), node_tensile_outer: wp.array(dtype=mat22),
+                           node_compressive_outer: wp.array(dtype=mat22)):
         st = -area * params.t
-        sp = tri_stress_tensile[t] * st
-        sm = tri_stress_compressive[t] * st
+        sp = sigma_plus * st
+        sm = sigma_minus * st
         add_corner(i0, sp * g0, sm * g0, node_force_tensile, node_force_compressive, node_tensile_outer,
                    node_compressive_outer)
         add_corner(i1, sp * g1, sm * g1, node_force_tensile, node_force_compressive, node_tensile_outer,
@@ -69,17 +72,11 @@ def _kernel(scalar):
             g = g2
         return g, area
 
-    @wp.kernel(module="unique")
-    def gather_node_forces_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
-                                  params: Params, tri_stress_tensile: wp.array(dtype=mat22),
-                                  tri_stress_compressive: wp.array(dtype=mat22),
-                                  node_corner_count: wp.array(dtype=wp.int32),
-                                  node_corners: wp.array2d(dtype=wp.int32),
-                                  node_force_tensile: wp.array(dtype=vec2),
-                                  node_force_compressive: wp.array(dtype=vec2),
-                                  node_tensile_outer: wp.array(dtype=mat22),
-                                  node_compressive_outer: wp.array(dtype=mat22)):
-        i = wp.tid()
+    @wp.func
+    def gather_node_forces(i: int, node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
+                           params: Params, tri_stress_tensile: wp.array(dtype=mat22),
+                           tri_stress_compressive: wp.array(dtype=mat22), node_corner_count: wp.array(dtype=wp.int32),
+                           node_corners: wp.array2d(dtype=wp.int32)):
         fp_sum = vec2(scalar(0.0))
         fm_sum = vec2(scalar(0.0))
         op_sum = mat22(scalar(0.0))
@@ -96,10 +93,51 @@ def _kernel(scalar):
             fm_sum = fm_sum + fm
             op_sum = op_sum + la.outer_over_norm(fp)
             om_sum = om_sum + la.outer_over_norm(fm)
-        node_force_tensile[i] = fp_sum
-        node_force_compressive[i] = fm_sum
-        node_tensile_outer[i] = op_sum
-        node_compressive_outer[i] = om_sum
+        return fp_sum, fm_sum, op_sum, om_sum
+
+    return SimpleNamespace(scatter_tri_forces=scatter_tri_forces, gather_node_forces=gather_node_forces)
+
+
+@functools.lru_cache(maxsize=None)
+def _kernel(scalar):
+    la = linalg(scalar)
+    vec2, mat22 = la.vec2, la.mat22
+    Params = material_struct(scalar)
+    fn = force_funcs(scalar)
+
+    @wp.kernel(module="unique")
+    def accumulate_node_forces_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
+                                      params: Params, tri_stress_tensile: wp.array(dtype=mat22),
+                                      tri_stress_compressive: wp.array(dtype=mat22),
+                                      node_force_tensile: wp.array(dtype=vec2),
+                                      node_force_compressive: wp.array(dtype=vec2),
+                                      node_tensile_outer: wp.array(dtype=mat22),
+                                      node_compressive_outer: wp.array(dtype=mat22)):
+        t = wp.tid()
+        i0 = tri_nodes[t, 0]
+        i1 = tri_nodes[t, 1]
+        i2 = tri_nodes[t, 2]
+        g0, g1, g2, area = la.shape_gradients(node_position[i0], node_position[i1], node_position[i2])
+        fn.scatter_tri_forces(i0, i1, i2, g0, g1, g2, area, params, tri_stress_tensile[t], tri_stress_compressive[t],
+                              node_force_tensile, node_force_compressive, node_tensile_outer, node_compressive_outer)
+
+    @wp.kernel(module="unique")
+    def gather_node_forces_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
+                                  params: Params, tri_stress_tensile: wp.array(dtype=mat22),
+                                  tri_stress_compressive: wp.array(dtype=mat22),
+                                  node_corner_count: wp.array(dtype=wp.int32),
+                                  node_corners: wp.array2d(dtype=wp.int32),
+                                  node_force_tensile: wp.array(dtype=vec2),
+                                  node_force_compressive: wp.array(dtype=vec2),
+                                  node_tensile_outer: wp.array(dtype=mat22),
+                                  node_compressive_outer: wp.array(dtype=mat22)):
+        i = wp.tid()
+        fp, fm, op, om = fn.gather_node_forces(i, node_position, tri_nodes, params, tri_stress_tensile,
+                                               tri_stress_compressive, node_corner_count, node_corners)
+        node_force_tensile[i] = fp
+        node_force_compressive[i] = fm
+        node_tensile_outer[i] = op
+        node_compressive_outer[i] = om
 
     return accumulate_node_forces_kernel, gather_node_forces_kernel
 

@@ -9,13 +9,30 @@ import warp as wp
 
 from ..types import linalg
 
-__all__ = ["eval_node_separation"]
+__all__ = ["separation_func", "eval_node_separation"]
+
+
+@functools.lru_cache(maxsize=None)
+def separation_func(scalar):
+    """``wp.func`` (f+, f-, sum m(f+_e), sum m(f-_e)) -> (zeta, largest eigenvalue, its unit
+    eigenvector) of one node, shared by this kernel and the fused analysis (kernels/fracture/fused.py)."""
+    la = linalg(scalar)
+    vec2, mat22 = la.vec2, la.mat22
+
+    @wp.func
+    def node_separation(fp: vec2, fm: vec2, op: mat22, om: mat22):
+        zeta = (op - la.outer_over_norm(fp) + la.outer_over_norm(fm) - om) * scalar(0.5)
+        l1, l2, n1, n2 = la.eig_sym2(zeta)
+        return zeta, l1, n1
+
+    return node_separation
 
 
 @functools.lru_cache(maxsize=None)
 def _kernel(scalar):
     la = linalg(scalar)
     vec2, mat22 = la.vec2, la.mat22
+    separation = separation_func(scalar)
 
     @wp.kernel(module="unique")
     def eval_node_separation_kernel(node_force_tensile: wp.array(dtype=vec2),
@@ -26,12 +43,11 @@ def _kernel(scalar):
                                     node_separation_value: wp.array(dtype=scalar),
                                     node_separation_normal: wp.array(dtype=vec2)):
         i = wp.tid()
-        zeta = (node_tensile_outer[i] - la.outer_over_norm(node_force_tensile[i])
-                + la.outer_over_norm(node_force_compressive[i]) - node_compressive_outer[i]) * scalar(0.5)
+        zeta, value, normal = separation(node_force_tensile[i], node_force_compressive[i], node_tensile_outer[i],
+                                         node_compressive_outer[i])
         node_separation[i] = zeta
-        l1, l2, n1, n2 = la.eig_sym2(zeta)
-        node_separation_value[i] = l1
-        node_separation_normal[i] = n1
+        node_separation_value[i] = value
+        node_separation_normal[i] = normal
 
     return eval_node_separation_kernel
 

@@ -4,7 +4,9 @@ its tensile / compressive split, nodal forces, the separation tensor and the fra
 
 :class:`FractureAnalysis` draws its device arrays from the mesh's buffers, which are reused while
 the sizes fit, so a step allocates nothing once warmed up. On the CPU NumPy inputs are wrapped
-without copies.
+without copies. An evaluation is two launches of the fused analysis (kernels/fracture/fused.py):
+one per triangle (stress, split, inversion check and, with atomics, the corner forces), one per
+node (the separation tensor, after the fixed-order force sums when deterministic).
 """
 
 from __future__ import annotations
@@ -15,8 +17,7 @@ import weakref
 import numpy as np
 import warp as wp
 
-from warp_paper.kernels.fem import stress
-from warp_paper.kernels.fracture import forces, selection, separation, split
+from warp_paper.kernels.fracture import fused, selection, separation
 
 from ..fem.device_mesh import DeviceMesh
 from ..model import Material
@@ -156,26 +157,24 @@ class FractureAnalysis:
         s = buffers.get("tri_stress", m, mesh.mat22)
         sp = buffers.get("tri_stress_tensile", m, mesh.mat22)
         sm = buffers.get("tri_stress_compressive", m, mesh.mat22)
-        stress.eval_tri_stress(x, tri, u, params, s)
-        split.split_tri_stress(s, sp, sm)
         fp = buffers.get("node_force_tensile", n, mesh.vec2)
         fm = buffers.get("node_force_compressive", n, mesh.vec2)
-        op = buffers.get("node_tensile_outer", n, mesh.mat22)
-        om = buffers.get("node_compressive_outer", n, mesh.mat22)
-        if deterministic:
-            offset, corner = mesh.corners(tri_nodes, n).arrays()
-            forces.gather_node_forces(x, tri, params, sp, sm, offset, corner, fp, fm, op, om)
-        else:
-            for buf in (fp, fm, op, om):
-                buf.zero_()
-            forces.accumulate_node_forces(x, tri, params, sp, sm, fp, fm, op, om)
         zeta = buffers.get("node_separation", n, mesh.mat22)
         value = buffers.get("node_separation_value", n, mesh.scalar)
         normal = buffers.get("node_separation_normal", n, mesh.vec2)
-        separation.eval_node_separation(fp, fm, op, om, zeta, value, normal)
         first = buffers.get("first_inverted", 1, wp.int32)
         first.fill_(m)
-        stress.first_inverted_triangle(x, tri, u, first)
+        if deterministic:
+            fused.eval_tri_analysis(x, tri, u, params, s, sp, sm, first)
+            offset, corner = mesh.corners(tri_nodes, n).arrays()
+            fused.gather_node_separation(x, tri, params, sp, sm, offset, corner, fp, fm, zeta, value, normal)
+        else:
+            sums = (fp, fm, buffers.get("node_tensile_outer", n, mesh.mat22),
+                    buffers.get("node_compressive_outer", n, mesh.mat22))
+            for buf in sums:
+                buf.zero_()
+            fused.eval_tri_analysis(x, tri, u, params, s, sp, sm, first, node_sums=sums)
+            separation.eval_node_separation(*sums, zeta, value, normal)
         inverted = int(first.numpy()[0])
         arrays = dict(zip(AnalysisResult.FIELDS, (s, sp, sm, fp, fm, zeta, value, normal)))
         result = AnalysisResult(arrays, inverted if inverted < m else -1, copy=mesh.device.is_cpu)
