@@ -4,6 +4,12 @@ Reports the median time of a launch, elements per second, and the achieved bandw
 the bytes the kernel must move at least (its compulsory reads and writes); compilation and the
 first launch are timed separately and never inside the medians.
 
+Beside the separate kernels, the fused analysis (kernels/fracture/fused.py): its passes alone
+(fused_*), and a whole analysis as FractureAnalysis.evaluate runs it (analysis_*: the accumulator
+zeroing, the inversion check and every launch), separate kernels against fused passes, in the
+scatter (atomic) and the gather (fixed-order) variant. An analysis row's bytes are those the whole
+analysis must move, the same for its separate and fused rows.
+
     python bench/bench_kernels.py [--quick] [--device cpu|cuda] [--dtype float64|float32]
 """
 
@@ -27,6 +33,8 @@ def bytes_moved(kernel: str, tris: int, nodes: int, s: int) -> int:
     counted as a read and a write of the node accumulators)."""
     v2, m22 = 2 * s, 4 * s
     tri = 12 * tris
+    analysis = tri + 2 * v2 * nodes + 3 * m22 * tris + (3 * v2 + m22 + s) * nodes  # read x, u; write all
+    scatter, gather = 2 * (2 * v2 + 2 * m22) * nodes, 4 * (3 * tris + nodes)  # accumulators; corner table
     table = {
         "eval_tri_stiffness": tri + v2 * nodes + 4 * 2 * nodes + 24 * s * tris,
         "eval_tri_stiffness_blocks": tri + v2 * nodes + 4 * 2 * nodes + 24 * s * tris,
@@ -38,6 +46,13 @@ def bytes_moved(kernel: str, tris: int, nodes: int, s: int) -> int:
         "stiffness_product": tri + 8 * 2 * nodes + 4 * (3 * tris + nodes) + 4 * 2 * nodes + 2 * 8 * 2 * nodes,
         "eval_node_separation": (2 * v2 + 2 * m22 + m22 + s + v2) * nodes,
         "score_fracture_nodes": (2 * s + 4 + s) * nodes,
+        "fused_tri_analysis": tri + 2 * v2 * nodes + 3 * m22 * tris,
+        "fused_tri_analysis_scatter": tri + 2 * v2 * nodes + 3 * m22 * tris + scatter,
+        "fused_node_gather_separation": tri + v2 * nodes + 2 * m22 * tris + gather + (3 * v2 + m22 + s) * nodes,
+        "analysis_separate_scatter": analysis + scatter,
+        "analysis_fused_scatter": analysis + scatter,
+        "analysis_separate_gather": analysis + gather,
+        "analysis_fused_gather": analysis + gather,
     }
     return table[kernel]
 
@@ -51,7 +66,7 @@ def setup(tris: int, device: str, dtype: str):
     from warp_paper.fem.pattern import StiffnessPattern
     from warp_paper.kernels.fem import stiffness, stress
     from warp_paper.kernels.fem.material import make_material_params
-    from warp_paper.kernels.fracture import forces, selection, separation, split
+    from warp_paper.kernels.fracture import forces, fused, selection, separation, split
     from warp_paper.kernels.solvers import krylov
     from warp_paper.model import Material
 
@@ -75,6 +90,7 @@ def setup(tris: int, device: str, dtype: str):
     tau, score = wp.full(N, 1.0, dtype=an.scalar, device=device), z(an.scalar, N)
     eligible = wp.ones(N, dtype=wp.int32, device=device)
     offset, corner = an.corners(mesh.tri_nodes, N).arrays()
+    first = wp.zeros(1, dtype=wp.int32, device=device)
     # the solver's matrix-free K v (float64 whatever the analysis precision)
     x64 = wp.array(mesh.node_position, dtype=krylov.vec2d, device=device)
     p64 = make_material_params(wp.float64, 3e9, 1e-6, 1e-4, 0.3, "truss")
@@ -95,7 +111,40 @@ def setup(tris: int, device: str, dtype: str):
                                                               krylov.Product.MULTIPLY, kv),
         "eval_node_separation": lambda: separation.eval_node_separation(fp, fm, op, om, zeta, value, normal),
         "score_fracture_nodes": lambda: selection.score_fracture_nodes(value, tau, eligible, score),
+        "fused_tri_analysis": lambda: fused.eval_tri_analysis(x, tri, u, params, s, sp, sm, first),
+        "fused_tri_analysis_scatter": lambda: fused.eval_tri_analysis(x, tri, u, params, s, sp, sm, first,
+                                                                      node_sums=(fp, fm, op, om)),
+        "fused_node_gather_separation": lambda: fused.gather_node_separation(x, tri, params, sp, sm, offset, corner,
+                                                                             fp, fm, zeta, value, normal),
     }
+
+    def analysis(fused_passes: bool, deterministic: bool):
+        # one FractureAnalysis.evaluate's device work, before (separate kernels) or after the fusion
+        def run():
+            first.fill_(M)
+            if not deterministic:
+                for buf in (fp, fm, op, om):
+                    buf.zero_()
+            if fused_passes and deterministic:
+                fused.eval_tri_analysis(x, tri, u, params, s, sp, sm, first)
+                fused.gather_node_separation(x, tri, params, sp, sm, offset, corner, fp, fm, zeta, value, normal)
+                return
+            if fused_passes:
+                fused.eval_tri_analysis(x, tri, u, params, s, sp, sm, first, node_sums=(fp, fm, op, om))
+            else:
+                stress.eval_tri_stress(x, tri, u, params, s)
+                split.split_tri_stress(s, sp, sm)
+                if deterministic:
+                    forces.gather_node_forces(x, tri, params, sp, sm, offset, corner, fp, fm, op, om)
+                else:
+                    forces.accumulate_node_forces(x, tri, params, sp, sm, fp, fm, op, om)
+                stress.first_inverted_triangle(x, tri, u, first)
+            separation.eval_node_separation(fp, fm, op, om, zeta, value, normal)
+        return run
+
+    for variant, deterministic in (("scatter", False), ("gather", True)):
+        for kind, fused_passes in (("separate", False), ("fused", True)):
+            launches[f"analysis_{kind}_{variant}"] = analysis(fused_passes, deterministic)
     return launches, N, M, lambda: wp.synchronize_device(device)
 
 
@@ -123,7 +172,7 @@ def main(argv=None) -> None:
                 sync()
                 first[name] = time.perf_counter() - t0
             t = median_time(fn, repeat=5 if args.quick else 11, warmup=2, sync=sync, min_seconds=0.05)
-            count = M if "tri" in name or "forces" in name or "product" in name else N
+            count = M if any(k in name for k in ("tri", "forces", "product", "analysis")) else N
             moved = bytes_moved(name, M, N, scalar_bytes)
             rows.append({"kernel": name, "triangles": M, "nodes": N, "median_ms": 1e3 * t,
                          "elements_per_s": count / t, "GB_per_s": moved / t / 1e9, "bytes": moved})
