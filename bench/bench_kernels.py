@@ -19,6 +19,7 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -55,6 +56,40 @@ def bytes_moved(kernel: str, tris: int, nodes: int, s: int) -> int:
         "analysis_fused_gather": analysis + gather,
     }
     return table[kernel]
+
+
+def whole_analysis(a: SimpleNamespace, fused_passes: bool, deterministic: bool):
+    """A callable running one FractureAnalysis.evaluate's device work on the arrays ``a``: the
+    accumulator zeroing (scatter variant), the inversion check's reset and either the separate
+    kernels or the fused passes."""
+    from warp_paper.kernels.fem import stress
+    from warp_paper.kernels.fracture import forces, fused, separation, split
+
+    def separate():
+        stress.eval_tri_stress(a.x, a.tri, a.u, a.params, a.s)
+        split.split_tri_stress(a.s, a.sp, a.sm)
+        if deterministic:
+            forces.gather_node_forces(a.x, a.tri, a.params, a.sp, a.sm, *a.corners, *a.sums)
+        else:
+            forces.accumulate_node_forces(a.x, a.tri, a.params, a.sp, a.sm, *a.sums)
+        stress.first_inverted_triangle(a.x, a.tri, a.u, a.first)
+        separation.eval_node_separation(*a.sums, *a.separation)
+
+    def fused_pass():
+        if deterministic:
+            fused.eval_tri_analysis(a.x, a.tri, a.u, a.params, a.s, a.sp, a.sm, a.first)
+            fused.gather_node_separation(a.x, a.tri, a.params, a.sp, a.sm, *a.corners, *a.sums[:2], *a.separation)
+        else:
+            fused.eval_tri_analysis(a.x, a.tri, a.u, a.params, a.s, a.sp, a.sm, a.first, node_sums=a.sums)
+            separation.eval_node_separation(*a.sums, *a.separation)
+
+    def run():
+        a.first.fill_(a.s.shape[0])
+        if not deterministic:
+            for buf in a.sums:
+                buf.zero_()
+        (fused_pass if fused_passes else separate)()
+    return run
 
 
 def setup(tris: int, device: str, dtype: str):
@@ -118,33 +153,11 @@ def setup(tris: int, device: str, dtype: str):
                                                                              fp, fm, zeta, value, normal),
     }
 
-    def analysis(fused_passes: bool, deterministic: bool):
-        # one FractureAnalysis.evaluate's device work, before (separate kernels) or after the fusion
-        def run():
-            first.fill_(M)
-            if not deterministic:
-                for buf in (fp, fm, op, om):
-                    buf.zero_()
-            if fused_passes and deterministic:
-                fused.eval_tri_analysis(x, tri, u, params, s, sp, sm, first)
-                fused.gather_node_separation(x, tri, params, sp, sm, offset, corner, fp, fm, zeta, value, normal)
-                return
-            if fused_passes:
-                fused.eval_tri_analysis(x, tri, u, params, s, sp, sm, first, node_sums=(fp, fm, op, om))
-            else:
-                stress.eval_tri_stress(x, tri, u, params, s)
-                split.split_tri_stress(s, sp, sm)
-                if deterministic:
-                    forces.gather_node_forces(x, tri, params, sp, sm, offset, corner, fp, fm, op, om)
-                else:
-                    forces.accumulate_node_forces(x, tri, params, sp, sm, fp, fm, op, om)
-                stress.first_inverted_triangle(x, tri, u, first)
-            separation.eval_node_separation(fp, fm, op, om, zeta, value, normal)
-        return run
-
+    arrays = SimpleNamespace(x=x, tri=tri, u=u, params=params, s=s, sp=sp, sm=sm, sums=(fp, fm, op, om),
+                             corners=(offset, corner), separation=(zeta, value, normal), first=first)
     for variant, deterministic in (("scatter", False), ("gather", True)):
         for kind, fused_passes in (("separate", False), ("fused", True)):
-            launches[f"analysis_{kind}_{variant}"] = analysis(fused_passes, deterministic)
+            launches[f"analysis_{kind}_{variant}"] = whole_analysis(arrays, fused_passes, deterministic)
     return launches, N, M, lambda: wp.synchronize_device(device)
 
 
