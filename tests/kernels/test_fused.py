@@ -97,6 +97,7 @@ def test_fused_passes_match_reference(device, dtype, element, deterministic, rng
 def test_fused_passes_equal_the_separate_kernels_bitwise(dtype, element, deterministic, rng):
     mesh = ref.random_mesh(rng, "polygon", 9)
     u = rng.normal(size=mesh.node_position.shape) * 0.1
+    u[mesh.tri_nodes[0]] = 0.0  # a triangle at rest as well: a zero stress, zero corner forces
     results = []
     for run in (_run_fused, _run_separate):
         params, a = _inputs("cpu", dtype, mesh, u, element)
