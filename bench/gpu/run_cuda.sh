@@ -12,7 +12,9 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT
 python3 -c "import warp as wp; wp.init(); print('warp', wp.__version__, wp.get_cuda_devices())"
 # every test module with device-parametrised tests (the rest need the viewer / OpenCL packages)
 TESTS=$(grep -rl --include='test_*.py' "def test_.*(.*device" tests)
-[ -n "${SKIP_TESTS:-}" ] || python3 -m pytest $TESTS -v -rs 2>&1 | tee "$OUT/pytest_cuda.log" | tail -15
+# PYTEST_K narrows them (e.g. PYTEST_K=cuda: only the CUDA parameters, the CPU ones run in CI)
+[ -n "${SKIP_TESTS:-}" ] || python3 -m pytest $TESTS -v -rs ${PYTEST_K:+-k "$PYTEST_K"} -p no:cacheprovider 2>&1 \
+  | tee "$OUT/pytest_cuda.log" | tail -15
 for b in ${BENCHES:-kernels step}; do
   case $b in
     kernels) timeout 300 python3 bench/bench_kernels.py --results "$OUT" --device cuda --sizes ${KERNEL_SIZES:-1e5,1e6,1e7} 2>&1 | tail -25 ;;
