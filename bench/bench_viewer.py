@@ -35,7 +35,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import select
 import subprocess
 import sys
 import tempfile
@@ -53,7 +52,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 if os.environ.get(PACKAGE_ENV):
     sys.path.insert(0, os.environ[PACKAGE_ENV])
 
-from bench.common import add_results_option, grid_side, machine, median_time, print_table, write_results  # noqa: E402
+from bench.common import add_results_option, fresh_xvfb, grid_side, machine, median_time, print_table, write_results  # noqa: E402
 
 TRIANGLES = [1_000, 10_000, 100_000]
 GOAL = {"triangles": 20_000, "fps": 30.0, "with": "the simulation running"}
@@ -336,23 +335,12 @@ def xvfb_display():
     if os.environ.get("DISPLAY"):
         yield os.environ["DISPLAY"]
         return
-    read_end, write_end = os.pipe()
-    proc = subprocess.Popen(["Xvfb", "-displayfd", str(write_end), "-screen", "0", "1280x1024x24", "-nolisten", "tcp",
-                             "-noreset"],
-                            pass_fds=(write_end,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    os.close(write_end)
-    try:
-        ready, _, _ = select.select([read_end], [], [], 15.0)
-        number = os.read(read_end, 64).decode().strip() if ready else ""
-        if not number:
-            raise RuntimeError(f"Xvfb reported no display number (exit status {proc.poll()})")
-        os.environ["DISPLAY"] = f":{number}"
-        yield os.environ["DISPLAY"]
-    finally:
-        os.environ.pop("DISPLAY", None)
-        proc.terminate()
-        proc.wait()
-        os.close(read_end)
+    with fresh_xvfb("1280x1024x24") as display:
+        os.environ["DISPLAY"] = display
+        try:
+            yield display
+        finally:
+            os.environ.pop("DISPLAY", None)
 
 
 def open_window(size, name: str, worker_kind: str, options: dict, script):

@@ -9,8 +9,11 @@ import math
 import os
 import platform
 import resource
+import select
 import statistics
+import subprocess
 import time
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Callable
 
@@ -136,3 +139,26 @@ def write_results(name: str, payload: dict, table: str | None = None, *, results
         (results / f"{name}.md").write_text(header + table + "\n")
     print(f"wrote {path}")
     return path
+
+
+@contextmanager
+def fresh_xvfb(screen: str = "800x600x24"):
+    """The name (":N") of a fresh Xvfb of one ``screen`` (W x H x depth) on a free display number,
+    stopped on exit (the window test and bench_viewer). -noreset: the server would otherwise reset
+    when its last client leaves (a first window closing), and a window opened during that reset
+    fails to connect."""
+    read_end, write_end = os.pipe()
+    proc = subprocess.Popen(["Xvfb", "-displayfd", str(write_end), "-screen", "0", screen, "-nolisten", "tcp",
+                             "-noreset"],
+                            pass_fds=(write_end,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    os.close(write_end)
+    try:
+        ready, _, _ = select.select([read_end], [], [], 15.0)
+        number = os.read(read_end, 64).decode().strip() if ready else ""
+        if not number:
+            raise RuntimeError(f"Xvfb reported no display number (exit status {proc.poll()})")
+        yield f":{number}"
+    finally:
+        proc.terminate()
+        proc.wait()
+        os.close(read_end)  # only now: Xvfb exits when the reading end closes under it

@@ -1,17 +1,15 @@
 """The real GLFW window under Xvfb (GLX on Mesa llvmpipe): a scripted mouse drag tears the sheet.
 
-The test starts its own ``Xvfb`` (which picks a free display and reports it through -displayfd)
+The test starts its own ``Xvfb`` (bench.common.fresh_xvfb: it picks a free display)
 and runs this file as a driver in a subprocess with DISPLAY set, so a hung window cannot hang the
 test run. The driver injects input through the window's own GLFW callbacks, once per frame.
 """
 
 import json
 import os
-import select
 import shutil
 import subprocess
 import sys
-from contextlib import contextmanager
 from importlib.util import find_spec
 from pathlib import Path
 
@@ -20,28 +18,6 @@ import pytest
 
 DRIVER_TIMEOUT_S = 60
 MAX_DRAG_FRAMES = 240
-
-
-@contextmanager
-def xvfb_display():
-    """The name (":N") of a fresh Xvfb on a free display number, stopped on exit. -noreset: the server
-    would otherwise reset when its last client leaves (the first window closing), and a window opened
-    during that reset fails to connect."""
-    read_end, write_end = os.pipe()
-    proc = subprocess.Popen(["Xvfb", "-displayfd", str(write_end), "-screen", "0", "800x600x24", "-nolisten", "tcp",
-                             "-noreset"],
-                            pass_fds=(write_end,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    os.close(write_end)
-    try:
-        ready, _, _ = select.select([read_end], [], [], 15.0)
-        number = os.read(read_end, 64).decode().strip() if ready else ""
-        if not number:
-            raise RuntimeError(f"Xvfb reported no display number (exit status {proc.poll()})")
-        yield f":{number}"
-    finally:
-        proc.terminate()
-        proc.wait()
-        os.close(read_end)  # only now: Xvfb exits when the reading end closes under it
 
 
 def shows_event(title: str) -> bool:
@@ -57,7 +33,9 @@ def test_dragging_a_node_in_the_window_tears_the_sheet(tmp_path):
         pytest.skip("the Xvfb binary is not installed (apt-get install xvfb)")
     if find_spec("glfw") is None or find_spec("moderngl") is None:
         pytest.skip("glfw and moderngl are not installed (pip install 'warp-paper[viewer]')")
-    with xvfb_display() as display:
+    from bench.common import fresh_xvfb
+
+    with fresh_xvfb() as display:
         env = dict(os.environ, DISPLAY=display)
         env.pop("WAYLAND_DISPLAY", None)
         run = subprocess.run([sys.executable, __file__, str(tmp_path)], env=env, capture_output=True, text=True,
