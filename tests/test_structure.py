@@ -17,7 +17,7 @@ SOURCES = {"warp_paper": ROOT / "warp_paper", "warp_paper.kernels": ROOT / "kern
            "warp_paper.viewer": ROOT / "viewer"}
 
 BASE = {"warp_paper.errors", "warp_paper.version", "warp_paper.settings", "warp_paper.geometry",
-        "warp_paper.files", "warp_paper.model"}
+        "warp_paper.files", "warp_paper.model", "warp_paper.blas"}
 """The bottom layer: modules every layer may use (they import only each other)."""
 
 LAYERS = [("mesh",), ("fem",), ("solvers", "fracture", "texture"), ("simulation",), ("viewer",), ("app",)]

@@ -18,8 +18,8 @@ from warp_paper.fem.pattern import StiffnessPattern
 from warp_paper.solvers import SOLVERS, CholmodUpdateSolver, ScipySolver, SolverConfig, cholmod_update, make_solver
 from warp_paper.solvers.lower_matrix import LowerMatrix
 
-RTOL = 1e-10
-"""The stated tolerance: relative residual ||K u - b|| <= RTOL ||b|| (solver.sksparse_rtol)."""
+RTOL = SolverConfig().sksparse_rtol
+"""The stated tolerance: relative residual ||K u - b|| <= RTOL ||b|| (solver.sksparse_rtol, by default)."""
 
 DISPLACEMENT_TOL = 1e-7
 """The displacement's largest difference from scipy's, relative to scipy's largest value."""

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from ..blas import all_threads
 from ..errors import SingularSystemError
 from ..fem.cholesky import cholmod, singular_pivots
 from ..fem.plane_stress import cst_stiffness
@@ -104,7 +105,8 @@ class _SksparseFactor:
 
     def __init__(self, lower: sp.csc_matrix):
         try:
-            self.factor = cholmod.cholesky(lower)
+            with all_threads():  # CHOLMOD may pick a supernodal factor, whose dense blocks pay for threads
+                self.factor = cholmod.cholesky(lower)
         except cholmod.CholmodNotPositiveDefiniteError as exc:
             raise _not_definite(exc) from exc
         singular = singular_pivots(self.factor)

@@ -27,6 +27,7 @@ import numpy as np
 
 from warp_paper.kernels.fracture import finite
 
+from ..blas import one_thread
 from ..errors import InputError, SimulationError, SingularSystemError
 from ..fem.constraints import piece_held_by_dofs
 from ..fem.device import resolve_device
@@ -233,8 +234,13 @@ class Simulator:
         record (with a copy of the analysed model when ``keep_model``, for writing state files).
         Timings: prepare, assemble (also the values a solver assembled lazily), solve, kernels
         (analyse and select), rebuild."""
-        if self.propagation == "equilibrium":
-            return self._equilibrium_step(keep_model)
+        with one_thread():  # the step's host BLAS on one thread (warp_paper/blas.py)
+            if self.propagation == "equilibrium":
+                return self._equilibrium_step(keep_model)
+            return self._step(keep_model)
+
+    def _step(self, keep_model: bool) -> StepRecord:
+        """A step of the per-step propagation (``step``)."""
         timings = _Timings()
         solved = self._solve_and_select(timings, self.config.events_per_step)
         record = self._record(solved, solved.events, timings, solved.newly_detached)

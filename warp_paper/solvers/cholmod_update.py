@@ -29,15 +29,15 @@ solve), when the spare slots run out, and when CG does not converge.
 
 from __future__ import annotations
 
-import ctypes
 import time
-from contextlib import contextmanager
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
 import warp as wp
 
+from ..blas import all_threads, one_thread
 from ..errors import InputError, SingularSystemError
 from ..fem.cholesky import cholmod, singular_pivots  # cholmod: None without the 'sksparse' extra
 from ..fem.pattern import StiffnessPattern
@@ -59,34 +59,6 @@ MAX_FRESH_RUN = 64
 def available() -> bool:
     """Whether scikit-sparse's CHOLMOD binding can be imported."""
     return cholmod is not None
-
-
-def _openblas():
-    """The OpenBLAS that CHOLMOD calls (loaded with it, so opening it again finds that copy), or
-    None for another BLAS."""
-    try:
-        lib = ctypes.CDLL("libopenblas.so.0")
-    except OSError:
-        return None
-    return lib if hasattr(lib, "openblas_set_num_threads") and hasattr(lib, "openblas_get_num_threads") else None
-
-
-_OPENBLAS = _openblas() if cholmod is not None else None
-
-
-@contextmanager
-def _one_blas_thread():
-    """Run CHOLMOD's triangular solves and updates on one BLAS thread: their dense blocks are too
-    small for threads to pay, and a thread waiting for a busy core stalls every block."""
-    if _OPENBLAS is None:
-        yield
-        return
-    threads = _OPENBLAS.openblas_get_num_threads()
-    _OPENBLAS.openblas_set_num_threads(1)
-    try:
-        yield
-    finally:
-        _OPENBLAS.openblas_set_num_threads(threads)
 
 
 @dataclass
@@ -123,7 +95,7 @@ class _Factor:
         """F^-1 r for r over the first len(r) DOFs (the rest of the extension is zero)."""
         padded = np.zeros(self.size)
         padded[: r.shape[0]] = r
-        with _one_blas_thread():
+        with one_thread():
             return self.factor.solve_A(padded)[: r.shape[0]]
 
     def matrix_block(self, dofs: np.ndarray) -> np.ndarray:
@@ -149,7 +121,7 @@ class _Factor:
                 k = columns.shape[1]
                 c = sp.csc_matrix((columns.T.ravel(), np.tile(dofs, k), np.arange(k + 1) * dofs.size),
                                   shape=(self.size, k))
-                with _one_blas_thread():
+                with one_thread():
                     self.factor.update_inplace(c, subtract=subtract)
                 rank += k
         self.updates += 1
@@ -324,7 +296,8 @@ class CholmodUpdateSolver:
                 self._symbolic = cholmod.analyze(lower_ext, mode="supernodal" if self._supernodal else "simplicial")
                 self._analysed = pattern
                 self.stats.analyses += 1
-            self._factor = _Factor(self._symbolic, lower_ext, n)
+            with all_threads() if self._supernodal else nullcontext():  # dense blocks that pay for threads
+                self._factor = _Factor(self._symbolic, lower_ext, n)
             self._covered_dofs = pattern.dof_free.copy()
         except cholmod.CholmodNotPositiveDefiniteError as exc:
             self._factor = None

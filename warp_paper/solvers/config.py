@@ -39,7 +39,7 @@ class SolverConfig(Table):
         512, "cholmod: refactor once the rows changed since the factor exceed this many DOFs", integer_at_least(0))
     cholmod_rtol: float = setting(1e-10, "cholmod: relative residual the stale-factor CG stops at",
                                   number(positive=True))
-    sksparse_rtol: float = setting(1e-10, "sksparse: relative residual CG on the kept factor stops at",
+    sksparse_rtol: float = setting(1e-8, "sksparse: relative residual CG on the kept factor stops at",
                                    number(positive=True))
     sksparse_max_iterations: int = setting(100, "sksparse: CG iterations on the kept factor before it is "
                                            "refactored", integer_at_least(1))
