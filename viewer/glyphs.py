@@ -56,12 +56,19 @@ def world_vertices(rows: np.ndarray, template: np.ndarray) -> np.ndarray:
     the instanced glyph shader places them (center + x length axis + y width across). Drawn as
     one plain vertex array: a software rasteriser runs its whole pipeline once per instance, so
     thousands of instances cost far more than the same triangles in one array."""
-    center, axis = rows[:, None, 0:2].astype(np.float64), rows[:, None, 2:4].astype(np.float64)
-    across = np.stack([-axis[..., 1], axis[..., 0]], axis=-1)
-    shape = template.astype(np.float64)[None]
-    position = center + shape[..., 0:1] * rows[:, None, 4:5] * axis + shape[..., 1:2] * rows[:, None, 5:6] * across
-    out = np.empty((len(rows), len(template), VERTEX_FLOATS), np.float32)
-    out[..., 0:2] = position
+    k, n = len(rows), len(template)
+    out = np.empty((k, n, VERTEX_FLOATS), np.float32)
+    cx, cy, ax, ay, length, width = (rows[:, i:i + 1] for i in range(6))  # (K, 1) columns
+    along = template[None, :, 0] * length  # (K, T): offsets along the axis and across it [m]
+    across = template[None, :, 1] * width
+    # In float32 (the GPU's precision) and in place: float64 temporaries of (K, T, 2) cost this
+    # function 6x its time (11.6 against 1.9 ms for 8800 double arrows).
+    np.multiply(along, ax, out=out[..., 0])
+    out[..., 0] -= across * ay
+    out[..., 0] += cx
+    np.multiply(along, ay, out=out[..., 1])
+    out[..., 1] += across * ax
+    out[..., 1] += cy
     out[..., 2:6] = rows[:, None, 6:10]
     return out.reshape(-1, VERTEX_FLOATS)
 

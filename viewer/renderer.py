@@ -176,7 +176,8 @@ class Renderer:
         if options.wireframe:
             self._programs["wire"]["u_view"].write(view)
             self._programs["wire"]["u_color"].value = WIRE_COLOR
-            self._sheet.draw_wire()
+            self._programs["wire"]["u_pixels_per_world"].value = 1.0 / camera.pixel_size()
+            self._sheet.draw_wire(self._snap)
         prog = self._programs["glyph"]
         prog["u_view"].write(view)
         prog["u_viewport"].value = tuple(float(x) for x in self.size)
@@ -223,7 +224,7 @@ def _build_programs(ctx) -> dict:
     programs = {
         "sheet": ctx.program(vertex_shader=s.WORLD_UV_VERTEX, fragment_shader=s.SHEET_FRAGMENT),
         "stress": ctx.program(vertex_shader=s.WORLD_UV_VERTEX, fragment_shader=s.STRESS_FRAGMENT),
-        "wire": ctx.program(vertex_shader=s.WORLD_VERTEX, fragment_shader=s.UNIFORM_FRAGMENT),
+        "wire": ctx.program(vertex_shader=s.WIRE_VERTEX, fragment_shader=s.WIRE_FRAGMENT),
         "torn": ctx.program(vertex_shader=s.WORLD_UV_VERTEX, fragment_shader=s.TORN_FRAGMENT),
         "glyph": ctx.program(vertex_shader=s.GLYPH_VERTEX, fragment_shader=s.COLOR_FRAGMENT),
         "world_glyph": ctx.program(vertex_shader=s.WORLD_COLOR_VERTEX, fragment_shader=s.COLOR_FRAGMENT),
@@ -235,23 +236,40 @@ def _build_programs(ctx) -> dict:
     return programs
 
 
+def wire_corners(node_position: np.ndarray, tri_nodes: np.ndarray) -> np.ndarray:
+    """(3 T, 3) float32 rows (x, y, altitude) of every triangle corner in order, the altitude being
+    the corner's distance to the opposite side (2 area / that side's length; 0 for a degenerate
+    side), for the wireframe's shader (shaders.WIRE_VERTEX)."""
+    rows = np.empty((tri_nodes.shape[0], 3, 3), np.float32)
+    corner = rows[..., :2]
+    np.take(node_position.astype(np.float32, copy=False), tri_nodes, axis=0, out=corner)
+    e1, e2 = corner[:, 1] - corner[:, 0], corner[:, 2] - corner[:, 0]
+    twice_area = np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+    for k, side in enumerate((corner[:, 2] - corner[:, 1], e2, e1)):  # the side opposite corner k
+        length = np.sqrt(side[:, 0] * side[:, 0] + side[:, 1] * side[:, 1])
+        np.divide(twice_area, length, out=rows[:, k, 2], where=length > 0)
+        rows[length <= 0, k, 2] = 0.0
+    return rows.reshape(-1, 3)
+
+
 class _SheetBuffers:
     """The sheet's vertex, index and per-triangle value data on the GPU."""
 
     def __init__(self, ctx, sheet_prog, stress_prog, wire_prog):
         self.ctx = ctx
-        self.position, self.rest, self.tris, self.edges = (Stream(ctx) for _ in range(4))
+        self.position, self.rest, self.tris, self.corners = (Stream(ctx) for _ in range(4))
         self.vao, self.stress_vao = (
             ctx.vertex_array(prog, [(self.position.buffer, "2f", "in_position"), (self.rest.buffer, "2f", "in_uv")],
                              index_buffer=self.tris.buffer, index_element_size=4) for prog in (sheet_prog, stress_prog))
-        self.wire_vao = ctx.vertex_array(wire_prog, [(self.position.buffer, "2f", "in_position")],
-                                         index_buffer=self.edges.buffer, index_element_size=4)
+        # The wireframe's corners: (x, y, altitude) per triangle corner, made when it is first drawn
+        # for a snapshot.
+        self.wire_vao = ctx.vertex_array(wire_prog, [(self.corners.buffer, "2f 1f", "in_position", "in_altitude")])
+        self._corners_of = None  # the snapshot the corners were made for
         self.tri_color = None
         self.stress_paper = None  # the paper colour of triangles without a stress, as uploaded
         self.value_range = 1.0
         self._topology = None
         self._tri_count = 0
-        self._edge_count = 0
 
     def set_snapshot(self, snap: SceneSnapshot) -> None:
         """Upload a new snapshot's positions (and its topology, if that changed too)."""
@@ -265,8 +283,6 @@ class _SheetBuffers:
         self._topology = snap.tri_nodes
         self.rest.write(snap.node_rest_position.astype(np.float32, copy=False))
         self.tris.write(snap.tri_nodes.astype(np.int32, copy=False))
-        self.edges.write(snap.edge_nodes.astype(np.int32, copy=False))
-        self._edge_count = int(snap.edge_nodes.shape[0])
 
     def upload_stress(self, snap: SceneSnapshot, paper: tuple) -> None:
         """Write each triangle's colour for its max principal stress (``paper`` where it has
@@ -288,12 +304,17 @@ class _SheetBuffers:
         if self._tri_count:
             (self.stress_vao if stress else self.vao).render(moderngl.TRIANGLES, vertices=3 * self._tri_count)
 
-    def draw_wire(self) -> None:
-        if self._edge_count:
-            self.wire_vao.render(moderngl.LINES, vertices=2 * self._edge_count)
+    def draw_wire(self, snap: SceneSnapshot) -> None:
+        """The wireframe of ``snap`` (the snapshot last set)."""
+        if not self._tri_count:
+            return
+        if snap is not self._corners_of:
+            self.corners.write(wire_corners(snap.node_position, snap.tri_nodes))
+            self._corners_of = snap
+        self.wire_vao.render(moderngl.TRIANGLES, vertices=3 * self._tri_count)
 
     def release(self) -> None:
-        for obj in (self.vao, self.stress_vao, self.wire_vao, self.position, self.rest, self.tris, self.edges,
+        for obj in (self.vao, self.stress_vao, self.wire_vao, self.position, self.rest, self.tris, self.corners,
                     self.tri_color):
             if obj is not None:
                 obj.release()

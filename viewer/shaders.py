@@ -84,13 +84,36 @@ void main() {
 }
 """
 
-# The wireframe.
-UNIFORM_FRAGMENT = """
+# The wireframe, drawn as the sheet's triangles (one vertex per corner, not per node) rather than
+# as lines: a software rasteriser sets a line up for much longer than it fills a triangle's pixels.
+# Each corner carries its altitude in world units (the distance to the opposite side); in the
+# triangle, the interpolated v_edge[c] is then the distance to the side opposite corner c (it is
+# the altitude times the barycentric coordinate), in pixels after u_pixels_per_world. Fragments
+# within 1.25 pixels of a side are drawn, fading with the distance from a quarter pixel on, so an
+# edge is an antialiased line about two pixels wide, half from each of its two triangles.
+WIRE_VERTEX = """
+#version 330
+uniform mat3 u_view;
+uniform float u_pixels_per_world;
+in vec2 in_position;
+in float in_altitude;
+noperspective out vec3 v_edge;
+void main() {
+    gl_Position = vec4((u_view * vec3(in_position, 1.0)).xy, 0.0, 1.0);
+    v_edge = vec3(0.0);
+    v_edge[gl_VertexID % 3] = in_altitude * u_pixels_per_world;
+}
+"""
+
+WIRE_FRAGMENT = """
 #version 330
 uniform vec4 u_color;
+noperspective in vec3 v_edge;    // distances to the three sides [pixels]
 out vec4 f_color;
 void main() {
-    f_color = u_color;
+    float coverage = clamp(1.25 - min(min(v_edge.x, v_edge.y), v_edge.z), 0.0, 1.0);
+    if (coverage <= 0.0) discard;
+    f_color = vec4(u_color.rgb, u_color.a * coverage);
 }
 """
 

@@ -464,3 +464,40 @@ def test_demo_renders_frames_without_a_display(gl, tmp_path, monkeypatch, capsys
     (out / "notes.txt").write_text("mine")
     assert main(["demo", "--frames", "2", "--out", str(out)]) == 0, "a demo replaces its own output"
     assert len(list(out.glob("frame_*.png"))) == 2 and (out / "notes.txt").read_text() == "mine"
+
+
+def test_wire_corners_carry_each_corners_distance_to_the_opposite_side():
+    """wire_corners against a float64 point-to-line distance on random triangles (and a
+    degenerate one, whose altitudes are 0)."""
+    from warp_paper.viewer.renderer import wire_corners
+
+    rng = np.random.default_rng()
+    position = rng.uniform(-1.0, 1.0, (60, 2))
+    tris = np.array([rng.choice(60, 3, replace=False) for _ in range(200)] + [[0, 0, 1]])
+    rows = wire_corners(position, tris).astype(np.float64).reshape(-1, 3, 3)
+    np.testing.assert_array_equal(rows[..., :2], position[tris].astype(np.float32))
+    for t, (a, b, c) in enumerate(tris[:-1]):
+        for k, (p, q, r) in enumerate(((a, b, c), (b, c, a), (c, a, b))):
+            d = position[r] - position[q]
+            w = position[p] - position[q]
+            want = abs(d[0] * w[1] - d[1] * w[0]) / np.hypot(*d)
+            assert rows[t, k, 2] == pytest.approx(want, rel=1e-5, abs=1e-7)
+    assert not rows[-1, :, 2].any(), "a degenerate triangle draws no altitude"
+
+
+def test_world_glyph_vertices_against_a_float64_reference_on_random_rows():
+    from warp_paper.viewer.glyphs import DOUBLE_ARROW, INSTANCE_FLOATS, world_vertices
+
+    rng = np.random.default_rng()
+    rows = rng.uniform(-0.2, 0.2, (500, INSTANCE_FLOATS)).astype(np.float32)
+    angle = rng.uniform(0.0, 2.0 * np.pi, 500)
+    rows[:, 2], rows[:, 3] = np.cos(angle), np.sin(angle)
+    rows[:, 4:6] = rng.uniform(1e-4, 1e-2, (500, 2))
+    r = rows.astype(np.float64)
+    axis = r[:, None, 2:4]
+    across = np.stack([-axis[..., 1], axis[..., 0]], axis=-1)
+    t = DOUBLE_ARROW.astype(np.float64)[None]
+    want = r[:, None, 0:2] + t[..., :1] * r[:, None, 4:5] * axis + t[..., 1:] * r[:, None, 5:6] * across
+    out = world_vertices(rows, DOUBLE_ARROW).reshape(500, len(DOUBLE_ARROW), -1)
+    np.testing.assert_allclose(out[..., :2], want, rtol=0, atol=1e-7)
+    np.testing.assert_array_equal(out[..., 2:], np.repeat(rows[:, None, 6:10], len(DOUBLE_ARROW), axis=1))
