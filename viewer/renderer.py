@@ -2,14 +2,15 @@
 
 Passes, in order, into an offscreen target cleared to the background:
 
-1. sheet: opaque paper, with procedural grain or the stress map;
+1. sheet: opaque paper, with procedural grain or the stress map, and the wireframe mixed in
+   (shaders.WIRE_UV_VERTEX: its edges are the triangles' own, drawn in the same pass);
 2. torn edges (docs/method.md section 8, :mod:`warp_paper.texture.atlas`), as coverage c of paper
    over background, the colour being paper * c + background * (1 - c): the inner-half strips
    scale the paper's coverage by the mask k (dst = dst * k + background * (1 - k)), the
    outer-half strips add it (dst += (paper - background) * k), so the two halves of a closed
    crack sum to full paper and an open crack shows its torn fibres with the background between
    them;
-3. overlays, alpha-blended: wireframe, separation glyphs, nodes and crack tips, the legend.
+3. overlays, alpha-blended: separation glyphs, nodes and crack tips, the legend.
 
 (Tracking the colour itself, not a premultiplied coverage with the background blended under it
 at the end, spares a full-frame pass, which on a software rasteriser is a good part of a frame.)
@@ -80,7 +81,7 @@ class Renderer:
         self.target = None
         self.resize(width, height)
         p = self._programs = _build_programs(ctx)
-        self._sheet = _SheetBuffers(ctx, p["sheet"], p["stress"], p["wire"])
+        self._sheet = _SheetBuffers(ctx, p)
         self._torn = _TornBuffers(ctx, p["torn"])
         # One batch per kind of row (the drag's spring and handle have their own), so each keeps
         # its rows on the GPU until its snapshot (or, for the drag, the pixel size) changes.
@@ -148,8 +149,10 @@ class Renderer:
         return True
 
     def _draw_sheet(self, camera: Camera, view: bytes, options: RenderOptions) -> None:
-        prog = self._programs["stress" if options.stress else "sheet"]
+        prog = self._programs[("stress" if options.stress else "sheet") + ("_wire" if options.wireframe else "")]
         prog["u_view"].write(view)
+        if options.wireframe:
+            prog["u_pixels_per_world"].value = 1.0 / camera.pixel_size()
         prog["u_grain_tile"].value = options.grain_tile
         prog["u_grain_strength"].value = options.grain_strength if options.grain else 0.0
         self._grain_level(prog, camera.pixel_size() / options.grain_tile)
@@ -160,7 +163,7 @@ class Renderer:
             self._sheet.tri_color.use(1)
         else:
             prog["u_paper"].value = tuple(options.paper)
-        self._sheet.draw(options.stress)
+        self._sheet.draw(options.stress, options.wireframe)
 
     def _grain_level(self, prog, tiles_per_pixel: float) -> None:
         """The level automatic mipmapping picks at rest scale (log2 of grain texels per pixel).
@@ -173,11 +176,6 @@ class Renderer:
             self._grain.filter = wanted
 
     def _draw_overlays(self, camera: Camera, view: bytes, options: RenderOptions) -> None:
-        if options.wireframe:
-            self._programs["wire"]["u_view"].write(view)
-            self._programs["wire"]["u_color"].value = WIRE_COLOR
-            self._programs["wire"]["u_pixels_per_world"].value = 1.0 / camera.pixel_size()
-            self._sheet.draw_wire(self._snap)
         prog = self._programs["glyph"]
         prog["u_view"].write(view)
         prog["u_viewport"].value = tuple(float(x) for x in self.size)
@@ -224,22 +222,26 @@ def _build_programs(ctx) -> dict:
     programs = {
         "sheet": ctx.program(vertex_shader=s.WORLD_UV_VERTEX, fragment_shader=s.SHEET_FRAGMENT),
         "stress": ctx.program(vertex_shader=s.WORLD_UV_VERTEX, fragment_shader=s.STRESS_FRAGMENT),
-        "wire": ctx.program(vertex_shader=s.WIRE_VERTEX, fragment_shader=s.WIRE_FRAGMENT),
+        "sheet_wire": ctx.program(vertex_shader=s.WIRE_UV_VERTEX, fragment_shader=s.with_wire(s.SHEET_FRAGMENT)),
+        "stress_wire": ctx.program(vertex_shader=s.WIRE_UV_VERTEX, fragment_shader=s.with_wire(s.STRESS_FRAGMENT)),
         "torn": ctx.program(vertex_shader=s.WORLD_UV_VERTEX, fragment_shader=s.TORN_FRAGMENT),
         "glyph": ctx.program(vertex_shader=s.GLYPH_VERTEX, fragment_shader=s.COLOR_FRAGMENT),
         "world_glyph": ctx.program(vertex_shader=s.WORLD_COLOR_VERTEX, fragment_shader=s.COLOR_FRAGMENT),
         "panel": ctx.program(vertex_shader=s.PANEL_VERTEX, fragment_shader=s.PANEL_FRAGMENT),
     }
-    programs["sheet"]["u_grain"].value = 0
-    programs["stress"]["u_grain"].value = 0
-    programs["stress"]["u_tri_color"].value = 1
+    for name in ("sheet", "stress", "sheet_wire", "stress_wire"):
+        programs[name]["u_grain"].value = 0
+    for name in ("stress", "stress_wire"):
+        programs[name]["u_tri_color"].value = 1
+    for name in ("sheet_wire", "stress_wire"):
+        programs[name]["u_wire_color"].value = WIRE_COLOR
     return programs
 
 
 def wire_corners(node_position: np.ndarray, tri_nodes: np.ndarray) -> np.ndarray:
     """(3 T, 3) float32 rows (x, y, altitude) of every triangle corner in order, the altitude being
     the corner's distance to the opposite side (2 area / that side's length; 0 for a degenerate
-    side), for the wireframe's shader (shaders.WIRE_VERTEX)."""
+    side), for the wireframe's shader (shaders.WIRE_UV_VERTEX)."""
     rows = np.empty((tri_nodes.shape[0], 3, 3), np.float32)
     corner = rows[..., :2]
     np.take(node_position.astype(np.float32, copy=False), tri_nodes, axis=0, out=corner)
@@ -253,18 +255,25 @@ def wire_corners(node_position: np.ndarray, tri_nodes: np.ndarray) -> np.ndarray
 
 
 class _SheetBuffers:
-    """The sheet's vertex, index and per-triangle value data on the GPU."""
+    """The sheet's vertex, index and per-triangle value data on the GPU: one vertex per node
+    (indexed drawing) without the wireframe, one per triangle corner with it."""
 
-    def __init__(self, ctx, sheet_prog, stress_prog, wire_prog):
+    def __init__(self, ctx, programs: dict):
         self.ctx = ctx
-        self.position, self.rest, self.tris, self.corners = (Stream(ctx) for _ in range(4))
+        self.position, self.rest, self.tris, self.corners, self.corner_rest = (Stream(ctx) for _ in range(5))
         self.vao, self.stress_vao = (
-            ctx.vertex_array(prog, [(self.position.buffer, "2f", "in_position"), (self.rest.buffer, "2f", "in_uv")],
-                             index_buffer=self.tris.buffer, index_element_size=4) for prog in (sheet_prog, stress_prog))
-        # The wireframe's corners: (x, y, altitude) per triangle corner, made when it is first drawn
-        # for a snapshot.
-        self.wire_vao = ctx.vertex_array(wire_prog, [(self.corners.buffer, "2f 1f", "in_position", "in_altitude")])
+            ctx.vertex_array(programs[name], [(self.position.buffer, "2f", "in_position"),
+                                              (self.rest.buffer, "2f", "in_uv")],
+                             index_buffer=self.tris.buffer, index_element_size=4) for name in ("sheet", "stress"))
+        # With the wireframe: (x, y, altitude) and the rest position of every corner, made when it
+        # is first drawn for a snapshot (its topology).
+        self.wire_vao, self.stress_wire_vao = (
+            ctx.vertex_array(programs[name], [(self.corners.buffer, "2f 1f", "in_position", "in_altitude"),
+                                              (self.corner_rest.buffer, "2f", "in_uv")])
+            for name in ("sheet_wire", "stress_wire"))
         self._corners_of = None  # the snapshot the corners were made for
+        self._corner_rest_of = None  # the topology the corners' rest positions were made for
+        self._snap = None
         self.tri_color = None
         self.stress_paper = None  # the paper colour of triangles without a stress, as uploaded
         self.value_range = 1.0
@@ -276,6 +285,7 @@ class _SheetBuffers:
         self._upload_topology(snap)
         self.position.write(snap.node_position.astype(np.float32, copy=False))
         self._tri_count = snap.tri_count
+        self._snap = snap
 
     def _upload_topology(self, snap: SceneSnapshot) -> None:
         if snap.tri_nodes is self._topology:
@@ -300,22 +310,24 @@ class _SheetBuffers:
         self.tri_color.write(padded.tobytes())
         self.stress_paper = tuple(paper)
 
-    def draw(self, stress: bool = False) -> None:
-        if self._tri_count:
-            (self.stress_vao if stress else self.vao).render(moderngl.TRIANGLES, vertices=3 * self._tri_count)
-
-    def draw_wire(self, snap: SceneSnapshot) -> None:
-        """The wireframe of ``snap`` (the snapshot last set)."""
+    def draw(self, stress: bool = False, wireframe: bool = False) -> None:
         if not self._tri_count:
             return
+        if not wireframe:
+            (self.stress_vao if stress else self.vao).render(moderngl.TRIANGLES, vertices=3 * self._tri_count)
+            return
+        snap = self._snap
         if snap is not self._corners_of:
             self.corners.write(wire_corners(snap.node_position, snap.tri_nodes))
             self._corners_of = snap
-        self.wire_vao.render(moderngl.TRIANGLES, vertices=3 * self._tri_count)
+        if snap.tri_nodes is not self._corner_rest_of:
+            self.corner_rest.write(np.take(snap.node_rest_position.astype(np.float32), snap.tri_nodes, axis=0))
+            self._corner_rest_of = snap.tri_nodes
+        (self.stress_wire_vao if stress else self.wire_vao).render(moderngl.TRIANGLES, vertices=3 * self._tri_count)
 
     def release(self) -> None:
-        for obj in (self.vao, self.stress_vao, self.wire_vao, self.position, self.rest, self.tris, self.corners,
-                    self.tri_color):
+        for obj in (self.vao, self.stress_vao, self.wire_vao, self.stress_wire_vao, self.position, self.rest,
+                    self.tris, self.corners, self.corner_rest, self.tri_color):
             if obj is not None:
                 obj.release()
 

@@ -84,38 +84,50 @@ void main() {
 }
 """
 
-# The wireframe, drawn as the sheet's triangles (one vertex per corner, not per node) rather than
-# as lines: a software rasteriser sets a line up for much longer than it fills a triangle's pixels.
-# Each corner carries its altitude in world units (the distance to the opposite side); in the
-# triangle, the interpolated v_edge[c] is then the distance to the side opposite corner c (it is
-# the altitude times the barycentric coordinate), in pixels after u_pixels_per_world. Fragments
-# within 1.25 pixels of a side are drawn, fading with the distance from a quarter pixel on, so an
-# edge is an antialiased line about two pixels wide, half from each of its two triangles.
-WIRE_VERTEX = """
+# The sheet with its wireframe, drawn per triangle corner (not per node) in the sheet's own pass:
+# a software rasteriser sets a line up for much longer than it fills a triangle's pixels, and a
+# second pass over the sheet would shade every pixel twice. Each corner carries its altitude in
+# world units (its distance to the opposite side); in the triangle, the interpolated v_edge[c] is
+# then the distance to the side opposite corner c (the altitude times the barycentric coordinate),
+# in pixels after u_pixels_per_world. Fragments within 1.25 pixels of a side take the wire colour,
+# fading with the distance from a quarter pixel on, so an edge is an antialiased line about two
+# pixels wide, half from each of its two triangles.
+WIRE_UV_VERTEX = """
 #version 330
 uniform mat3 u_view;
 uniform float u_pixels_per_world;
 in vec2 in_position;
+in vec2 in_uv;
 in float in_altitude;
+out vec2 v_uv;
 noperspective out vec3 v_edge;
 void main() {
     gl_Position = vec4((u_view * vec3(in_position, 1.0)).xy, 0.0, 1.0);
+    v_uv = in_uv;
     v_edge = vec3(0.0);
     v_edge[gl_VertexID % 3] = in_altitude * u_pixels_per_world;
 }
 """
 
-WIRE_FRAGMENT = """
-#version 330
-uniform vec4 u_color;
+# Appended to the sheet's and the stress map's fragment shaders (with_wire): the wire colour
+# blended over f_color as alpha blending would.
+WIRE_MIX = """
+uniform vec4 u_wire_color;
 noperspective in vec3 v_edge;    // distances to the three sides [pixels]
-out vec4 f_color;
-void main() {
+vec4 with_wire(vec4 color) {
     float coverage = clamp(1.25 - min(min(v_edge.x, v_edge.y), v_edge.z), 0.0, 1.0);
-    if (coverage <= 0.0) discard;
-    f_color = vec4(u_color.rgb, u_color.a * coverage);
+    return vec4(mix(color.rgb, u_wire_color.rgb, u_wire_color.a * coverage), color.a);
 }
 """
+
+
+def with_wire(fragment: str) -> str:
+    """``fragment`` (a sheet fragment shader: its #version line first, main's closing brace last)
+    with the wireframe mixed in: WIRE_MIX after the #version line, f_color passed through it at
+    the end of main."""
+    lines = fragment.strip().split("\n")
+    return "\n".join([lines[0], WIRE_MIX.strip(), *lines[1:-1], "    f_color = with_wire(f_color);", lines[-1]]) + "\n"
+
 
 # Instanced glyphs: a unit template (x along the axis, y across) placed at a world centre, turned
 # to a unit axis and scaled by (length, width) in world metres or in pixels (u_pixels).
