@@ -5,15 +5,6 @@ background the target is cleared to, the torn edges blend paper and background b
 coverage, and the overlays are blended over the result.
 """
 
-WORLD_VERTEX = """
-#version 330
-uniform mat3 u_view;
-in vec2 in_position;
-void main() {
-    gl_Position = vec4((u_view * vec3(in_position, 1.0)).xy, 0.0, 1.0);
-}
-"""
-
 # The sheet and the torn-edge strips: world positions plus one per-vertex 2D attribute passed on
 # to the fragment shader (the sheet: rest position, for the grain; the strips: mask coordinates).
 WORLD_UV_VERTEX = """

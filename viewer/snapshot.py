@@ -31,7 +31,7 @@ class SceneSnapshot:
 
     step: step counter. node_position: (N, 2) float64 drawn positions [m]. node_rest_position: (N, 2) float64 material
     coordinates [m] (the paper grain sticks to them). tri_nodes: (M, 3) int32 counter-clockwise.
-    edge_nodes: (E, 2) int32 unique mesh edges (wireframe).
+    edge_nodes: (E, 2) int32 unique mesh edges (their median rest length scales the glyphs).
     tri_nodes, edge_nodes, crack_tips and crack_edges are shared, read-only, by every snapshot
     of one topology, so a renderer can tell a topology change by their identity (a
     SnapshotTaker also shares node_rest_position, node_toughness, node_fixed and node_load).
