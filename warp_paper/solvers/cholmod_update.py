@@ -30,7 +30,6 @@ solve), when the spare slots run out, and when CG does not converge.
 from __future__ import annotations
 
 import time
-from contextlib import nullcontext
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -296,7 +295,7 @@ class CholmodUpdateSolver:
                 self._symbolic = cholmod.analyze(lower_ext, mode="supernodal" if self._supernodal else "simplicial")
                 self._analysed = pattern
                 self.stats.analyses += 1
-            with all_threads() if self._supernodal else nullcontext():  # dense blocks that pay for threads
+            with all_threads():  # a supernodal factor's dense blocks pay for threads (a simplicial one calls no BLAS)
                 self._factor = _Factor(self._symbolic, lower_ext, n)
             self._covered_dofs = pattern.dof_free.copy()
         except cholmod.CholmodNotPositiveDefiniteError as exc:
