@@ -468,20 +468,26 @@ def test_demo_renders_frames_without_a_display(gl, tmp_path, monkeypatch, capsys
 
 def test_wire_corners_carry_each_corners_distance_to_the_opposite_side():
     """wire_corners against a float64 point-to-line distance on random triangles (and a
-    degenerate one, whose altitudes are 0)."""
+    degenerate one, whose altitudes are 0). The reference takes the same float32-rounded corners;
+    float32 arithmetic then bounds the error by a few eps of |e1| |e2| / |side| (the cross
+    product's rounding, which a thin triangle divides by a long side) plus eps of the altitude."""
     from warp_paper.viewer.renderer import wire_corners
 
+    eps = float(np.finfo(np.float32).eps)
     rng = np.random.default_rng()
     position = rng.uniform(-1.0, 1.0, (60, 2))
     tris = np.array([rng.choice(60, 3, replace=False) for _ in range(200)] + [[0, 0, 1]])
     rows = wire_corners(position, tris).astype(np.float64).reshape(-1, 3, 3)
-    np.testing.assert_array_equal(rows[..., :2], position[tris].astype(np.float32))
-    for t, (a, b, c) in enumerate(tris[:-1]):
-        for k, (p, q, r) in enumerate(((a, b, c), (b, c, a), (c, a, b))):
-            d = position[r] - position[q]
-            w = position[p] - position[q]
-            want = abs(d[0] * w[1] - d[1] * w[0]) / np.hypot(*d)
-            assert rows[t, k, 2] == pytest.approx(want, rel=1e-5, abs=1e-7)
+    corner = position.astype(np.float32).astype(np.float64)[tris]
+    np.testing.assert_array_equal(rows[..., :2], corner)
+    e1, e2 = corner[:-1, 1] - corner[:-1, 0], corner[:-1, 2] - corner[:-1, 0]
+    twice_area = np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+    cross_scale = np.hypot(*e1.T) * np.hypot(*e2.T)
+    for k, side in enumerate((corner[:-1, 2] - corner[:-1, 1], e2, e1)):  # opposite corner k
+        length = np.hypot(*side.T)
+        want = twice_area / length
+        bound = 4.0 * eps * (cross_scale / length + want)
+        assert np.all(np.abs(rows[:-1, k, 2] - want) <= bound), f"corner {k}"
     assert not rows[-1, :, 2].any(), "a degenerate triangle draws no altitude"
 
 
