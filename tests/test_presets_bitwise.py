@@ -1,21 +1,20 @@
 """Every preset's state files, checkpoints and summary are bitwise those of tests/golden/presets.json
 (made by tests/golden/make_preset_golden.py): a refactor changes no result. It compares bits,
-not tolerances; a change that alters results on purpose regenerates the file and says why."""
+not tolerances; a change that alters results on purpose regenerates the file and says why. The
+cases run in a child interpreter with NumPy's AVX-512 loops off, as the file was made (see
+tests/golden/presets.py), so a CPU with AVX-512 gives the bits of one without."""
 
 import json
 from pathlib import Path
 
-from golden.harness import cholmod_options
-from golden.presets import run_cases
-
-from warp_paper.app.cli import main
+from golden.presets import run_cases_pinned
 
 GOLDEN = Path(__file__).parent / "golden" / "presets.json"
 
 
 def test_every_preset_run_is_bitwise_the_golden_one(tmp_path):
     golden = json.loads(GOLDEN.read_text())
-    digests = run_cases(tmp_path, main, cholmod_options)
+    digests = run_cases_pinned(tmp_path)
     assert sorted(digests) == sorted(golden["cases"])
     for case, files in golden["cases"].items():
         got = digests[case]

@@ -10,8 +10,15 @@ solver, float32, the fixed-order force sums, the scaled criterion, prescribed di
 several events per step, a run stopped by ``--until separated``, and checkpoints with a resume;
 the material criterion under equilibrium and step propagation, rollers and edge tractions.
 
-The digests are bits of one platform (CPU, BLAS, NumPy/SciPy/Warp/CHOLMOD builds): they prove
-that a change of the code did not change a result, on the machine that made them.
+The digests are bits of one platform (NumPy/SciPy/Warp/CHOLMOD builds): they prove that a change
+of the code did not change a result. Two things of the machine change bits besides: NumPy's
+AVX-512 loops of exp, log, tan, arctan, arctan2, power and cbrt round differently from its AVX2
+loops, and a factorisation's BLAS sums in another order on another number of threads (the pools'
+size follows the cores and OPENBLAS_NUM_THREADS / OMP_NUM_THREADS, which some libraries set in
+the process's environment when imported: dask's distributed sets them to 1).
+:func:`run_cases_pinned` therefore runs the cases in a fresh interpreter with NumPy's AVX-512
+targets switched off (``NPY_DISABLE_CPU_FEATURES``) and the pools at GOLDEN_THREADS threads: every
+x86-64 CPU with AVX2 then gives the same digests, made or checked.
 """
 
 from __future__ import annotations
@@ -19,6 +26,9 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -88,6 +98,53 @@ low-rank update of a kept factor, which the default thresholds keep for large sh
 
 RESUMES = {"pull-apart-resumed": ("pull-apart", "checkpoints/step_00005.npz")}
 """case name -> (the case whose checkpoint it resumes, the checkpoint in that case's directory)."""
+
+
+HERE = Path(__file__).resolve().parent
+
+
+def numpy_avx512_targets(enabled_only: bool = True) -> list[str]:
+    """NumPy's dispatched AVX-512 targets (X86_V4, AVX512_*) that this CPU has and, with
+    ``enabled_only``, that are not switched off in this process."""
+    try:
+        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    except ImportError:  # NumPy 1.x
+        from numpy.core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    avx512 = [t for t in __cpu_dispatch__ if t == "X86_V4" or t.startswith("AVX512")]
+    return [t for t in avx512 if __cpu_features__.get(t)] if enabled_only else avx512
+
+
+GOLDEN_THREADS = 2
+"""The BLAS and OpenMP pools' threads in the cases' runs (those presets.json was made with)."""
+
+THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def pinned_environ() -> dict[str, str]:
+    """This process's environment for a child with NumPy's AVX-512 targets switched off and the
+    thread pools at GOLDEN_THREADS."""
+    env = dict(os.environ)
+    off = env.get("NPY_DISABLE_CPU_FEATURES", "").split() + numpy_avx512_targets(enabled_only=False)
+    env["NPY_DISABLE_CPU_FEATURES"] = " ".join(dict.fromkeys(off))
+    env.update({name: str(GOLDEN_THREADS) for name in THREAD_VARIABLES})
+    return env
+
+
+def is_pinned() -> bool:
+    """Whether this process runs as :func:`pinned_environ` sets up."""
+    return not numpy_avx512_targets() and all(os.environ.get(v) == str(GOLDEN_THREADS) for v in THREAD_VARIABLES)
+
+
+def run_cases_pinned(root: Path) -> dict:
+    """:func:`run_cases` in a fresh interpreter (tests/golden/make_preset_golden.py --digests)
+    whose NumPy runs its AVX2 loops and whose pools run GOLDEN_THREADS threads, whatever the
+    machine; returns case name -> digest."""
+    out = root / "digests.json"
+    done = subprocess.run([sys.executable, str(HERE / "make_preset_golden.py"), "--root", str(root),
+                           "--digests", str(out)], env=pinned_environ(), capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"the preset cases' run exited {done.returncode}:\n{done.stdout}\n{done.stderr}")
+    return json.loads(out.read_text())
 
 
 def run_cases(root: Path, main, cholmod_options) -> dict:
