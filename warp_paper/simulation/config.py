@@ -19,7 +19,7 @@ __all__ = ["RunConfig", "UNTIL", "PROPAGATION", "check_until", "GPU_SOLVER_FROM"
 GPU_SOLVER_FROM = 20000
 """On a GPU, the default solver is warp-amg from this many DOFs (2 per node) on, CHOLMOD below."""
 
-SKSPARSE_FROM = 4000
+SKSPARSE_FROM = 1000
 """On the CPU, the default solver is sksparse from this many DOFs on where scikit-sparse is
 installed, cholmod below and without it."""
 
