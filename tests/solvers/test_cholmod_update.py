@@ -195,17 +195,27 @@ def test_a_singular_system_after_a_good_one_is_reported(rng):
 
 
 def test_lower_matrix_follows_rebuilds_as_a_fresh_build(rng):
+    """Followed through a run's rebuilds, the lower CSC multiplies and sums as the pattern's own
+    matrix does; following a successor by the entries it rewrote (pattern.rewritten) lands every
+    entry where comparing all of them does (a copy of the pattern, which has no parent)."""
     sim = make_scenario("paper-fig1b", mesh_grid=12, material_tau=0.3, run_device="cpu").simulator()
-    lower, followed = None, 0
+    lower, compared, followed, by_parent = None, None, 0, 0
     for _ in range(12):
         sim.step()
         pattern = sim.next_system().pattern
         values = rng.normal(size=pattern.nnz)
         try:
+            by_parent += lower is not None and pattern.parent == lower.followed
             lower.follow(pattern)
+            lower.follow(pattern)  # the pattern followed last: nothing to do
+            compared.follow(dataclasses.replace(pattern))
             followed += 1
         except (AttributeError, ValueError):  # the first pattern, or one that is no successor
-            lower = LowerMatrix(pattern)
+            lower, compared = LowerMatrix(pattern), LowerMatrix(dataclasses.replace(pattern))
+        assert dataclasses.replace(pattern).parent is None
+        np.testing.assert_array_equal(lower.slot, compared.slot)
+        np.testing.assert_array_equal(lower.apart, compared.apart)
+        np.testing.assert_array_equal(lower.indices, compared.indices)
         dense = pattern.to_scipy(values).toarray()
         n = pattern.free_count
         x = rng.normal(size=n)
@@ -214,7 +224,9 @@ def test_lower_matrix_follows_rebuilds_as_a_fresh_build(rng):
         assert lower.apart_count == 0
         csc = lower.csc(values).toarray()
         np.testing.assert_allclose(csc + np.tril(csc, -1).T, dense, rtol=1e-12, atol=1e-12 * np.abs(dense).max())
+        compared.merge(n)
     assert sim.model.tri_count > 2 * 11 * 11 and followed >= 6  # it tore, and followed the rebuilds
+    assert by_parent >= 6  # most by the rewritten entries alone
 
 
 def test_the_solver_table_reaches_it():

@@ -11,6 +11,7 @@ numbering of the old DOFs updates just the triangles it changed or appended (:me
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Optional
 
@@ -27,6 +28,7 @@ ENTRIES_PER_TRI = 24
 _R = np.array([0, 0, 1, 1])
 _C = np.array([0, 1, 0, 1])
 _UPPER_OF_DIAGONAL = ((BLOCK_PAIRS[:, 0] == BLOCK_PAIRS[:, 1])[:, None] & (_R < _C)[None, :]).reshape(-1)
+_SERIALS = itertools.count()
 
 
 @dataclass(eq=False)
@@ -49,6 +51,12 @@ class StiffnessPattern:
     solved: (2N,) bool, dof_free >= 0; the reduced indices ascend with the full ones, so the
     reduced vector is the full one at these DOFs, in order. All four are views of buffers with
     spare capacity, so :meth:`updated` appends without copying.
+
+    serial: a number no other pattern of the process has. parent, rewritten: for a pattern made by
+    :meth:`updated`, its predecessor's serial and the entries below the predecessor's nnz that it
+    wrote anew (those of the changed triangles; every other entry of that range is the
+    predecessor's), so that a follower of the predecessor finds the change without comparing
+    every entry; None for a pattern built afresh.
     """
 
     node_count: int
@@ -60,6 +68,9 @@ class StiffnessPattern:
     solved: np.ndarray = field(default=None, repr=False)
     _csr: Optional[csr_matrix] = field(default=None, init=False, repr=False)  # scipy CSR of the pattern, made once
     _csr_source: Optional[np.ndarray] = field(default=None, init=False, repr=False)  # its entries' COO index
+    serial: int = field(default_factory=lambda: next(_SERIALS), init=False, repr=False)
+    parent: Optional[int] = field(default=None, init=False, repr=False)
+    rewritten: Optional[np.ndarray] = field(default=None, init=False, repr=False)
 
     def __post_init__(self):
         if self.solved is None:
@@ -121,7 +132,11 @@ class StiffnessPattern:
             rows, cols = np.resize(rows, grow), np.resize(cols, grow)
         pattern = StiffnessPattern(n_new, dof_buf[: 2 * n_new], self.free_count + k, rows[:n], cols[:n],
                                    PatternBuffers(rows, cols, dof_buf, solved_buf), solved_buf[: 2 * n_new])
-        pattern._fill(tri_nodes, np.asarray(changed, dtype=np.int64))
+        changed = np.asarray(changed, dtype=np.int64)
+        pattern._fill(tri_nodes, changed)
+        old = changed[changed < self.nnz // ENTRIES_PER_TRI]
+        pattern.parent = self.serial
+        pattern.rewritten = (old[:, None] * ENTRIES_PER_TRI + np.arange(ENTRIES_PER_TRI)).reshape(-1)
         return pattern
 
     def _fill(self, tri_nodes: np.ndarray, tris: np.ndarray) -> None:

@@ -42,6 +42,7 @@ class LowerMatrix:
         self.slot[order] = np.cumsum(first) - 1
         self._rows, self._cols = pattern.rows.copy(), pattern.cols.copy()
         self.apart = np.zeros(0, dtype=np.int64)
+        self.followed = pattern.serial  # the serial of the pattern followed last
         self._structure(ordered[first], pattern.free_count)
 
     def _structure(self, keys: np.ndarray, n: int) -> None:
@@ -70,15 +71,25 @@ class LowerMatrix:
     def follow(self, pattern: StiffnessPattern) -> None:
         """Take ``pattern``, a rebuild's successor (entries changed or appended, DOFs appended).
         ValueError for one that is not (fewer entries or DOFs, or most entries renumbered, as
-        after a piece left the solve): build a new LowerMatrix for it."""
+        after a piece left the solve): build a new LowerMatrix for it.
+
+        The pattern followed last costs nothing, and its direct successor (``pattern.parent``)
+        only the entries it rewrote; any other pattern is compared entry by entry."""
+        if pattern.serial == self.followed:
+            return
         m_old, m = self._rows.shape[0], pattern.nnz
         if m < m_old or pattern.free_count < self.size:
             raise ValueError("the pattern is no successor of the followed one; build a new LowerMatrix")
         rows, cols = pattern.rows, pattern.cols
-        changed = np.flatnonzero((rows[:m_old] != self._rows) | (cols[:m_old] != self._cols))
+        if pattern.parent == self.followed and pattern.rewritten is not None:
+            at = pattern.rewritten
+            changed = at[(rows[at] != self._rows[at]) | (cols[at] != self._cols[at])]
+        else:
+            changed = np.flatnonzero((rows[:m_old] != self._rows) | (cols[:m_old] != self._cols))
         if changed.size > m_old // 4:
             raise ValueError("most entries of the pattern changed; build a new LowerMatrix")
         changed = np.concatenate([changed, np.arange(m_old, m)])
+        self.followed = pattern.serial
         if changed.size == 0:
             return
         if m > m_old:
