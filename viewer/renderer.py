@@ -48,6 +48,11 @@ WIRE_COLOR = (0.20, 0.22, 0.30, 0.55)
 TRI_VALUE_WIDTH = 1024  # columns of the per-triangle colour texture
 GRAIN_OCTAVES = 5       # turbulence octaves of the paper grain
 GRAIN_MIP_FROM = 0.5    # grain mipmap level from which the sheet samples two levels (trilinear)
+MIN_GLYPH_PIXELS = 1.0
+"""A separation glyph whose whole length is under a pixel at the current zoom would land as a
+scattered pixel or none, while a software rasteriser sets up each of its triangles all the same:
+at 2e4 triangles in the default view, 93% of the paper scene's glyphs. They show again as the
+camera zooms in."""
 
 
 @dataclass
@@ -182,8 +187,10 @@ class Renderer:
         snap, batch = self._snap, self._glyphs
         if options.glyphs:
             if self._fresh("separation"):
-                self._separation.upload(glyphs.world_vertices(glyphs.separation_glyphs(snap), glyphs.DOUBLE_ARROW))
-            self._separation.draw(view)
+                rows = glyphs.separation_glyphs(snap)
+                # A double arrow spans its length on either side of its node.
+                self._separation.upload(glyphs.world_vertices(rows, glyphs.DOUBLE_ARROW), 2.0 * rows[:, 4])
+            self._separation.draw(view, MIN_GLYPH_PIXELS * camera.pixel_size())
         if options.nodes:
             if self._fresh("nodes"):
                 batch["fixed"].upload(glyphs.fixed_node_markers(snap))
@@ -432,23 +439,35 @@ class _GlyphBatch:
 
 
 class _WorldGlyphs:
-    """Glyphs placed in world units on the host (glyphs.world_vertices), drawn as one array."""
+    """Glyphs placed in world units on the host (glyphs.world_vertices), drawn as one array: those
+    of at least a given extent, a prefix when the glyphs come longest first. ``drawn``: the glyphs
+    the last draw drew."""
 
     def __init__(self, ctx, prog):
         self.prog = prog
         self.vertices = Stream(ctx)
         self.vertex_count = 0
+        self.drawn = 0
+        self._descending = np.zeros(0)  # minus each glyph's extent [m]: ascending
         self.vao = ctx.vertex_array(prog, [(self.vertices.buffer, "2f 4f", "in_position", "in_color")])
 
-    def upload(self, vertices: np.ndarray) -> None:
+    def upload(self, vertices: np.ndarray, extents: np.ndarray) -> None:
+        """``vertices`` of len(extents) glyphs of as many vertices each, ``extents`` [m] not
+        increasing."""
         self.vertex_count = len(vertices)
+        self._descending = -np.asarray(extents, dtype=np.float64)
+        if np.any(np.diff(self._descending) < 0):
+            raise ValueError("glyph extents must come longest first")
         if self.vertex_count:
             self.vertices.write(vertices)
 
-    def draw(self, view: bytes) -> None:
-        if self.vertex_count:
+    def draw(self, view: bytes, min_extent: float = 0.0) -> None:
+        """Draw the glyphs of ``min_extent`` [m] or more."""
+        glyph_count = self._descending.size
+        self.drawn = int(np.searchsorted(self._descending, -min_extent, side="right"))
+        if self.drawn:
             self.prog["u_view"].write(view)
-            self.vao.render(moderngl.TRIANGLES, vertices=self.vertex_count)
+            self.vao.render(moderngl.TRIANGLES, vertices=self.vertex_count // glyph_count * self.drawn)
 
     def release(self) -> None:
         self.vao.release()

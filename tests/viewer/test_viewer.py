@@ -434,6 +434,40 @@ def test_a_closed_crack_is_seamless(renderer):
 
 
 @pytest.mark.gl
+def test_glyphs_under_a_pixel_are_left_out_until_the_camera_zooms_in(renderer):
+    """A glyph shorter on screen than renderer.MIN_GLYPH_PIXELS is not drawn; zoomed in on, it is."""
+    from warp_paper.viewer.renderer import MIN_GLYPH_PIXELS
+
+    model = grid_model(7)
+    separation = np.zeros((model.node_count, 2, 2))
+    big, small = 2 * 7 + 2, 4 * 7 + 4
+    separation[big] = [[1.0, 0.0], [0.0, 0.0]]
+    separation[small] = [[0.01, 0.0], [0.0, 0.0]]
+    snap = snapshot_of(model, node_separation=separation)
+
+    def near(changed, camera, node):  # the pixels within two of the node's
+        row, col = pixel(camera, model.node_rest_position[node])
+        return changed[row - 2:row + 3, col - 2:col + 3].any()
+
+    cam = fit_camera()
+    extent = snap.edge_length * 0.01  # 2 x 0.5 edge_length x v / tau
+    assert extent < MIN_GLYPH_PIXELS * cam.pixel_size() < snap.edge_length
+    with_glyphs = draw(renderer, snap, cam, grain=False, glyphs=True)
+    assert renderer._separation.drawn == 1
+    changed = np.abs(with_glyphs - draw(renderer, snap, cam, grain=False)).max(axis=2) > 20
+    assert near(changed, cam, big) and not near(changed, cam, small)
+
+    zoomed = fit_camera()
+    zoomed.zoom(20.0 * MIN_GLYPH_PIXELS * zoomed.pixel_size() / extent,
+                *zoomed.to_pixel(model.node_rest_position[small]))
+    assert extent >= MIN_GLYPH_PIXELS * zoomed.pixel_size()
+    with_glyphs = draw(renderer, snap, zoomed, grain=False, glyphs=True)
+    assert renderer._separation.drawn == 2
+    changed = np.abs(with_glyphs - draw(renderer, snap, zoomed, grain=False)).max(axis=2) > 20
+    assert near(changed, zoomed, small)
+
+
+@pytest.mark.gl
 def test_view_headless_writes_frames_and_a_video(gl, tmp_path):
     from PIL import Image
 
@@ -507,3 +541,26 @@ def test_world_glyph_vertices_against_a_float64_reference_on_random_rows():
     out = world_vertices(rows, DOUBLE_ARROW).reshape(500, len(DOUBLE_ARROW), -1)
     np.testing.assert_allclose(out[..., :2], want, rtol=0, atol=1e-7)
     np.testing.assert_array_equal(out[..., 2:], np.repeat(rows[:, None, 6:10], len(DOUBLE_ARROW), axis=1))
+
+
+def test_separation_glyphs_come_longest_first_ties_in_node_order(rng):
+    """One glyph per node above 1e-3 of its toughness, the longest first, so that the renderer's
+    glyphs of at least an extent are a prefix; equal lengths keep the nodes' order."""
+    from warp_paper.viewer.glyphs import separation_glyphs
+
+    model = grid_model(9)
+    n = model.node_count
+    a = rng.normal(0.0, 0.6, (n, 2, 2))
+    separation = a + a.transpose(0, 2, 1)
+    tied = np.array([5, 17, 40, 63])
+    separation[tied] = [[0.7, 0.0], [0.0, 0.1]]
+    rows = separation_glyphs(snapshot_of(model, node_separation=separation))
+    value = np.linalg.eigvalsh(separation)[:, 1]
+    shown = np.flatnonzero(value > 1e-3)
+    assert len(rows) == shown.size
+    assert (np.diff(rows[:, 4]) <= 0).all()
+    centres = {tuple(c) for c in rows[:, :2].astype(np.float64).round(9)}
+    assert centres == {tuple(c) for c in model.node_rest_position[shown].astype(np.float32).astype(np.float64).round(9)}
+    at = [int(np.flatnonzero((rows[:, :2] == model.node_rest_position[i].astype(np.float32)).all(axis=1))[0])
+          for i in tied]
+    assert at == sorted(at) and np.ptp(rows[at, 4]) == 0
