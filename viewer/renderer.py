@@ -107,6 +107,11 @@ class Renderer:
         return self.target.size
 
     @property
+    def glyphs_drawn(self) -> int:
+        """The separation glyphs the last frame drew (0 without the glyph overlay)."""
+        return self._separation.drawn
+
+    @property
     def torn_mask_texture(self):
         """The torn-edge mask as the GPU holds it (None before torn edges were drawn)."""
         return self._torn.mask
@@ -191,6 +196,8 @@ class Renderer:
                 # A double arrow spans its length on either side of its node.
                 self._separation.upload(glyphs.world_vertices(rows, glyphs.DOUBLE_ARROW), 2.0 * rows[:, 4])
             self._separation.draw(view, MIN_GLYPH_PIXELS * camera.pixel_size())
+        else:
+            self._separation.drawn = 0
         if options.nodes:
             if self._fresh("nodes"):
                 batch["fixed"].upload(glyphs.fixed_node_markers(snap))

@@ -453,8 +453,9 @@ def test_glyphs_under_a_pixel_are_left_out_until_the_camera_zooms_in(renderer):
     extent = snap.edge_length * 0.01  # 2 x 0.5 edge_length x v / tau
     assert extent < MIN_GLYPH_PIXELS * cam.pixel_size() < snap.edge_length
     with_glyphs = draw(renderer, snap, cam, grain=False, glyphs=True)
-    assert renderer._separation.drawn == 1
+    assert renderer.glyphs_drawn == 1
     changed = np.abs(with_glyphs - draw(renderer, snap, cam, grain=False)).max(axis=2) > 20
+    assert renderer.glyphs_drawn == 0  # the overlay is off
     assert near(changed, cam, big) and not near(changed, cam, small)
 
     zoomed = fit_camera()
@@ -462,7 +463,7 @@ def test_glyphs_under_a_pixel_are_left_out_until_the_camera_zooms_in(renderer):
                 *zoomed.to_pixel(model.node_rest_position[small]))
     assert extent >= MIN_GLYPH_PIXELS * zoomed.pixel_size()
     with_glyphs = draw(renderer, snap, zoomed, grain=False, glyphs=True)
-    assert renderer._separation.drawn == 2
+    assert renderer.glyphs_drawn == 2
     changed = np.abs(with_glyphs - draw(renderer, snap, zoomed, grain=False)).max(axis=2) > 20
     assert near(changed, zoomed, small)
 
