@@ -9,7 +9,7 @@ import numpy as np
 
 from warp_paper.errors import GLUnavailable
 
-__all__ = ["headless_context", "share_cores_with_the_simulation", "Stream", "texture_from_array"]
+__all__ = ["headless_context", "make_current", "share_cores_with_the_simulation", "Stream", "texture_from_array"]
 
 
 def headless_context():
@@ -22,6 +22,15 @@ def headless_context():
         return moderngl.create_standalone_context(backend="egl", require=330)
     except Exception as exc:  # moderngl/glcontext raise plain Exceptions for a missing EGL
         raise GLUnavailable(f"no EGL OpenGL 3.3 context: {exc}") from None
+
+
+def make_current(ctx) -> None:
+    """Make ``ctx`` the thread's current OpenGL context, and leave it so. Creating a context makes
+    it current, and making or releasing another one since takes that away silently: draw calls then
+    go to the other context, or nowhere, with no error. moderngl makes a context current on
+    entering it as a context manager; its exit would restore whatever was current on entry, which
+    for a context current since its creation is none, so only the entry is used."""
+    ctx.__enter__()
 
 
 def share_cores_with_the_simulation(worker: str) -> None:

@@ -11,7 +11,7 @@ from typing import Optional
 import numpy as np
 
 from warp_paper.viewer.camera import Camera
-from warp_paper.viewer.gpu import headless_context
+from warp_paper.viewer.gpu import headless_context, make_current
 from warp_paper.viewer.renderer import Renderer, RenderOptions
 from warp_paper.viewer.session import SimSession
 from warp_paper.viewer.snapshot import SceneSnapshot
@@ -56,6 +56,7 @@ class FrameRenderer:
         if self.camera is None:
             self.camera = Camera.fit(snap.bounds(), *self.size, margin=0.15)
             self.torn = TornEdgeBuilder(self.camera.pixel_size(), seed=self.seed)
+        make_current(self.ctx)  # another renderer's context may have been made or released since
         self.renderer.render(snap, self.camera, self.options, self.torn.build(snap))
         return self.renderer.read()
 
@@ -71,6 +72,7 @@ class FrameRenderer:
 
     def release(self) -> None:
         """Free the renderer and the GL context."""
+        make_current(self.ctx)
         self.renderer.release()
         self.ctx.release()
 

@@ -94,9 +94,11 @@ def hand_torn_edges(position: np.ndarray, sides, half_width: float):
 
 def draw(renderer, snap, camera=None, torn=None, **options) -> np.ndarray:
     """(H, W, 3) int16 image of a snapshot."""
+    from warp_paper.viewer.gpu import make_current
     from warp_paper.viewer.renderer import RenderOptions
 
     camera = camera or fit_camera()
+    make_current(renderer.ctx)  # whatever context a test made or released before
     renderer.render(snap, camera, RenderOptions(**options), torn)
     return renderer.read().astype(np.int16)
 
@@ -313,20 +315,26 @@ def test_view_needs_a_display_or_headless(monkeypatch):
 
 @pytest.fixture(scope="module")
 def renderer(gl):
+    from warp_paper.viewer.gpu import make_current
     from warp_paper.viewer.renderer import Renderer
 
+    make_current(gl)
     r = Renderer(gl, *SIZE)
     yield r
+    make_current(gl)
     r.release()
 
 
 @pytest.fixture(scope="module")
 def large_renderer(gl):
     """Room for the legend beside the sheet."""
+    from warp_paper.viewer.gpu import make_current
     from warp_paper.viewer.renderer import Renderer
 
+    make_current(gl)
     r = Renderer(gl, *LARGE)
     yield r
+    make_current(gl)
     r.release()
 
 
@@ -466,6 +474,26 @@ def test_glyphs_under_a_pixel_are_left_out_until_the_camera_zooms_in(renderer):
     assert renderer.glyphs_drawn == 2
     changed = np.abs(with_glyphs - draw(renderer, snap, zoomed, grain=False)).max(axis=2) > 20
     assert near(changed, zoomed, small)
+
+
+@pytest.mark.gl
+def test_frame_renderers_draw_on_their_own_context_whatever_was_made_or_released_since(gl):
+    """A FrameRenderer's frame is the same after another one was made, and after that one was
+    released (which leaves no context current)."""
+    from warp_paper.viewer.headless import FrameRenderer
+
+    snap = plain_scene()
+    first = FrameRenderer(size=SIZE)
+    try:
+        alone = first.image(snap)
+        assert alone.std() > 0
+        second = FrameRenderer(size=SIZE)
+        np.testing.assert_array_equal(second.image(snap), alone)
+        np.testing.assert_array_equal(first.image(snap), alone)
+        second.release()
+        np.testing.assert_array_equal(first.image(snap), alone)
+    finally:
+        first.release()
 
 
 @pytest.mark.gl
