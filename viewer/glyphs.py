@@ -76,13 +76,11 @@ def world_vertices(rows: np.ndarray, template: np.ndarray) -> np.ndarray:
 def separation_glyphs(snap: SceneSnapshot) -> np.ndarray:
     """DOUBLE_ARROW instances (world units), one per node with a positive separation eigenvalue v:
     along the crack normal n (the paper's Fig. 6), ``snap.edge_length`` long at v = tau_i, growing
-    with v up to twice that, coloured from blue (v = 0) to red (v >= tau_i). The rows come longest
-    first (ties in node order), so that the glyphs long enough to show at a zoom are a prefix."""
+    with v up to twice that, coloured from blue (v = 0) to red (v >= tau_i)."""
     edge_length = snap.edge_length
     value, normal = sym2_max_eig(snap.node_separation)
     ratio = value / snap.node_toughness
-    show = np.flatnonzero(ratio > 1e-3)
-    show = show[np.argsort(-ratio[show], kind="stable")]
+    show = ratio > 1e-3
     ratio = np.minimum(ratio[show], 2.0)
     mix = np.minimum(ratio, 1.0)[:, None]
     color = (1.0 - mix) * LOW_COLOR + mix * HIGH_COLOR

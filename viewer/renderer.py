@@ -93,7 +93,7 @@ class Renderer:
         self._glyphs = {name: _GlyphBatch(ctx, p["glyph"], tpl) for name, tpl in
                         (("fixed", glyphs.SQUARE), ("load", glyphs.ARROW), ("tips", glyphs.DIAMOND),
                          ("spring", glyphs.ARROW), ("handle", glyphs.SQUARE))}
-        self._separation = _WorldGlyphs(ctx, p["world_glyph"])
+        self._separation = _WorldGlyphs(ctx, p["world_glyph"], glyphs.DOUBLE_ARROW)
         self._panel = _Panel(ctx, p["panel"])
         self._grain = texture_from_array(ctx, np.round(paper_grain(256, GRAIN_OCTAVES) * 255).astype(np.uint8),
                                          repeat=True)
@@ -193,8 +193,7 @@ class Renderer:
         if options.glyphs:
             if self._fresh("separation"):
                 rows = glyphs.separation_glyphs(snap)
-                # A double arrow spans its length on either side of its node.
-                self._separation.upload(glyphs.world_vertices(rows, glyphs.DOUBLE_ARROW), 2.0 * rows[:, 4])
+                self._separation.set_rows(rows, 2.0 * rows[:, 4])  # a double arrow spans its length each way
             self._separation.draw(view, MIN_GLYPH_PIXELS * camera.pixel_size())
         else:
             self._separation.drawn = 0
@@ -446,35 +445,37 @@ class _GlyphBatch:
 
 
 class _WorldGlyphs:
-    """Glyphs placed in world units on the host (glyphs.world_vertices), drawn as one array: those
-    of at least a given extent, a prefix when the glyphs come longest first. ``drawn``: the glyphs
-    the last draw drew."""
+    """Glyphs of one template placed in world units on the host (glyphs.world_vertices) and drawn
+    as one array, those of at least a given extent only. The vertices of the glyphs shown are
+    rebuilt when the rows change or the extent does (a zoom; a pan keeps it), and keep the rows'
+    order: nodes in order lie near each other, which a tiled software rasteriser draws faster than
+    glyphs strewn over the frame. ``drawn``: the glyphs the last draw drew."""
 
-    def __init__(self, ctx, prog):
-        self.prog = prog
+    def __init__(self, ctx, prog, template: np.ndarray):
+        self.prog, self.template = prog, template
         self.vertices = Stream(ctx)
-        self.vertex_count = 0
         self.drawn = 0
-        self._descending = np.zeros(0)  # minus each glyph's extent [m]: ascending
+        self._rows = np.zeros((0, glyphs.INSTANCE_FLOATS), np.float32)
+        self._extents = np.zeros(0)
+        self._shown = 0  # the glyphs whose vertices are uploaded
+        self._shown_from = None  # the extent they were chosen by, None: stale
         self.vao = ctx.vertex_array(prog, [(self.vertices.buffer, "2f 4f", "in_position", "in_color")])
 
-    def upload(self, vertices: np.ndarray, extents: np.ndarray) -> None:
-        """``vertices`` of len(extents) glyphs of as many vertices each, ``extents`` [m] not
-        increasing."""
-        self.vertex_count = len(vertices)
-        self._descending = -np.asarray(extents, dtype=np.float64)
-        if np.any(np.diff(self._descending) < 0):
-            raise ValueError("glyph extents must come longest first")
-        if self.vertex_count:
-            self.vertices.write(vertices)
+    def set_rows(self, rows: np.ndarray, extents: np.ndarray) -> None:
+        """Instance rows (glyphs.INSTANCE_FLOATS floats, world units) and each glyph's extent [m]."""
+        self._rows, self._extents, self._shown_from = rows, np.asarray(extents), None
 
     def draw(self, view: bytes, min_extent: float = 0.0) -> None:
         """Draw the glyphs of ``min_extent`` [m] or more."""
-        glyph_count = self._descending.size
-        self.drawn = int(np.searchsorted(self._descending, -min_extent, side="right"))
+        if self._shown_from != min_extent:
+            shown = self._rows[self._extents >= min_extent]
+            self._shown, self._shown_from = len(shown), min_extent
+            if self._shown:
+                self.vertices.write(glyphs.world_vertices(shown, self.template))
+        self.drawn = self._shown
         if self.drawn:
             self.prog["u_view"].write(view)
-            self.vao.render(moderngl.TRIANGLES, vertices=self.vertex_count // glyph_count * self.drawn)
+            self.vao.render(moderngl.TRIANGLES, vertices=self.drawn * len(self.template))
 
     def release(self) -> None:
         self.vao.release()

@@ -465,6 +465,8 @@ def test_glyphs_under_a_pixel_are_left_out_until_the_camera_zooms_in(renderer):
     changed = np.abs(with_glyphs - draw(renderer, snap, cam, grain=False)).max(axis=2) > 20
     assert renderer.glyphs_drawn == 0  # the overlay is off
     assert near(changed, cam, big) and not near(changed, cam, small)
+    np.testing.assert_array_equal(draw(renderer, snap, cam, grain=False, glyphs=True), with_glyphs)  # on again
+    assert renderer.glyphs_drawn == 1
 
     zoomed = fit_camera()
     zoomed.zoom(20.0 * MIN_GLYPH_PIXELS * zoomed.pixel_size() / extent,
@@ -570,26 +572,3 @@ def test_world_glyph_vertices_against_a_float64_reference_on_random_rows():
     out = world_vertices(rows, DOUBLE_ARROW).reshape(500, len(DOUBLE_ARROW), -1)
     np.testing.assert_allclose(out[..., :2], want, rtol=0, atol=1e-7)
     np.testing.assert_array_equal(out[..., 2:], np.repeat(rows[:, None, 6:10], len(DOUBLE_ARROW), axis=1))
-
-
-def test_separation_glyphs_come_longest_first_ties_in_node_order(rng):
-    """One glyph per node above 1e-3 of its toughness, the longest first, so that the renderer's
-    glyphs of at least an extent are a prefix; equal lengths keep the nodes' order."""
-    from warp_paper.viewer.glyphs import separation_glyphs
-
-    model = grid_model(9)
-    n = model.node_count
-    a = rng.normal(0.0, 0.6, (n, 2, 2))
-    separation = a + a.transpose(0, 2, 1)
-    tied = np.array([5, 17, 40, 63])
-    separation[tied] = [[0.7, 0.0], [0.0, 0.1]]
-    rows = separation_glyphs(snapshot_of(model, node_separation=separation))
-    value = np.linalg.eigvalsh(separation)[:, 1]
-    shown = np.flatnonzero(value > 1e-3)
-    assert len(rows) == shown.size
-    assert (np.diff(rows[:, 4]) <= 0).all()
-    centres = {tuple(c) for c in rows[:, :2].astype(np.float64).round(9)}
-    assert centres == {tuple(c) for c in model.node_rest_position[shown].astype(np.float32).astype(np.float64).round(9)}
-    at = [int(np.flatnonzero((rows[:, :2] == model.node_rest_position[i].astype(np.float32)).all(axis=1))[0])
-          for i in tied]
-    assert at == sorted(at) and np.ptp(rows[at, 4]) == 0
