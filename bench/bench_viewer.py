@@ -52,7 +52,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 if os.environ.get(PACKAGE_ENV):
     sys.path.insert(0, os.environ[PACKAGE_ENV])
 
-from bench.common import add_results_option, fresh_xvfb, grid_side, machine, median_time, print_table, write_results  # noqa: E402
+from bench.common import (  # noqa: E402
+    add_results_option,
+    fresh_xvfb,
+    grid_side,
+    machine,
+    median_time,
+    print_table,
+    write_results,
+)
 
 TRIANGLES = [1_000, 10_000, 100_000]
 GOAL = {"triangles": 20_000, "fps": 30.0, "with": "the simulation running"}
@@ -414,18 +422,11 @@ GOAL_COLUMNS = [("scenario", "scenario", ""), ("triangles", "triangles", "d"), (
 
 
 def versions(ctx) -> dict:
-    """The renderer's and the package's versions, and the commit measured (and whether the
-    working tree differed from it)."""
+    """The renderer's and moderngl's versions (the commit measured is the machine's record's)."""
     import moderngl
 
-    root = Path(__file__).resolve().parent.parent
-
-    def git(*args) -> str:
-        return subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True).stdout.strip()
-
     return {"gl_renderer": ctx.info["GL_RENDERER"], "gl_version": ctx.info["GL_VERSION"],
-            "moderngl": moderngl.__version__, "commit": git("rev-parse", "HEAD"),
-            "tree_modified": bool(git("status", "--porcelain", "--untracked-files=no"))}
+            "moderngl": moderngl.__version__}
 
 
 def measure_all_running(args, names, size, seconds: float, warmup_s: float, repeat: int) -> tuple:
@@ -511,9 +512,8 @@ def conditions(payload: dict) -> str:
     loads = [r[k] for r in payload["running"] + payload["window"]
              for k in ("load_average_before", "load_average_1min") if r.get(k) is not None]
     load = f"{min(loads):.1f} to {max(loads):.1f}" if loads else "-"
-    before = f", before: {payload['before_commit']}" if payload["before_commit"] else ""
-    return (f"Commit {payload['commit']}{' (modified)' if payload['tree_modified'] else ''}{before}; "
-            f"{payload['gl_renderer']}, OpenGL {payload['gl_version']}, moderngl {payload['moderngl']}, "
+    before = f"Before: commit {payload['before_commit']}; " if payload["before_commit"] else ""
+    return (f"{before}{payload['gl_renderer']}, OpenGL {payload['gl_version']}, moderngl {payload['moderngl']}, "
             f"warp {payload['machine']['warp']}; {payload['size'][0]} x {payload['size'][1]} pixels. "
             f"The 1-minute load average around the running passes: {load} "
             f"(on {payload['machine']['cores']} cores, other work included).\n\n`{payload['command']}`")

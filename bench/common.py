@@ -33,8 +33,29 @@ def add_results_option(parser) -> None:
                              "--results bench/results replaces the repository's committed results)")
 
 
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def source_revision() -> dict:
+    """The commit measured ("commit") and whether the tracked files differed from it
+    ("tree_modified"); empty where the sources are not a git checkout or git is missing."""
+
+    def git(*args) -> str:
+        try:
+            out = subprocess.run(["git", "-C", str(ROOT), *args], capture_output=True, text=True, timeout=30)
+        except (OSError, subprocess.SubprocessError):
+            return ""
+        return out.stdout.strip() if out.returncode == 0 else ""
+
+    commit = git("rev-parse", "HEAD")
+    if not commit:
+        return {}
+    return {"commit": commit, "tree_modified": bool(git("status", "--porcelain", "--untracked-files=no"))}
+
+
 def machine(device: str = "cpu") -> dict:
-    """CPU model and cores (or the GPU name) and package versions, for the results header."""
+    """CPU model and cores (or the GPU name), package versions and the commit measured
+    (:func:`source_revision`), for the results header."""
     import numpy as np
     import warp as wp
 
@@ -54,6 +75,7 @@ def machine(device: str = "cpu") -> dict:
     import scipy
 
     info["scipy"] = scipy.__version__
+    info.update(source_revision())
     return info
 
 
@@ -134,8 +156,11 @@ def write_results(name: str, payload: dict, table: str | None = None, *, results
     path.write_text(json.dumps(payload, indent=1))
     if table is not None:
         m = payload.get("machine", {})
+        commit = m.get("commit")
+        source = (f", commit {commit[:12]}{' with uncommitted changes' if m.get('tree_modified') else ''}"
+                  if commit else "")
         header = (f"# {name}\n\nMachine: {m.get('gpu') or m.get('cpu')} ({m.get('cores')} cores), "
-                  f"warp {m.get('warp')}, numpy {m.get('numpy')}\n\n")
+                  f"warp {m.get('warp')}, numpy {m.get('numpy')}{source}\n\n")
         (results / f"{name}.md").write_text(header + table + "\n")
     print(f"wrote {path}")
     return path

@@ -31,6 +31,12 @@ def test_bench_step_writes_to_the_current_directory_and_measures_each_size_alone
         assert row["size_peak_mb"] == pytest.approx(row["peak_rss_mb"] - row["baseline_rss_mb"])
         assert row["size_bytes_per_triangle"] * row["triangles"] == pytest.approx(row["size_peak_mb"] * 2 ** 20)
     assert digest(ROOT / "bench" / "results") == committed, "the committed results are untouched"
+    head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True)
+    if head.returncode == 0:  # a git checkout: the results name the commit measured
+        assert result["machine"]["commit"] == head.stdout.strip()
+        assert isinstance(result["machine"]["tree_modified"], bool)
+        header = (tmp_path / "bench-results" / "step_cpu.md").read_text().splitlines()[2]
+        assert f"commit {head.stdout.strip()[:12]}" in header
 
 
 def test_python_m_bench_takes_a_results_directory(tmp_path):
