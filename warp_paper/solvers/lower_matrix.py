@@ -81,7 +81,7 @@ class LowerMatrix:
         if m < m_old or pattern.free_count < self.size:
             raise ValueError("the pattern is no successor of the followed one; build a new LowerMatrix")
         rows, cols = pattern.rows, pattern.cols
-        if pattern.parent == self.followed and pattern.rewritten is not None:
+        if pattern.parent == self.followed:  # made by updated(), which records what it rewrote
             at = pattern.rewritten
             changed = at[(rows[at] != self._rows[at]) | (cols[at] != self._cols[at])]
         else:
