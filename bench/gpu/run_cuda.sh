@@ -30,6 +30,8 @@ for b in ${BENCHES:-kernels step}; do
     sweeps) for n in 1 2 3; do timeout 300 python3 bench/bench_step.py --results "$OUT" --device cuda --solver warp-amg --sweeps $n --grids ${GRIDS:-708} --no-peers 2>&1 | tail -3; done ;;
     step-amg64) timeout 400 python3 bench/bench_step.py --results "$OUT" --device cuda --solver warp-amg --amg-precision float64 --grids ${GRIDS:-24,317,708} --no-peers 2>&1 | tail -8 ;;
     solve-profile) timeout 400 python3 bench/gpu/solve_profile.py --results "$OUT" --grids ${PROFILE_GRID:-708} 2>&1 | grep -v '^ ' | tail -30 ;;
+    step-cudss) timeout 400 python3 bench/bench_step.py --results "$OUT" --device cuda --solver cudss --grids ${GRIDS:-24,317,708} --no-peers 2>&1 | tail -8 ;;
+    cudss-probe) timeout 300 python3 bench/gpu/cudss_probe.py --results "$OUT" --grids ${GRIDS:-100,317,708} 2>&1 | tail -8 ;;
     step-cholmod) timeout 280 python3 bench/bench_step.py --results "$OUT" --device cuda --solver cholmod --grids ${GRIDS:-24,317,708} --no-peers 2>&1 | tail -8 ;;
   esac
 done

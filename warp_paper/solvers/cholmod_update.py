@@ -179,6 +179,10 @@ class CholmodUpdateSolver:
         self.spare_min, self.spare_fraction = config.sksparse_spare_min, config.sksparse_spare_fraction
         self.simplicial_below, self.adaptive = config.sksparse_simplicial_below, config.sksparse_adaptive
         self.refactor_after = config.sksparse_refactor_after
+        self.start_over()
+
+    def start_over(self) -> None:
+        """Forget the factor and every count: the state of a solver that has solved nothing yet."""
         self.stats = UpdateStats()
         self._factor: _Factor | None = None
         self._symbolic = None  # CHOLMOD's analysis of _analysed (no numeric values)
@@ -289,19 +293,8 @@ class CholmodUpdateSolver:
         spare = max(self.spare_min, int(self.spare_fraction * n))
         lower_ext = self._lower.csc(values, n + spare, spare_diagonal=1.0)
         lower_ext.data[-spare:] = lower_ext.diagonal()[:n].mean()  # spare slots at K's scale
-        try:
-            if analyse or self._symbolic is None:
-                self._supernodal = n >= self.simplicial_below
-                self._symbolic = cholmod.analyze(lower_ext, mode="supernodal" if self._supernodal else "simplicial")
-                self._analysed = pattern
-                self.stats.analyses += 1
-            with all_threads():  # a supernodal factor's dense blocks pay for threads (a simplicial one calls no BLAS)
-                self._factor = _Factor(self._symbolic, lower_ext, n)
-            self._covered_dofs = pattern.dof_free.copy()
-        except cholmod.CholmodNotPositiveDefiniteError as exc:
-            self._factor = None
-            raise SingularSystemError(f"stiffness matrix is not positive definite ({exc}); "
-                                      "is every piece held by at least two fixed nodes?") from exc
+        self._factor = self._new_factor(pattern, lower_ext, n, analyse or self._analysed is None)
+        self._covered_dofs = pattern.dof_free.copy()
         self._touched, self._key = set(), system.version
         self._previous = self._factor.solve(system.rhs)
         seconds = time.perf_counter() - t0
@@ -311,6 +304,23 @@ class CholmodUpdateSolver:
         self.stats.last_phases.update(factor=seconds)
         self._factor_cost, self._excess, self._due, self._base_iterations = seconds, 0.0, False, None
         return self._previous
+
+    def _new_factor(self, pattern: StiffnessPattern, lower_ext, n: int, analyse: bool):
+        """F of the extended lower CSC ``lower_ext`` (its first ``n`` DOFs real), on a new symbolic
+        analysis of it when ``analyse`` (``pattern`` is then the one analysed), else on the kept one.
+        SingularSystemError when the matrix is not positive definite."""
+        try:
+            if analyse:
+                self._supernodal = n >= self.simplicial_below
+                self._symbolic = cholmod.analyze(lower_ext, mode="supernodal" if self._supernodal else "simplicial")
+                self._analysed = pattern
+                self.stats.analyses += 1
+            with all_threads():  # a supernodal factor's dense blocks pay for threads (a simplicial one calls no BLAS)
+                return _Factor(self._symbolic, lower_ext, n)
+        except cholmod.CholmodNotPositiveDefiniteError as exc:
+            self._factor = None
+            raise SingularSystemError(f"stiffness matrix is not positive definite ({exc}); "
+                                      "is every piece held by at least two fixed nodes?") from exc
 
     def _update(self, pattern: StiffnessPattern, values: np.ndarray, tri_nodes) -> None:
         """Bring the touched rows and the appended DOFs into F. The first update of a supernodal

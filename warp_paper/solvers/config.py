@@ -1,6 +1,6 @@
 """The [solver] table: the linear solvers' options a user may tune (docs/method.md section 13).
 
-Each solver reads the keys of its prefix (``cholmod_``, ``sksparse_``, ``cg_`` for warp-cg, ``amg_``
+Each solver reads the keys of its prefix (``cholmod_``, ``sksparse_``, ``cudss_``, ``cg_`` for warp-cg, ``amg_``
 for warp-amg); the rest of a solver's settings are constants of its module. A new solver's options
 are new fields here, named with its prefix.
 """
@@ -55,6 +55,15 @@ class SolverConfig(Table):
                                       "sksparse_refactor_after iterations (bitwise reproducible)", boolean())
     sksparse_refactor_after: int = setting(20, "sksparse with sksparse_adaptive false: refactor once CG on the kept "
                                            "factor takes more iterations than this", integer_at_least(1))
+    cudss_rtol: float = setting(1e-8, "cudss: relative residual CG on the kept factor stops at", number(positive=True))
+    cudss_max_iterations: int = setting(100, "cudss: CG iterations on the kept factor before it is made afresh",
+                                        integer_at_least(1))
+    cudss_refactor_after: int = setting(20, "cudss: refactor once CG on the kept factor takes more iterations than "
+                                        "this", integer_at_least(1))
+    cudss_spare_min: int = setting(64, "cudss: spare identity slots a new analysis keeps for the DOFs tears append "
+                                   "(at least)", integer_at_least(0))
+    cudss_spare_fraction: float = setting(1 / 64, "cudss: spare slots as a fraction of the DOFs (the larger of the "
+                                          "two counts), in [0, 1)", _fraction)
     cg_rtol: float = setting(1e-10, "warp-cg: relative residual CG stops at", number(positive=True))
     cg_max_iterations: int = setting(20000, "warp-cg: iterations before the solve fails", integer_at_least(1))
     amg_rtol: float = setting(1e-9, "warp-amg: relative residual CG stops at", number(positive=True))
