@@ -114,3 +114,10 @@ def test_cudss_is_refused_before_a_run_where_it_cannot_run(monkeypatch):
         check_installed("run.solver", "cudss")
     with pytest.raises(InputError, match=r"run.solver: solver 'cudss' needs .*pip install 'warp-paper\[cudss\]'"):
         make_scenario("pull-apart", mesh_grid=8, run_device="cpu", run_solver="cudss")
+
+
+def test_cudss_on_the_cpu_device_is_refused_with_the_run_options(monkeypatch):
+    monkeypatch.setattr(cudss, "_binding", lambda: (object(), None))  # as on a GPU machine with nvmath-python
+    monkeypatch.setattr(cudss.wp, "is_cuda_available", lambda: True)
+    with pytest.raises(InputError, match="run.solver = 'cudss' runs on a CUDA GPU: set run.device = 'cuda'"):
+        make_scenario("pull-apart", mesh_grid=8, run_device="cpu", run_solver="cudss")

@@ -98,6 +98,9 @@ class RunConfig(Table):
             raise InputError(f"run.criterion = 'material' needs run.mode = 'elastic' and run.element = 'cst' (the "
                              f"near-tip field is that of a linear elastic continuum); got {self.mode!r}, "
                              f"{self.element!r}")
+        if self.solver == "cudss" and self.device == "cpu":
+            raise InputError("run.solver = 'cudss' runs on a CUDA GPU: set run.device = 'cuda' (or leave it unset "
+                             "on a machine with a GPU), or choose a CPU solver")
 
     @property
     def resolved_propagation(self) -> str:
