@@ -5,9 +5,12 @@ Each size runs in its own process so its peak resident memory is its own: the ta
 process's peak and the part above the process's memory once Python, NumPy and Warp are loaded
 (bench.common.SizeMemory), per triangle; on a GPU also the device's peak (the high-water mark of
 Warp's memory pool there), per triangle. The toughness is set
-to 0.9 of the first step's largest separation eigenvalue, so that the sheet tears every step.
+to 0.9 of the first step's largest separation eigenvalue, so that the sheet tears every step;
+with ``--tears none`` it stays out of reach, and the steps only move the nodes (the steps of a
+run between its tears, where a solver that keeps a factor pays no rebuild).
 
-    python bench/bench_step.py [--quick] [--device cpu|cuda] [--grids 8,24,317] [--results DIR]
+    python bench/bench_step.py [--quick] [--device cpu|cuda] [--grids 8,24,317] [--tears every|none]
+                               [--results DIR]
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ LOOP_PEER_MAX, VECTOR_PEER_MAX = 24, 317
 
 def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None = None,
            sweeps: int | None = None, dtype: str = "float64", amg_precision: str | None = None,
-           sets: tuple = ()) -> dict:
+           sets: tuple = (), tears: str = "every") -> dict:
     import warp as wp
 
     import warp_paper.simulation  # noqa: F401  (loaded before the baseline, as are NumPy and Warp)
@@ -52,7 +55,11 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
     t0 = time.perf_counter()
     first = sim.step()
     first_s = time.perf_counter() - t0
-    ours_node, ours_value = tear_every_step(sim, first)
+    if tears == "every":
+        ours_node, ours_value = tear_every_step(sim, first)
+    else:  # the toughness stays out of reach: steps that only move the nodes (paper mode's drift)
+        value = np.linalg.eigvalsh(first.state.node_separation)[:, 1]
+        ours_node, ours_value = int(np.argmax(value)), float(value.max())
     times, cpu_times, phases, events, iterations = [], [], {}, 0, []
     for _ in range(steps):
         t0, c0 = time.perf_counter(), time.process_time()
@@ -111,6 +118,9 @@ def main(argv=None) -> None:
                     help="the analysis kernels' precision (the solve is float64 either way)")
     ap.add_argument("--set", action="append", default=[], metavar="TABLE.KEY=VALUE",
                     help="a configuration override, as warp-paper run's --set (repeatable): solver options")
+    ap.add_argument("--tears", choices=["every", "none"], default="every",
+                    help="every: the toughness follows the sheet so that every step tears (the issue's step); "
+                         "none: it stays out of reach, so the steps only move the nodes")
     ap.add_argument("--worker", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--steps", type=int, help=argparse.SUPPRESS)
     add_results_option(ap)
@@ -121,7 +131,8 @@ def main(argv=None) -> None:
         ap.error("--amg-precision needs --solver warp-amg")
     if args.worker:
         print("RESULT " + json.dumps(worker(args.worker, args.steps, args.device, not args.no_peers, args.solver,
-                                            args.sweeps, args.dtype, args.amg_precision, tuple(args.set))))
+                                            args.sweeps, args.dtype, args.amg_precision, tuple(args.set),
+                                            args.tears)))
         return
     grids = [int(g) for g in args.grids.split(",")] if args.grids else [g for g in GRIDS if not args.quick or g <= 100]
     rows = []
@@ -140,6 +151,7 @@ def main(argv=None) -> None:
             cmd += ["--amg-precision", args.amg_precision]
         for override in args.set:
             cmd += ["--set", override]
+        cmd += ["--tears", args.tears]
         out = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
         lines = [line for line in out.stdout.splitlines() if line.startswith("RESULT ")]
         if not lines:
@@ -165,9 +177,10 @@ def main(argv=None) -> None:
     name = (f"step_{args.device.split(':')[0]}" + (f"_{args.solver}" if args.solver else "")
             + (f"_sweeps{args.sweeps}" if args.sweeps is not None else "")
             + ("_float32" if args.dtype == "float32" else "")
-            + (f"_amg{args.amg_precision}" if args.amg_precision is not None else ""))
+            + (f"_amg{args.amg_precision}" if args.amg_precision is not None else "")
+            + ("_notears" if args.tears == "none" else ""))
     write_results(name, {"machine": machine(args.device), "solver": args.solver, "sweeps": args.sweeps,
-                         "amg_precision": args.amg_precision, "sets": args.set,
+                         "amg_precision": args.amg_precision, "sets": args.set, "tears": args.tears,
                          "dtype": args.dtype, "rows": rows,
                          "peers_agree": agree},
                   table, results=args.results)

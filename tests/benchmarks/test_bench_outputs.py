@@ -39,6 +39,20 @@ def test_bench_step_writes_to_the_current_directory_and_measures_each_size_alone
         assert f"commit {head.stdout.strip()[:12]}" in header
 
 
+def test_bench_step_without_tears_times_steps_that_only_move_the_nodes(tmp_path):
+    cmd = [sys.executable, str(ROOT / "bench" / "bench_step.py"), "--grids", "8", "--quick", "--no-peers",
+           "--tears", "none", "--results", str(tmp_path)]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    result = json.loads((tmp_path / "step_cpu_notears.json").read_text())
+    assert result["tears"] == "none"
+    assert [(r["grid"], r["events"]) for r in result["rows"]] == [(8, 0)]
+    torn = subprocess.run([*cmd[:-4], "--results", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert torn.returncode == 0, torn.stderr[-2000:]
+    rows = json.loads((tmp_path / "step_cpu.json").read_text())["rows"]
+    assert rows[0]["events"] >= 1  # the default: the toughness follows the sheet, so it tears
+
+
 def test_python_m_bench_takes_a_results_directory(tmp_path):
     out = subprocess.run([sys.executable, "-m", "bench", "rebuild", "--quick", "--results", str(tmp_path / "r")],
                          cwd=ROOT, capture_output=True, text=True, timeout=300)
