@@ -121,3 +121,14 @@ def test_cudss_on_the_cpu_device_is_refused_with_the_run_options(monkeypatch):
     monkeypatch.setattr(cudss.wp, "is_cuda_available", lambda: True)
     with pytest.raises(InputError, match="run.solver = 'cudss' runs on a CUDA GPU: set run.device = 'cuda'"):
         make_scenario("pull-apart", mesh_grid=8, run_device="cpu", run_solver="cudss")
+
+
+def test_a_cudss_failure_names_its_phase_and_the_way_out_of_memory():
+    class Failed(Exception):
+        pass
+
+    text = cudss.failure("FACTORIZATION", Failed("ALLOC_FAILED (1)"), 2_000_000)
+    assert text.startswith("cuDSS's factorization failed on 2000000 DOFs (ALLOC_FAILED (1))")
+    assert "does not fit in the GPU's free memory" in text and "solver 'warp-amg'" in text
+    assert cudss.failure("SOLVE", Failed("EXECUTION_FAILED (3)"), 10) == "cuDSS's solve failed on 10 DOFs " \
+        "(EXECUTION_FAILED (3))"

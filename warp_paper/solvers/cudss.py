@@ -25,13 +25,13 @@ import time
 import numpy as np
 import warp as wp
 
-from ..errors import InputError, SingularSystemError
+from ..errors import InputError, SimulationError, SingularSystemError
 from ..fem.cholesky import SINGULAR_PIVOT
 from ..fem.pattern import StiffnessPattern
 from .cholmod_update import CholmodUpdateSolver
 from .config import SolverConfig
 
-__all__ = ["CudssSolver", "CudssFactor", "available", "unavailable", "MISSING"]
+__all__ = ["CudssSolver", "CudssFactor", "available", "unavailable", "failure", "MISSING"]
 
 MISSING = ("solver 'cudss' needs NVIDIA's cuDSS through nvmath-python: pip install 'warp-paper[cudss]' "
            "(nvmath-python with the CUDA 13 libraries)")
@@ -68,6 +68,14 @@ def unavailable(device: wp.Device | None = None) -> str | None:
     if device is None and not wp.is_cuda_available():
         return "solver 'cudss' runs on a CUDA GPU, and Warp finds none here"
     return None
+
+
+def failure(phase: str, exc: Exception, dofs: int) -> str:
+    """The error's text for cuDSS's ``exc`` in ``phase`` (a Phase name) on a system of ``dofs``."""
+    text = f"cuDSS's {phase.lower()} failed on {dofs} DOFs ({exc})"
+    if "ALLOC_FAILED" in str(exc):
+        text += ": the factor does not fit in the GPU's free memory; use a smaller sheet or solver 'warp-amg'"
+    return text
 
 
 def _handle(cudss, device: wp.Device):
@@ -156,7 +164,10 @@ class CudssFactor:
         t0 = time.perf_counter()
         stream = wp.get_stream(self.device)
         cudss.set_stream(self._handle, stream.cuda_stream)
-        cudss.execute(self._handle, phase, self._config, self._data, self._matrix, self._dense_x, self._dense_b)
+        try:
+            cudss.execute(self._handle, phase, self._config, self._data, self._matrix, self._dense_x, self._dense_b)
+        except cudss.cuDSSError as exc:
+            raise SimulationError(failure(phase.name, exc, self.size)) from exc
         wp.synchronize_stream(stream)
         self.seconds[phase.name.lower()] = time.perf_counter() - t0
 
