@@ -90,6 +90,23 @@ def test_cudss_through_tears_matches_the_reference_solve(device, mode):
     assert solver.stats.analyses < 8, solver.stats  # the analysis outlived tears
 
 
+def test_cudss_runs_repeat_bit_for_bit(device):
+    """cuDSS runs in its deterministic mode: two runs of a tearing scene agree in every bit."""
+    if _solver(device) is None:
+        return
+
+    def run():
+        sim = make_scenario("pull-apart", *PAPER_PULL_APART, mesh_grid=12, run_device=device).simulator()
+        sim.solver = _solver(device, SolverConfig())
+        for _ in range(5):
+            rec = sim.step()
+        return rec.state.node_position.copy(), rec.state.node_displacement.copy()
+
+    (x1, u1), (x2, u2) = run(), run()
+    np.testing.assert_array_equal(x1, x2)
+    np.testing.assert_array_equal(u1, u2)
+
+
 def test_cudss_names_a_singular_system(device):
     solver = _solver(device)
     if solver is None:
