@@ -143,6 +143,26 @@ def test_submatrix_from_incident_triangles_equals_the_full_pass(rng):
     np.testing.assert_allclose(pattern.submatrix(values, dofs), dense[np.ix_(dofs, dofs)], rtol=1e-12)
 
 
+def test_summed_matrix_equals_the_cached_one_and_is_symmetric_on_torn_patterns():
+    """pattern.summed (the multigrid set-up's matrix, built afresh) is to_scipy's matrix with its
+    duplicates summed, on the patterns a tearing run follows."""
+    sim = make_scenario("pull-apart", *PAPER_PULL_APART, mesh_grid=10, run_device="cpu").simulator()
+    for _ in range(4):
+        sim.step()
+        system = sim.next_system()
+        pattern, values = system.pattern, system.values
+        summed = pattern.summed(values)
+        assert summed.has_canonical_format and summed.shape == (pattern.free_count,) * 2
+        dense = pattern.to_scipy(values).toarray()
+        scale = np.abs(dense).max()
+        np.testing.assert_allclose(summed.toarray(), dense, rtol=0, atol=1e-14 * scale)
+        np.testing.assert_array_equal(summed.toarray(), summed.toarray().T)
+        on = pattern.rows == pattern.cols  # the diagonal counted once, not twice
+        np.testing.assert_allclose(summed.diagonal(), np.bincount(pattern.rows[on], weights=values[on],
+                                                                  minlength=pattern.free_count), rtol=1e-14)
+    assert sim.model.tri_count > sim.model.node_count  # a torn sheet, several patterns on
+
+
 def test_pattern_followed_through_rebuilds_equals_a_fresh_build(monkeypatch):
     """The stiffness pattern the simulator updates incrementally after each rebuild is the one a
     fresh build of the rebuilt mesh gives: the same reduced numbering and the same entries."""

@@ -228,8 +228,7 @@ class WarpAMGSolver:
 
     def _setup(self, system: LinearSystem, mask: np.ndarray) -> None:
         t0 = time.perf_counter()
-        K = system.matrix().copy()  # a copy: the pattern caches its CSR
-        K.sum_duplicates()
+        K = system.pattern.summed(system.values)  # not the pattern's cached CSR: the set-up's peak memory
         self.hierarchy = Hierarchy.build(self.device, self.options, K, system.node_position, mask)
         self._fresh_iterations, self._stale = None, False
         self._hierarchy_version += 1
