@@ -163,6 +163,15 @@ def test_summed_matrix_equals_the_cached_one_and_is_symmetric_on_torn_patterns()
     assert sim.model.tri_count > sim.model.node_count  # a torn sheet, several patterns on
 
 
+def test_summed_matrix_of_a_system_keeps_no_values_it_assembled(rng):
+    _, system = _system(rng, n=6, element="cst")
+    K = system.summed_matrix()
+    assert "values" not in system.__dict__ and system.assembly_seconds > 0  # assembled for it, not kept
+    np.testing.assert_array_equal(K.toarray(), system.pattern.summed(system.values).toarray())
+    read = system.values  # once read, the kept values serve it
+    np.testing.assert_array_equal(system.summed_matrix().toarray(), system.pattern.summed(read).toarray())
+
+
 def test_pattern_followed_through_rebuilds_equals_a_fresh_build(monkeypatch):
     """The stiffness pattern the simulator updates incrementally after each rebuild is the one a
     fresh build of the rebuilt mesh gives: the same reduced numbering and the same entries."""

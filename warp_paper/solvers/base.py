@@ -77,6 +77,18 @@ class LinearSystem:
         self.assembly_seconds += time.perf_counter() - t0
         return rhs
 
+    def summed_matrix(self):
+        """K_ff as scipy CSR with its duplicates summed, built afresh (StiffnessPattern.summed).
+        Values no one has read yet are assembled for it alone and dropped once it is built, so a
+        solver that needs K only in this form (the multigrid set-up) never holds both."""
+        values = self.__dict__.get("values")  # the cached property's value, where it was read
+        if values is None:
+            t0 = time.perf_counter()
+            values = stiffness_values(self.mesh, self.node_position, self.tri_nodes, self.material, self.element,
+                                      self.pattern)
+            self.assembly_seconds += time.perf_counter() - t0
+        return self.pattern.summed(values)
+
     def apply(self, v: np.ndarray) -> np.ndarray:
         """K_ff v for a (free_count,) vector, without forming K (the kernel on the expanded vector)."""
         return self.pattern.reduce(self._apply_full(self.pattern.expand(v)))

@@ -228,7 +228,7 @@ class WarpAMGSolver:
 
     def _setup(self, system: LinearSystem, mask: np.ndarray) -> None:
         t0 = time.perf_counter()
-        K = system.pattern.summed(system.values)  # not the pattern's cached CSR: the set-up's peak memory
+        K = system.summed_matrix()  # neither the pattern's cached CSR nor the COO values kept: the set-up's peak
         self.hierarchy = Hierarchy.build(self.device, self.options, K, system.node_position, mask)
         self._fresh_iterations, self._stale = None, False
         self._hierarchy_version += 1
