@@ -349,14 +349,23 @@ def sell_layout(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, dtype
     np.cumsum(width * SLICE, out=start[1:])
     if start[-1] >= 2**31:
         raise ValueError(f"sell_layout: {start[-1]} padded entries do not fit 32-bit offsets")
-    row = np.repeat(np.arange(n, dtype=np.int64), length)
-    k = np.arange(row.shape[0], dtype=np.int64) - indptr[row]
-    dest = start[row // SLICE] + k * SLICE + row % SLICE
+    # dest = start[row // SLICE] + k SLICE + row % SLICE for entry k of each row, in 32 bits and in
+    # place: every term is below start[-1] < 2**31, and at 1e6 triangles the largest level's
+    # temporaries are then 4 arrays of its entries in int32 instead of about 10 in int64 (0.5 GB)
+    start32 = start.astype(np.int32)
+    row = np.repeat(np.arange(n, dtype=np.int32), length)
+    dest = np.arange(row.shape[0], dtype=np.int32)
+    dest -= np.asarray(indptr, dtype=np.int32)[row]
+    dest *= SLICE
+    dest += row % SLICE
+    np.floor_divide(row, SLICE, out=row)
+    dest += start32[row]
+    del row
     out_indices = np.zeros(start[-1], dtype=np.int32)
     out_indices[dest] = indices
     out_data = np.zeros(start[-1], dtype=dtype)
     out_data[dest] = data
-    return start.astype(np.int32), out_indices, out_data
+    return start32, out_indices, out_data
 
 
 def default_layout(rows: int, nnz: int, gpu: bool) -> str:
