@@ -109,18 +109,24 @@ class Hierarchy:
         B = rigid_body_modes(x)
         ml = pyamg.smoothed_aggregation_solver(K, B=B[solved], max_coarse=options.max_coarse, max_levels=12,
                                                keep=False, strength=("symmetric", {"theta": options.theta}))
+        for lvl in ml.levels:  # PyAMG's restrictions (R = P') and near-null spaces: the device rows are made from P
+            lvl.R = lvl.B = None
         self.fine_weight = self._weight(K)[0]
+        del K  # PyAMG's first level holds it until the loop below lets it go
+        self.sizes = tuple(lvl.A.shape[0] for lvl in ml.levels)
+        coarse = ml.levels[-1].A.toarray()
         if len(ml.levels) > 1:
             self._set_fine_prolongation(ml.levels[0].P, solved, n_full)
-        self.levels = [self._level(k, lvl, len(ml.levels)) for k, lvl in enumerate(ml.levels)]
-        coarse = ml.levels[-1].A.toarray()
-        if len(ml.levels) == 1:  # the whole system is the coarsest level: embed it in the 2N DOFs
+        count = len(ml.levels)
+        for k in range(count):
+            self.levels.append(self._level(k, ml.levels[k], count))
+            ml.levels[k] = None  # its host matrices are on the device now: the next level's copy has their room
+        if count == 1:  # the whole system is the coarsest level: embed it in the 2N DOFs
             full = np.eye(n_full)
             full[np.ix_(solved, solved)] = coarse
             coarse = full
         self.coarse_inverse = wp.array(np.linalg.pinv(coarse, hermitian=True), dtype=wp.float64, device=device)
         self.mask = mask.copy()
-        self.sizes = tuple(lvl.A.shape[0] for lvl in ml.levels)
         return self
 
     def _weight(self, A):
@@ -143,8 +149,11 @@ class Hierarchy:
         """P0 over all 2N DOFs: PyAMG's rows go to the solved DOFs, the rest stay 0."""
         import scipy.sparse as sp
 
-        P0 = P.tocoo()
-        P0 = sp.csr_matrix((P0.data, (solved[P0.row], P0.col)), shape=(n_full, P0.shape[1]))
+        P = P.tocsr()
+        counts = np.zeros(n_full, dtype=np.int64)
+        counts[solved] = np.diff(P.indptr)  # ``solved`` ascends: P's rows keep their order, spread out
+        indptr = np.concatenate([[0], np.cumsum(counts)])
+        P0 = sp.csr_matrix((P.data, P.indices, indptr), shape=(n_full, P.shape[1]))  # P's arrays, no COO copy
         P0.sort_indices()
         self.P0, self.P0_device = P0, self.matrix(P0)
 

@@ -228,8 +228,9 @@ class WarpAMGSolver:
 
     def _setup(self, system: LinearSystem, mask: np.ndarray) -> None:
         t0 = time.perf_counter()
-        K = system.summed_matrix()  # neither the pattern's cached CSR nor the COO values kept: the set-up's peak
-        self.hierarchy = Hierarchy.build(self.device, self.options, K, system.node_position, mask)
+        # K passed on without a name here, so that the hierarchy can let it go once PyAMG is done with it;
+        # neither the pattern's cached CSR nor the COO values are kept (the set-up's peak memory)
+        self.hierarchy = Hierarchy.build(self.device, self.options, system.summed_matrix(), system.node_position, mask)
         self._fresh_iterations, self._stale = None, False
         self._hierarchy_version += 1
         self.stats.setups += 1
