@@ -25,6 +25,8 @@ if TYPE_CHECKING:
 __all__ = ["StiffnessPattern", "PatternBuffers", "ENTRIES_PER_TRI"]
 
 ENTRIES_PER_TRI = 24
+FILL_CHUNK = 65536
+"""Triangles whose entries StiffnessPattern writes in one pass (its temporaries' bound)."""
 _R = np.array([0, 0, 1, 1])
 _C = np.array([0, 1, 0, 1])
 _UPPER_OF_DIAGONAL = ((BLOCK_PAIRS[:, 0] == BLOCK_PAIRS[:, 1])[:, None] & (_R < _C)[None, :]).reshape(-1)
@@ -140,8 +142,13 @@ class StiffnessPattern:
         return pattern
 
     def _fill(self, tri_nodes: np.ndarray, tris: np.ndarray) -> None:
-        if tris.size == 0:
-            return
+        """Write the entries of the triangles ``tris``, FILL_CHUNK triangles at a time: the index
+        arithmetic's temporaries (about 700 B a triangle) then stay a few tens of MB, where a
+        whole 1e6-triangle sheet at once peaked 0.64 GB above the pattern it was building."""
+        for start in range(0, tris.size, FILL_CHUNK):
+            self._fill_chunk(tri_nodes, tris[start:start + FILL_CHUNK])
+
+    def _fill_chunk(self, tri_nodes: np.ndarray, tris: np.ndarray) -> None:
         t = tri_nodes[tris]
         ni, nj = t[:, BLOCK_PAIRS[:, 0]], t[:, BLOCK_PAIRS[:, 1]]  # (k, 6)
         grow = self.dof_free[2 * ni[:, :, None] + _R].reshape(-1, ENTRIES_PER_TRI)
