@@ -106,18 +106,22 @@ class Hierarchy:
         self = cls(device, options)
         n_full = mask.shape[0]
         solved = np.flatnonzero(mask)  # full index of each reduced DOF (ascending)
-        B = rigid_body_modes(x)
-        ml = pyamg.smoothed_aggregation_solver(K, B=B[solved], max_coarse=options.max_coarse, max_levels=12,
-                                               keep=False, strength=("symmetric", {"theta": options.theta}))
-        for lvl in ml.levels:  # PyAMG's restrictions (R = P') and near-null spaces: the device rows are made from P
-            lvl.R = lvl.B = None
+        # The host's peak memory at 1e6 triangles is this set-up's: each step below holds no more
+        # than it needs. The fine weight first, while only K is held (its spectral radius's Krylov
+        # vectors are the size of PyAMG's own transients).
         self.fine_weight = self._weight(K)[0]
-        del K  # PyAMG's first level holds it until the loop below lets it go
+        B = rigid_body_modes(x)[solved]  # the full-size modes are not held through PyAMG
+        ml = pyamg.smoothed_aggregation_solver(K, B=B, max_coarse=options.max_coarse, max_levels=12,
+                                               keep=False, strength=("symmetric", {"theta": options.theta}))
+        del K, B
+        count = len(ml.levels)
         self.sizes = tuple(lvl.A.shape[0] for lvl in ml.levels)
         coarse = ml.levels[-1].A.toarray()
-        if len(ml.levels) > 1:
+        for lvl in ml.levels:  # PyAMG's restrictions (R = P') and near-null spaces: the device rows are made from P
+            lvl.R = lvl.B = None
+        ml.levels[0].A = None  # K: the fine level is matrix-free
+        if count > 1:
             self._set_fine_prolongation(ml.levels[0].P, solved, n_full)
-        count = len(ml.levels)
         for k in range(count):
             self.levels.append(self._level(k, ml.levels[k], count))
             ml.levels[k] = None  # its host matrices are on the device now: the next level's copy has their room
@@ -132,13 +136,17 @@ class Hierarchy:
     def _weight(self, A):
         """(omega / rho(D^-1 A), the diagonal D), rho through the symmetric D^-1/2 A D^-1/2 (the
         same spectrum): a dense eigensolve when small."""
-        import scipy.sparse as sp
         from pyamg.util.linalg import approximate_spectral_radius
 
         d = A.diagonal()
         d = np.where(d > 0, d, np.inf)  # a zero column of P (a rank-deficient aggregate): not smoothed
-        s = sp.diags(1.0 / np.sqrt(d))
-        S = (s @ A @ s).tocsr()
+        s = 1.0 / np.sqrt(d)
+        # S = diag(s) A diag(s) on one copy of A, scaled in place: the same bits as the two sparse
+        # products, which also drop the entries that are zero, and half their memory at 1e6 triangles
+        S = A.tocsr(copy=True)
+        S.data *= np.repeat(s, np.diff(S.indptr))
+        S.data *= s[S.indices]
+        S.eliminate_zeros()
         if S.shape[0] <= 400:
             rho = float(np.linalg.eigvalsh(S.toarray())[-1])
         else:
@@ -160,7 +168,7 @@ class Hierarchy:
     def _level(self, k: int, lvl, count: int) -> Level:
         last = k == count - 1
         w, d = self._weight(lvl.A) if k > 0 else (None, None)
-        vec = [wp.zeros(lvl.A.shape[0], dtype=wp.float64, device=self.device) for _ in range(4)]
+        vec = [wp.zeros(self.sizes[k], dtype=wp.float64, device=self.device) for _ in range(4)]
         return Level(A=self.matrix(lvl.A) if k > 0 else None,
                      P=None if last else (self.matrix(lvl.P) if k > 0 else None),
                      R=None if last else self.matrix((self.P0 if k == 0 else lvl.P).T),
