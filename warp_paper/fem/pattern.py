@@ -222,7 +222,7 @@ class StiffnessPattern:
         """The full symmetric reduced matrix as scipy CSR with its duplicates summed, built afresh
         and not kept (the multigrid set-up's matrix). It never holds more than the COO entries
         once, where :meth:`to_scipy`'s cached structure holds them with their mirror images: at
-        1e6 triangles about 0.5 GB at the peak instead of 1.8 GB, and 0.2 GB kept instead of 0.9."""
+        1e6 triangles 0.36 GB at the peak instead of 1.8 GB, and 0.1 GB kept instead of 0.9."""
         import scipy.sparse as sp
 
         n = self.free_count
