@@ -28,7 +28,7 @@ def probe(grid: int, repeats: int = 5) -> dict:
     system = sim.next_system()
     n = system.pattern.free_count
     lower = LowerMatrix(system.pattern).csc(system.values)
-    full = lower + lower.T - __import__("scipy.sparse", fromlist=["diags"]).diags(lower.diagonal())
+    full = system.summed_matrix()  # K_ff whole, for the residuals
     t0 = time.perf_counter()
     factor = CudssFactor(sim.device, lower, n)
     first = time.perf_counter() - t0
