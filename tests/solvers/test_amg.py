@@ -483,3 +483,34 @@ def test_shapes_are_checked_before_a_launch(rng):
     mesh = ref.random_mesh(rng, "grid", 5)
     with pytest.raises(ValueError, match=r"\d+ node positions but 3 displacements"):
         analysis("cpu").evaluate(mesh.node_position, mesh.tri_nodes, np.zeros((3, 2)), MATERIAL, "truss")
+
+
+def test_the_same_system_gets_the_same_hierarchy_and_numpys_generator_is_left_alone():
+    """PyAMG's spectral radius estimates start from random vectors: a set-up runs with NumPy's
+    global generator seeded, so two set-ups of a system above the dense-estimate size (400 DOFs)
+    agree in every bit, and the generator's state outside is untouched."""
+    sim = make_scenario("pull-apart", *PAPER_PULL_APART, mesh_grid=24, run_device="cpu",
+                        run_solver="warp-amg").simulator()
+    system = sim.next_system()
+    assert system.pattern.free_count > 400
+    np.random.seed(12345)
+    state = np.random.get_state()
+    hierarchies = []
+    for _ in range(2):
+        sim.solver.set_up(system)
+        hierarchies.append(sim.solver.hierarchy)
+        np.random.rand(7)  # the world outside draws between the set-ups
+    a, b = hierarchies
+    assert len(a.levels) >= 2 and a.sizes == b.sizes
+    assert a.fine_weight == b.fine_weight
+    for la, lb in zip(a.levels[1:], b.levels[1:]):
+        np.testing.assert_array_equal(la.w.numpy(), lb.w.numpy())
+        np.testing.assert_array_equal(la.A.data.numpy(), lb.A.data.numpy())
+    np.testing.assert_array_equal(a.coarse_inverse.numpy(), b.coarse_inverse.numpy())
+    np.random.set_state(state)
+    np.random.rand(7)
+    expected = np.random.rand(3)
+    np.random.set_state(state)
+    sim.solver.set_up(system)
+    np.random.rand(7)
+    np.testing.assert_array_equal(np.random.rand(3), expected)  # a set-up draws nothing from it

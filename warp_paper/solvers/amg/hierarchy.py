@@ -8,10 +8,14 @@ runs over all 2N DOFs, so the fine prolongation P0 has a row per DOF, 0 at the u
 A rebuild appends DOFs; :meth:`Hierarchy.follow` gives each its sources' interpolated row of P0
 (so both sides of a new crack stay in the coarse space), and :meth:`Hierarchy.appended` puts those
 rows on the device as one more prolongation / restriction pair.
+
+A set-up runs with NumPy's global generator seeded (and restored after), so the same system always
+gets the same hierarchy: the spectral radius estimates start from random vectors.
 """
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Optional
 
@@ -25,6 +29,24 @@ from .fine import FineLevel
 from .vectors import DeviceVectors
 
 __all__ = ["Level", "AppendedRows", "HierarchyOptions", "Hierarchy", "rigid_body_modes"]
+
+
+RANDOM_SEED = 0
+"""The seed of NumPy's global generator while a hierarchy is built (module docstring)."""
+
+
+@contextmanager
+def _fixed_random_state():
+    """NumPy's global generator seeded with RANDOM_SEED inside, restored after. PyAMG's spectral
+    radius estimates (its smoother's and the levels' Jacobi weights) start from np.random.rand
+    vectors: unseeded, the same system got another hierarchy on each set-up, and a run's bits (a
+    resumed run's too) changed from run to run."""
+    state = np.random.get_state()
+    np.random.seed(RANDOM_SEED)
+    try:
+        yield
+    finally:
+        np.random.set_state(state)
 
 
 def rigid_body_modes(x: np.ndarray) -> np.ndarray:
@@ -104,31 +126,32 @@ class Hierarchy:
         import pyamg
 
         self = cls(device, options)
-        n_full = mask.shape[0]
-        solved = np.flatnonzero(mask)  # full index of each reduced DOF (ascending)
-        # The host's peak memory at 1e6 triangles is this set-up's: each step below holds no more
-        # than it needs. The fine weight first, while only K is held (its spectral radius's Krylov
-        # vectors are the size of PyAMG's own transients).
-        self.fine_weight = self._weight(K)[0]
-        B = rigid_body_modes(x)[solved]  # the full-size modes are not held through PyAMG
-        ml = pyamg.smoothed_aggregation_solver(K, B=B, max_coarse=options.max_coarse, max_levels=12,
-                                               keep=False, strength=("symmetric", {"theta": options.theta}))
-        del K, B
-        count = len(ml.levels)
-        self.sizes = tuple(lvl.A.shape[0] for lvl in ml.levels)
-        coarse = ml.levels[-1].A.toarray()
-        for lvl in ml.levels:  # PyAMG's restrictions (R = P') and near-null spaces: the device rows are made from P
-            lvl.R = lvl.B = None
-        ml.levels[0].A = None  # K: the fine level is matrix-free
-        if count > 1:
-            self._set_fine_prolongation(ml.levels[0].P, solved, n_full)
-        for k in range(count):
-            self.levels.append(self._level(k, ml.levels[k], count))
-            ml.levels[k] = None  # its host matrices are on the device now: the next level's copy has their room
-        if count == 1:  # the whole system is the coarsest level: embed it in the 2N DOFs
-            full = np.eye(n_full)
-            full[np.ix_(solved, solved)] = coarse
-            coarse = full
+        with _fixed_random_state():  # the same system, the same hierarchy (module docstring)
+            n_full = mask.shape[0]
+            solved = np.flatnonzero(mask)  # full index of each reduced DOF (ascending)
+            # The host's peak memory at 1e6 triangles is this set-up's: each step below holds no more
+            # than it needs. The fine weight first, while only K is held (its spectral radius's Krylov
+            # vectors are the size of PyAMG's own transients).
+            self.fine_weight = self._weight(K)[0]
+            B = rigid_body_modes(x)[solved]  # the full-size modes are not held through PyAMG
+            ml = pyamg.smoothed_aggregation_solver(K, B=B, max_coarse=options.max_coarse, max_levels=12,
+                                                   keep=False, strength=("symmetric", {"theta": options.theta}))
+            del K, B
+            count = len(ml.levels)
+            self.sizes = tuple(lvl.A.shape[0] for lvl in ml.levels)
+            coarse = ml.levels[-1].A.toarray()
+            for lvl in ml.levels:  # PyAMG's restrictions (R = P') and near-null spaces: the device rows are made from P
+                lvl.R = lvl.B = None
+            ml.levels[0].A = None  # K: the fine level is matrix-free
+            if count > 1:
+                self._set_fine_prolongation(ml.levels[0].P, solved, n_full)
+            for k in range(count):
+                self.levels.append(self._level(k, ml.levels[k], count))
+                ml.levels[k] = None  # its host matrices are on the device now: the next level's copy has their room
+            if count == 1:  # the whole system is the coarsest level: embed it in the 2N DOFs
+                full = np.eye(n_full)
+                full[np.ix_(solved, solved)] = coarse
+                coarse = full
         self.coarse_inverse = wp.array(np.linalg.pinv(coarse, hermitian=True), dtype=wp.float64, device=device)
         self.mask = mask.copy()
         return self
