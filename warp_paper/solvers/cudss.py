@@ -97,12 +97,13 @@ class CudssFactor:
         self.device, self.covered = device, covered
         self.size = n = lower_ext.shape[0]
         self.indptr = lower_ext.indptr.astype(np.int32)
+        self.indices = lower_ext.indices.astype(np.int32)
         self._matrix = self._config = self._data = None
         self.seconds: dict = {}  # cuDSS phase name -> seconds of its last run
         with wp.ScopedDevice(device):
             self._handle = _handle(cudss, device)
             self._row_start = wp.array(self.indptr, dtype=wp.int32, device=device)
-            self._columns = wp.array(lower_ext.indices.astype(np.int32), dtype=wp.int32, device=device)
+            self._columns = wp.array(self.indices, dtype=wp.int32, device=device)
             self._values = wp.array(lower_ext.data, dtype=wp.float64, device=device)
             self._b = wp.zeros(n, dtype=wp.float64, device=device)
             self._x = wp.zeros(n, dtype=wp.float64, device=device)
@@ -141,7 +142,8 @@ class CudssFactor:
 
     def same_structure(self, lower_ext) -> bool:
         """Whether ``lower_ext`` has this factor's structure (so it can be refactored in place)."""
-        return lower_ext.shape[0] == self.size and np.array_equal(lower_ext.indptr, self.indptr)
+        return (lower_ext.shape[0] == self.size and np.array_equal(lower_ext.indptr, self.indptr)
+                and np.array_equal(lower_ext.indices, self.indices))
 
     def refactor(self, lower_ext) -> None:
         """Factor the new values of a matrix of this structure on the kept analysis."""
@@ -167,7 +169,7 @@ class CudssFactor:
         try:
             cudss.execute(self._handle, phase, self._config, self._data, self._matrix, self._dense_x, self._dense_b)
         except cudss.cuDSSError as exc:
-            raise SimulationError(failure(phase.name, exc, self.size)) from exc
+            raise SimulationError(failure(phase.name, exc, self.covered)) from exc
         wp.synchronize_stream(stream)
         self.seconds[phase.name.lower()] = time.perf_counter() - t0
 
@@ -206,6 +208,7 @@ class CudssFactor:
             if self._config is not None:
                 cudss.config_destroy(self._config)
         self._cudss = None
+        self._row_start = self._columns = self._values = self._b = self._x = None  # the device arrays
 
     def __del__(self):
         try:
@@ -241,13 +244,17 @@ class CudssSolver(CholmodUpdateSolver):
     def _new_factor(self, pattern: StiffnessPattern, lower_ext, n: int, analyse: bool):
         """F of ``lower_ext``: the kept factor refactored where the analysis holds, else a new one."""
         old = self._factor
+        self._factor = None  # until a factor stands: a failed one is not kept
         if not analyse and old is not None and old.same_structure(lower_ext):
+            try:
+                old.refactor(lower_ext)
+            except Exception:
+                old.free()
+                raise
             old.covered = n
-            old.refactor(lower_ext)
             return old
-        self._factor = None
         if old is not None:
-            old.free()
+            old.free()  # its device memory too, before the new analysis asks for its own
         factor = CudssFactor(self.device, lower_ext, n)
         self._analysed = pattern
         self.stats.analyses += 1
