@@ -217,7 +217,6 @@ class StiffnessPattern:
             np.take(values, self._csr_source, out=self._csr.data)
         return self._csr
 
-
     def summed(self, values: np.ndarray):
         """The full symmetric reduced matrix as scipy CSR with its duplicates summed, built afresh
         and not kept (the multigrid set-up's matrix). It never holds more than the COO entries

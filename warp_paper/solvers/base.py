@@ -61,6 +61,10 @@ class LinearSystem:
     @cached_property
     def values(self) -> np.ndarray:
         """(nnz,) float64 COO values of K_ff in the pattern's layout [N/m]."""
+        return self._assemble_values()
+
+    def _assemble_values(self) -> np.ndarray:
+        """The COO values, assembled now (their seconds added to assembly_seconds)."""
         t0 = time.perf_counter()
         values = stiffness_values(self.mesh, self.node_position, self.tri_nodes, self.material, self.element,
                                   self.pattern)
@@ -82,12 +86,7 @@ class LinearSystem:
         Values no one has read yet are assembled for it alone and dropped once it is built, so a
         solver that needs K only in this form (the multigrid set-up) never holds both."""
         values = self.__dict__.get("values")  # the cached property's value, where it was read
-        if values is None:
-            t0 = time.perf_counter()
-            values = stiffness_values(self.mesh, self.node_position, self.tri_nodes, self.material, self.element,
-                                      self.pattern)
-            self.assembly_seconds += time.perf_counter() - t0
-        return self.pattern.summed(values)
+        return self.pattern.summed(self._assemble_values() if values is None else values)
 
     def apply(self, v: np.ndarray) -> np.ndarray:
         """K_ff v for a (free_count,) vector, without forming K (the kernel on the expanded vector)."""
