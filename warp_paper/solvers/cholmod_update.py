@@ -12,9 +12,9 @@ entry changes only with a triangle, and a changed triangle's nodes are all touch
 mode F stays the exact factor of K and the solve is direct.
 
 In paper mode K is assembled at the moved positions, so every entry drifts a little each step;
-F then preconditions a conjugate-gradient solve, warm-started from the last solution, to a
-relative residual ``rtol``. F is refactored once CG takes more than ``refactor_after``
-iterations; or, when ``adaptive`` (timed, so the path depends on the machine's speed), when
+F then preconditions a conjugate-gradient solve to a relative residual ``rtol``, started from
+the best combination of the last solutions (:mod:`.history`). F is refactored once CG takes
+more than ``refactor_after`` iterations; or, when ``adaptive`` (timed, so the path depends on the machine's speed), when
 keeping it has cost more than refactoring would:
 when the time of the CG iterations past those of the first solve on F (a fresh factor needs about
 as many) adds up to the time F's factorisation, its solve and its first update took (the
@@ -44,6 +44,7 @@ from ..model import NodeMap
 from .base import LinearSystem, SolveResult
 from .cholmod import MATRIX_FREE_ABOVE, FactorStats
 from .config import SolverConfig
+from .history import SolutionHistory
 from .lower_matrix import KEY, LowerMatrix
 
 __all__ = ["CholmodUpdateSolver", "UpdateStats", "available", "MISSING"]
@@ -198,10 +199,12 @@ class CholmodUpdateSolver:
         self._due = False
         self._backoff = 0  # factor afresh for this many steps before trying the stale factor again
         self._fresh_left = 0
-        self._previous = None
+        self.history = SolutionHistory()  # CG's start (docs/method.md section 13.4)
 
     def notify_topology_changed(self, node_map: NodeMap, touched_nodes: np.ndarray) -> None:
-        """Remember the nodes whose rows changed since the factor (the next solve's update set)."""
+        """Remember the nodes whose rows changed since the factor (the next solve's update set);
+        carry the kept solutions onto the new numbering."""
+        self.history.follow(node_map)
         if self._factor is not None:
             self._touched.update(int(v) for v in touched_nodes)
 
@@ -214,7 +217,9 @@ class CholmodUpdateSolver:
         if pattern.free_count == 0 or not np.any(rhs):
             self.stats.last_iterations, self.stats.last_factored = 0, False
             return SolveResult(system.expand(np.zeros(pattern.free_count)))
-        return SolveResult(system.expand(self._solve_reduced(system)))
+        x = self._solve_reduced(system)
+        self.history.record(pattern.solved, x)
+        return SolveResult(system.expand(x))
 
     def _solve_reduced(self, system: LinearSystem) -> np.ndarray:
         t0 = time.perf_counter()
@@ -224,8 +229,7 @@ class CholmodUpdateSolver:
             return self._factor_and_solve(system, analyse=reason == "pattern")
         if key is not None and key == self._key and not self._touched and pattern.free_count == self._factor.covered:
             self.stats.last_iterations, self.stats.last_factored = 0, False
-            self._previous = self._factor.solve(rhs)
-            return self._previous
+            return self._factor.solve(rhs)
         try:
             self._update(pattern, system.values, system.tri_nodes)
         except cholmod.CholmodError:  # the updated matrix is not definite: factor K itself
@@ -236,7 +240,7 @@ class CholmodUpdateSolver:
         else:
             self._follow(pattern)
             matvec = self._lower.product(system.values, pattern.free_count)
-        x, iterations, converged = self._cg(matvec, rhs)
+        x, iterations, converged = self._cg(matvec, rhs, pattern.solved)
         cg_seconds = time.perf_counter() - t_cg
         self.stats.last_iterations, self.stats.last_factored = iterations, False
         self.stats.last_phases.update(cg=cg_seconds)
@@ -244,7 +248,6 @@ class CholmodUpdateSolver:
             return self._factor_and_solve(system, analyse=pattern is not self._analysed)
         self._key = key if iterations <= 1 else None
         self._charge(iterations, cg_seconds, time.perf_counter() - t0)
-        self._previous = x
         return x
 
     def _charge(self, iterations: int, cg_seconds: float, step_seconds: float) -> None:
@@ -296,14 +299,14 @@ class CholmodUpdateSolver:
         self._factor = self._new_factor(pattern, lower_ext, n, analyse or self._analysed is None)
         self._covered_dofs = pattern.dof_free.copy()
         self._touched, self._key = set(), system.version
-        self._previous = self._factor.solve(system.rhs)
+        x = self._factor.solve(system.rhs)
         seconds = time.perf_counter() - t0
         self.stats.factor_seconds += seconds
         self.stats.factorizations += 1
         self.stats.last_iterations, self.stats.last_factored = 0, True
         self.stats.last_phases.update(factor=seconds)
         self._factor_cost, self._excess, self._due, self._base_iterations = seconds, 0.0, False, None
-        return self._previous
+        return x
 
     def _new_factor(self, pattern: StiffnessPattern, lower_ext, n: int, analyse: bool):
         """F of the extended lower CSC ``lower_ext`` (its first ``n`` DOFs real), on a new symbolic
@@ -357,13 +360,10 @@ class CholmodUpdateSolver:
                 pass
         self._lower = LowerMatrix(pattern)
 
-    def _cg(self, matvec, rhs):
-        """Conjugate gradient preconditioned by F, from the last solution (new DOFs at zero)."""
-        x = np.zeros_like(rhs)
-        if self._previous is not None:
-            k = min(len(self._previous), len(rhs))
-            x[:k] = self._previous[:k]
-        r = rhs - matvec(x)
+    def _cg(self, matvec, rhs, solved):
+        """Conjugate gradient preconditioned by F, from the kept solutions' best combination
+        (:meth:`SolutionHistory.start`; ``solved``: the pattern's solved-DOF flags)."""
+        x, r = self.history.start(solved, matvec, rhs)
         bound = self.rtol * (np.linalg.norm(rhs) or 1.0)
         if np.linalg.norm(r) <= bound:
             return x, 0, True

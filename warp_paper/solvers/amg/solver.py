@@ -31,6 +31,7 @@ from ...fem.elements import element_params
 from ...model import NodeMap
 from ..base import LinearSystem, SolveResult, SolveStats
 from ..config import SolverConfig
+from ..history import appended_dof_map
 from .cg import CGSettings, PreconditionedCG
 from .fine import FineLevel
 from .hierarchy import Hierarchy, HierarchyOptions
@@ -117,18 +118,10 @@ class WarpAMGSolver:
         """Follow a rebuild: a DOF it appended takes its sources' interpolated row of the fine
         prolongation (so both sides of a new crack stay in the coarse space) and their
         interpolated last solution as CG's starting guess."""
-        import scipy.sparse as sp
-
-        k = int(node_map.node_source.shape[0])
-        if k == 0:
+        if node_map.node_source.shape[0] == 0:
             return
         n_old = 2 * node_map.old_node_count
-        src, w = node_map.node_source, node_map.node_weight
-        rows = np.repeat(np.arange(2 * k), 2)
-        dof = np.stack([2 * src[:, 0], 2 * src[:, 1]], axis=1)  # (k, 2) x-DOFs of the two sources
-        cols = np.concatenate([dof[:, None, :], dof[:, None, :] + 1], axis=1).reshape(-1)
-        vals = np.repeat(np.stack([1.0 - w, w], axis=1), 2, axis=0).reshape(-1)
-        S = sp.csr_matrix((vals, (rows, cols)), shape=(2 * k, n_old))
+        S = appended_dof_map(node_map)
         self.warm_start.follow(S, n_old)
         if self.hierarchy is not None:
             self.hierarchy.follow(S, n_old)
