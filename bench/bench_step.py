@@ -5,9 +5,12 @@ Each size runs in its own process so its peak resident memory is its own: the ta
 process's peak and the part above the process's memory once Python, NumPy and Warp are loaded
 (bench.common.SizeMemory), per triangle; on a GPU also the device's peak (the high-water mark of
 Warp's memory pool there), per triangle. The toughness is set
-to 0.9 of the first step's largest separation eigenvalue, so that the sheet tears every step;
-with ``--tears none`` it stays out of reach, and the steps only move the nodes (the steps of a
-run between its tears, where a solver that keeps a factor pays no rebuild).
+to 0.9 of the first step's largest separation eigenvalue, so that the sheet tears, and the step's
+figures are the medians of the timed steps that tore (column 'torn': how many of the timed steps;
+at a fixed toughness the sheet relaxes and stops tearing, at grid 100 after about ten of its
+twenty steps), the other steps' median beside them ('untorn ms'); with ``--tears none`` the
+toughness stays out of reach, and the steps only move the nodes (the steps of a run between its
+tears, where a solver that keeps a factor pays no rebuild).
 
     python bench/bench_step.py [--quick] [--device cpu|cuda] [--grids 8,24,317] [--tears every|none]
                                [--results DIR]
@@ -60,25 +63,30 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
     else:  # the toughness stays out of reach: steps that only move the nodes (paper mode's drift)
         value = np.linalg.eigvalsh(first.state.node_separation)[:, 1]
         ours_node, ours_value = int(np.argmax(value)), float(value.max())
-    times, cpu_times, phases, events, iterations = [], [], {}, 0, []
+    timed = []  # per step: seconds, CPU seconds, events, CG iterations, phases
     for _ in range(steps):
         t0, c0 = time.perf_counter(), time.process_time()
         rec = sim.step()
-        times.append(time.perf_counter() - t0)
-        cpu_times.append(time.process_time() - c0)
-        events += len(rec.events)
-        iterations.append(sim.solver.stats.last_iterations)
-        for k, v in solver_phases(sim.solver.stats).items():
-            phases.setdefault(f"solve_{k}", []).append(v)
-        for k, v in rec.timings.items():
-            phases.setdefault(k, []).append(v)
+        seconds, cpu_seconds = time.perf_counter() - t0, time.process_time() - c0
+        phases = {f"solve_{k}": v for k, v in solver_phases(sim.solver.stats).items()} | dict(rec.timings)
+        timed.append((seconds, cpu_seconds, len(rec.events), sim.solver.stats.last_iterations, phases))
         del rec  # as the runner does: an unread record copies nothing to the host
-    row = {"grid": grid, "nodes": first.node_count, "triangles": first.tri_count, "steps": steps, "events": events,
-           "step_ms": 1e3 * statistics.median(times), "step_cpu_ms": 1e3 * statistics.median(cpu_times),
-           "first_step_s": first_s,
-           **{f"{k}_ms": 1e3 * statistics.median(v) for k, v in phases.items()},
+    # With tears: the medians of the steps that tore (a fixed toughness stops tearing once the
+    # sheet has relaxed: at grid 100 after about ten steps), the others' step time beside them.
+    torn = [t for t in timed if t[2]]
+    chosen = torn if tears == "every" and torn else timed
+    phase_names = dict.fromkeys(k for t in chosen for k in t[4])
+    iterations = [t[3] for t in chosen]
+    row = {"grid": grid, "nodes": first.node_count, "triangles": first.tri_count, "steps": steps,
+           "events": sum(t[2] for t in timed), "torn_steps": len(torn), "timed_steps": len(chosen),
+           "torn": f"{len(torn)}/{steps}",
+           "step_ms": 1e3 * statistics.median(t[0] for t in chosen),
+           "step_cpu_ms": 1e3 * statistics.median(t[1] for t in chosen), "first_step_s": first_s,
+           **{f"{k}_ms": 1e3 * statistics.median(t[4][k] for t in chosen if k in t[4]) for k in phase_names},
            **memory.row(first.tri_count), "paper_s": PAPER_SECONDS.get(grid), "solver": sim.solver.name,
            "iterations": statistics.median(iterations), "iterations_max": max(iterations)}
+    if tears == "every" and len(torn) < len(timed):
+        row["untorn_step_ms"] = 1e3 * statistics.median(t[0] for t in timed if not t[2])
     if sim.device.is_cuda:  # the GPU's own peak: the high-water mark of Warp's memory pool on it
         peak = wp.get_mempool_used_mem_high(sim.device) / 2 ** 20
         row.update(device_peak_mb=peak, device_bytes_per_triangle=peak * 2 ** 20 / first.tri_count)
@@ -160,8 +168,9 @@ def main(argv=None) -> None:
         rows.append(json.loads(lines[-1][7:]))
         print(f"  {grid} x {grid}: {rows[-1]['step_ms']:.2f} ms/step", file=sys.stderr, flush=True)
     table = print_table(rows, [
-        ("grid", "grid", "d"), ("triangles", "triangles", "d"), ("step_ms", "step ms", ".3f"),
-        ("step_cpu_ms", "step CPU ms", ".3f"),
+        ("grid", "grid", "d"), ("triangles", "triangles", "d"), ("torn", "torn", ""),
+        ("step_ms", "step ms", ".3f"), ("step_cpu_ms", "step CPU ms", ".3f"),
+        ("untorn_step_ms", "untorn ms", ".3f"),
         ("prepare_ms", "prepare", ".3f"), ("assemble_ms", "assemble", ".3f"), ("solve_ms", "solve", ".3f"),
         ("iterations", "CG its", ".0f"),
         ("kernels_ms", "kernels", ".3f"),

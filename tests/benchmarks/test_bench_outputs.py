@@ -40,17 +40,23 @@ def test_bench_step_writes_to_the_current_directory_and_measures_each_size_alone
 
 
 def test_bench_step_without_tears_times_steps_that_only_move_the_nodes(tmp_path):
+    """--tears none: no step tears and every step is timed. The default: the figures are the
+    medians of the steps that tore alone, counted in 'torn', the others' step time beside them."""
     cmd = [sys.executable, str(ROOT / "bench" / "bench_step.py"), "--grids", "8", "--quick", "--no-peers",
            "--tears", "none", "--results", str(tmp_path)]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     result = json.loads((tmp_path / "step_cpu_notears.json").read_text())
     assert result["tears"] == "none"
-    assert [(r["grid"], r["events"]) for r in result["rows"]] == [(8, 0)]
-    torn = subprocess.run([*cmd[:-4], "--results", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert [(r["grid"], r["events"], r["torn_steps"], r["timed_steps"]) for r in result["rows"]] == [(8, 0, 0, 3)]
+    torn = subprocess.run([*cmd[:-4], "--grids", "12", "--results", str(tmp_path)], capture_output=True, text=True,
+                          timeout=300)
     assert torn.returncode == 0, torn.stderr[-2000:]
-    rows = json.loads((tmp_path / "step_cpu.json").read_text())["rows"]
-    assert rows[0]["events"] >= 1  # the default: the toughness follows the sheet, so it tears
+    (row,) = json.loads((tmp_path / "step_cpu.json").read_text())["rows"]
+    assert row["events"] >= 1  # the default: the toughness follows the sheet, so it tears
+    assert row["timed_steps"] == row["torn_steps"] >= 1 and row["torn"] == f"{row['torn_steps']}/{row['steps']}"
+    assert ("untorn_step_ms" in row) == (row["torn_steps"] < row["steps"])
+    assert "| torn |" in (tmp_path / "step_cpu.md").read_text()
 
 
 def test_python_m_bench_takes_a_results_directory(tmp_path):
