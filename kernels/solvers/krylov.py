@@ -32,7 +32,8 @@ from ..types import linalg
 
 __all__ = ["Product", "CHUNK", "fine_apply", "fine_diagonal", "csr_apply", "sell_layout", "default_layout",
            "DeviceMatrix",
-           "dense_apply", "scale", "dot", "cg_step", "cg_direction", "zero_unmasked", "copy_scalar"]
+           "dense_apply", "scale", "dot", "cg_step", "cg_direction", "zero_unmasked", "copy_scalar", "gram3",
+           "combine3"]
 
 CHUNK = 1024
 """Items each block of a reduction sums before one atomic add (REDUCE_LANES lanes, coalesced reads)."""
@@ -293,6 +294,64 @@ def _copy_scalar_kernel(src: wp.array(dtype=f64), dst: wp.array(dtype=f64)):
     dst[0] = src[0]
 
 
+@wp.kernel
+def _gram3_kernel(v0: wp.array(dtype=f64), v1: wp.array(dtype=f64), v2: wp.array(dtype=f64),
+                  k0: wp.array(dtype=f64), k1: wp.array(dtype=f64), k2: wp.array(dtype=f64),
+                  b: wp.array(dtype=f64), n: int, out: wp.array(dtype=f64)):
+    # out = (v0.k0, v0.k1, v0.k2, v1.k1, v1.k2, v2.k2, v0.b, v1.b, v2.b), blocks as in _dot_kernel.
+    k, lane = wp.tid()
+    s00 = f64(0.0)
+    s01 = f64(0.0)
+    s02 = f64(0.0)
+    s11 = f64(0.0)
+    s12 = f64(0.0)
+    s22 = f64(0.0)
+    s0b = f64(0.0)
+    s1b = f64(0.0)
+    s2b = f64(0.0)
+    for j in range(lane, CHUNK, wp.block_dim()):
+        i = k * CHUNK + j
+        if i < n:
+            a0 = v0[i]
+            a1 = v1[i]
+            a2 = v2[i]
+            s00 += a0 * k0[i]
+            s01 += a0 * k1[i]
+            s02 += a0 * k2[i]
+            s11 += a1 * k1[i]
+            s12 += a1 * k2[i]
+            s22 += a2 * k2[i]
+            s0b += a0 * b[i]
+            s1b += a1 * b[i]
+            s2b += a2 * b[i]
+    t00 = wp.tile_sum(wp.tile(s00))
+    t01 = wp.tile_sum(wp.tile(s01))
+    t02 = wp.tile_sum(wp.tile(s02))
+    t11 = wp.tile_sum(wp.tile(s11))
+    t12 = wp.tile_sum(wp.tile(s12))
+    t22 = wp.tile_sum(wp.tile(s22))
+    t0b = wp.tile_sum(wp.tile(s0b))
+    t1b = wp.tile_sum(wp.tile(s1b))
+    t2b = wp.tile_sum(wp.tile(s2b))
+    if lane == 0:
+        wp.atomic_add(out, 0, t00[0])
+        wp.atomic_add(out, 1, t01[0])
+        wp.atomic_add(out, 2, t02[0])
+        wp.atomic_add(out, 3, t11[0])
+        wp.atomic_add(out, 4, t12[0])
+        wp.atomic_add(out, 5, t22[0])
+        wp.atomic_add(out, 6, t0b[0])
+        wp.atomic_add(out, 7, t1b[0])
+        wp.atomic_add(out, 8, t2b[0])
+
+
+@wp.kernel
+def _combine3_kernel(c0: f64, v0: wp.array(dtype=f64), c1: f64, v1: wp.array(dtype=f64), c2: f64,
+                     v2: wp.array(dtype=f64), out: wp.array(dtype=f64)):
+    i = wp.tid()
+    out[i] = c0 * v0[i] + c1 * v1[i] + c2 * v2[i]
+
+
 def fine_apply(x, tri, params, count, corners, mask, v, b, w, mode: Product, out) -> None:
     """The fine-level product (a :class:`Product`) on (2N,) float64 vectors; x: (N,) vec2d
     positions, tri: (M, 3), count/corners: the node-to-corner table (warp_paper.mesh.corners),
@@ -476,3 +535,19 @@ def zero_unmasked(v, mask) -> None:
 def copy_scalar(src, dst) -> None:
     """dst[0] = src[0] on the device."""
     wp.launch(_copy_scalar_kernel, dim=1, inputs=[src, dst], device=dst.device)
+
+
+def gram3(v, kv, b, out) -> None:
+    """The projection's dot products in one pass, for three vectors ``v`` and their products
+    ``kv`` with K: out (9,) = (v0.kv0, v0.kv1, v0.kv2, v1.kv1, v1.kv2, v2.kv2, v0.b, v1.b, v2.b)
+    (zeroed first). Fewer vectors: repeat one, and read the sums that differ."""
+    n = b.shape[0]
+    out.zero_()
+    wp.launch_tiled(_gram3_kernel, dim=[_threads(n)], inputs=[*v, *kv, b, n, out], block_dim=REDUCE_LANES,
+                    device=out.device)
+
+
+def combine3(c, v, out) -> None:
+    """out = c0 v0 + c1 v1 + c2 v2 (c from the host)."""
+    wp.launch(_combine3_kernel, dim=out.shape[0], inputs=[f64(c[0]), v[0], f64(c[1]), v[1], f64(c[2]), v[2], out],
+              device=out.device)

@@ -450,6 +450,7 @@ def test_start_is_the_last_solution_grown_by_the_remapped_dofs(device, rng):
     mask[[1, 2 * n + 2]] = 0  # two DOFs out of the solve start at 0
     x = solver.warm_start.iterate(solver.vectors, mask.shape[0], wp.array(mask, dtype=wp.int32, device=device))
     np.testing.assert_allclose(x.numpy(), grown * mask, rtol=1e-15)
+    assert solver.warm_start.kept == []  # the projection's solutions do not outlive a rebuild
 
 
 def test_a_solve_that_raises_midway_leaves_no_stale_start(rng):
@@ -514,3 +515,73 @@ def test_the_same_system_gets_the_same_hierarchy_and_numpys_generator_is_left_al
     sim.solver.set_up(system)
     np.random.rand(7)
     np.testing.assert_array_equal(np.random.rand(3), expected)  # a set-up draws nothing from it
+
+
+def test_projection_kernels_match_numpy(device, rng):
+    """gram3: the nine dot products of three vectors, their products and b (over a length that is
+    no multiple of the reduction's chunk); combine3: their combination."""
+    n = 3000 + krylov.CHUNK // 3
+    v, k, b = rng.normal(size=(3, n)), rng.normal(size=(3, n)), rng.normal(size=n)
+    dev = lambda a: wp.array(a, dtype=wp.float64, device=device)  # noqa: E731
+    out = wp.full(9, 7.0, dtype=wp.float64, device=device)  # zeroed first
+    krylov.gram3([dev(a) for a in v], [dev(a) for a in k], dev(b), out)
+    want = [v[0] @ k[0], v[0] @ k[1], v[0] @ k[2], v[1] @ k[1], v[1] @ k[2], v[2] @ k[2], v[0] @ b, v[1] @ b, v[2] @ b]
+    np.testing.assert_allclose(out.numpy(), want, rtol=1e-12)
+    x = wp.full(n, 5.0, dtype=wp.float64, device=device)
+    krylov.combine3([0.5, -2.0, 1e-3], [dev(a) for a in v], x)
+    np.testing.assert_allclose(x.numpy(), 0.5 * v[0] - 2.0 * v[1] + 1e-3 * v[2], rtol=1e-14, atol=1e-14)
+
+
+def test_the_start_is_the_energy_best_combination_of_the_kept_solutions(device, rng):
+    """After two and after three solves the warm start keeps their solutions; the start it makes
+    for the next system is V c with V' K V c = V' b, K the reduced stiffness matrix (a float64
+    dense solve here), zero at the DOFs out of the solve."""
+    mesh, system = _system(rng, device, n=8)
+    solver = _amg(system)
+    pattern = system.pattern
+    solved = pattern.solved
+    mask = solved.astype(np.int32)
+    K = system.matrix().toarray()
+    for count in (2, 3):
+        while len(solver.warm_start.kept) < count:
+            solver.solve(replace(system, node_load=rng.normal(size=(pattern.node_count, 2))))
+        kept = solver.warm_start.kept
+        V = np.column_stack([v.numpy()[solved] for v in kept])
+        b_full = np.where(solved, rng.normal(size=2 * pattern.node_count), 0.0)
+        c = np.linalg.solve(V.T @ K @ V, V.T @ b_full[solved])
+        fine = solver.fine_level(system, mask)
+        x = wp.full(mask.shape[0], 3.0, dtype=wp.float64, device=device)
+        assert solver.warm_start.project(fine, wp.array(b_full, dtype=wp.float64, device=device), x)
+        got = x.numpy()
+        np.testing.assert_allclose(got[solved], V @ c, rtol=1e-9, atol=1e-9 * np.abs(V @ c).max())
+        np.testing.assert_array_equal(got[~solved], 0.0)
+
+
+def _untorn_run(device, solver: str, depth: int = 3, steps: int = 8) -> tuple[list, list]:
+    """Paper mode on the paper's scene at grid 24, toughness out of reach: the CG iterations and the
+    displacement of each step (warp-amg keeping ``depth`` solutions)."""
+    from warp_paper.solvers.amg.warm_start import WarmStart
+
+    sim = make_scenario("paper-fig1b", run_device=device, run_mode="paper", run_solver=solver, mesh_grid=24,
+                        material_tau=1e30).simulator()
+    if solver == "warp-amg":
+        sim.solver.warm_start = WarmStart(depth)
+    iterations, displacements = [], []
+    for _ in range(steps):
+        rec = sim.step()
+        assert not rec.events
+        iterations.append(sim.solver.stats.last_iterations)
+        displacements.append(rec.state.node_displacement)
+    return iterations, displacements
+
+
+def test_steps_that_do_not_tear_start_from_the_kept_solutions_in_fewer_iterations(device):
+    """The nodes and the load move every step: from the last solution alone (depth 1) CG takes
+    the same iterations step after step; from the best combination of the last three it takes
+    fewer from the fourth step on, and every step still equals cholmod's solve."""
+    alone, _ = _untorn_run(device, "warp-amg", depth=1)
+    kept, u = _untorn_run(device, "warp-amg", depth=3)
+    _, reference = _untorn_run(device, "cholmod")
+    assert sum(kept[3:]) < sum(alone[3:]), (kept, alone)
+    for a, b in zip(u, reference):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-7 * np.abs(b).max())

@@ -21,7 +21,7 @@ import scipy.sparse as sp
 
 from ..model import NodeMap
 
-__all__ = ["SolutionHistory", "appended_dof_map", "DEPTH"]
+__all__ = ["SolutionHistory", "appended_dof_map", "projected", "DEPTH"]
 
 DEPTH = 3
 """Solutions kept: three span a displacement that follows the load linearly or quadratically."""
@@ -33,15 +33,16 @@ matrix's rounding (about 1e-15)."""
 
 
 def appended_dof_map(node_map: NodeMap) -> sp.csr_matrix:
-    """(2k, 2 N_old) CSR: the values of the 2k DOFs a rebuild appended as combinations of the old
-    DOFs, each appended node (1 - w) times its first source plus w times its second, per axis."""
-    k = int(node_map.node_source.shape[0])
+    """(2k, 2 N_old) CSR: the values of the 2k DOFs a rebuild appended (node-major, x then y) as
+    combinations of the old DOFs: (1 - w) times the DOF of the same axis of the node's first
+    source plus w times that of its second."""
     src, w = node_map.node_source, node_map.node_weight
-    rows = np.repeat(np.arange(2 * k), 2)
-    dof = np.stack([2 * src[:, 0], 2 * src[:, 1]], axis=1)  # (k, 2) x-DOFs of the two sources
-    cols = np.concatenate([dof[:, None, :], dof[:, None, :] + 1], axis=1).reshape(-1)
-    vals = np.repeat(np.stack([1.0 - w, w], axis=1), 2, axis=0).reshape(-1)
-    return sp.csr_matrix((vals, (rows, cols)), shape=(2 * k, 2 * node_map.old_node_count))
+    axis = np.array([0, 1])
+    first, second = (2 * src[:, :1] + axis).reshape(-1), (2 * src[:, 1:] + axis).reshape(-1)
+    rows = np.repeat(np.arange(first.shape[0]), 2)
+    cols = np.stack([first, second], axis=1).reshape(-1)
+    vals = np.stack([1.0 - np.repeat(w, 2), np.repeat(w, 2)], axis=1).reshape(-1)
+    return sp.csr_matrix((vals, (rows, cols)), shape=(first.shape[0], 2 * node_map.old_node_count))
 
 
 class SolutionHistory:
@@ -95,14 +96,14 @@ class SolutionHistory:
             return np.zeros_like(rhs), rhs.copy()
         V = np.column_stack(V)
         KV = np.column_stack([matvec(V[:, j]) for j in range(V.shape[1])])
-        c = _projected(V.T @ KV, V.T @ rhs)
+        c = projected(V.T @ KV, V.T @ rhs)
         if c is None:  # rounding left no usable direction: the last solution alone
             x = V[:, -1].copy()
             return x, rhs - KV[:, -1]
         return V @ c, rhs - KV @ c
 
 
-def _projected(G: np.ndarray, g: np.ndarray) -> Optional[np.ndarray]:
+def projected(G: np.ndarray, g: np.ndarray) -> Optional[np.ndarray]:
     """c with G c = g for the small symmetric positive (semi)definite G, over the directions of
     the Jacobi-scaled G above CUT of its largest eigenvalue; None when none is (or G is not finite)."""
     G = 0.5 * (G + G.T)

@@ -11,7 +11,9 @@ right after the last set-up, when the set of solved DOFs changes other than by a
 before giving up on a solve that did not converge.
 
 CG (:mod:`.cg`) starts from the previous solution (:mod:`.warm_start`, new DOFs at their sources'
-interpolated values) and keeps its scalars on the device; on a GPU one iteration is captured as a
+interpolated values), or, after two solves without a rebuild, from the combination of the last
+three solutions best in K's energy norm (docs/method.md section 13.4), and keeps its scalars on
+the device; on a GPU one iteration is captured as a
 CUDA graph and replayed.
 """
 
@@ -53,7 +55,8 @@ class AMGStats(SolveStats):
     """What the solver has done: set-ups (and their seconds), the last solve's iterations and
     relative residual, the hierarchy's level sizes; with graphs on (a GPU's default), the
     iterations run outside one to load kernels and the iterations captured; the seconds of the
-    last solve's phases (operator, upload, capture, cg, download)."""
+    last solve's phases (operator, upload, start, capture, cg, download); whether the last solve
+    started from the kept solutions' projection (``projected``)."""
 
     setups: int = 0
     setup_seconds: float = 0.0
@@ -62,6 +65,7 @@ class AMGStats(SolveStats):
     eager_iterations: int = 0
     captures: int = 0
     last_phases: dict = field(default_factory=dict)
+    projected: bool = False
 
 
 class WarpAMGSolver:
@@ -180,7 +184,9 @@ class WarpAMGSolver:
         x = self.warm_start.iterate(self.vectors, mask.shape[0], fine.mask)
         self.warm_start.previous = None  # x is CG's iterate now: the previous solution is back only on success
         t2 = time.perf_counter()
-        phases.update(operator=t1 - t0, upload=t2 - t1)
+        self.stats.projected = self.warm_start.project(fine, b, x)
+        ts = time.perf_counter()
+        phases.update(operator=t1 - t0, upload=t2 - t1, start=ts - t2)
         iters, residual = self._run_cg(fine, b, x, ext)
         t3 = time.perf_counter()
         if not residual <= self.cg.settings.rtol and self._fresh_iterations is not None:
@@ -192,7 +198,8 @@ class WarpAMGSolver:
         self._check(iters, residual)
         full = self._download(x, "x_cg")
         self.warm_start.previous = full
-        phases.update(cg=t3 - t2 - phases["capture"], download=time.perf_counter() - t3)
+        self.warm_start.keep(x, fine.mask)
+        phases.update(cg=t3 - ts - phases["capture"], download=time.perf_counter() - t3)
         return full, (fine.positions, x)
 
     def _run_cg(self, fine: FineLevel, b: wp.array, x: wp.array, ext) -> tuple:
