@@ -572,6 +572,8 @@ def _untorn_run(device, solver: str, depth: int = 3, steps: int = 8) -> tuple[li
         assert not rec.events
         iterations.append(sim.solver.stats.last_iterations)
         displacements.append(rec.state.node_displacement)
+    if solver == "warp-amg":  # the last solve started from the projection where two were kept
+        assert sim.solver.stats.projected == (depth > 1)
     return iterations, displacements
 
 

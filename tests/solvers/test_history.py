@@ -71,7 +71,6 @@ def test_depth_eliminated_dofs_zero_and_parallel_solutions(rng):
     assert len(history.solutions) == 2
     np.testing.assert_array_equal(history.solutions[-1][solved], xs[-1])
     assert not history.solutions[-1][~solved].any()
-    np.testing.assert_array_equal(history.latest(solved), xs[-1])
     K, b = _spd(rng, 8), rng.standard_normal(8)
     same = SolutionHistory()
     for _ in range(3):

@@ -14,8 +14,8 @@ mode F stays the exact factor of K and the solve is direct.
 In paper mode K is assembled at the moved positions, so every entry drifts a little each step;
 F then preconditions a conjugate-gradient solve to a relative residual ``rtol``, started from
 the best combination of the last solutions (:mod:`.history`). F is refactored once CG takes
-more than ``refactor_after`` iterations; or, when ``adaptive`` (timed, so the path depends on the machine's speed), when
-keeping it has cost more than refactoring would:
+more than ``refactor_after`` iterations; or, when ``adaptive`` (timed, so the path depends on
+the machine's speed), when keeping it has cost more than refactoring would:
 when the time of the CG iterations past those of the first solve on F (a fresh factor needs about
 as many) adds up to the time F's factorisation, its solve and its first update took (the
 ski-rental rule: the total is at most twice that of the best choice of refactorisation steps);

@@ -78,13 +78,6 @@ class SolutionHistory:
             kept = [np.concatenate([h, S @ h]) for h in kept]
         self.solutions = kept
 
-    def latest(self, solved: np.ndarray) -> Optional[np.ndarray]:
-        """The newest solution at the DOFs ``solved`` flags, None without one of that size."""
-        for h in reversed(self.solutions):
-            if h.shape[0] == solved.shape[0]:
-                return h[solved]
-        return None
-
     def start(self, solved: np.ndarray, matvec: Callable, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """CG's start for K x = rhs over the DOFs ``solved`` flags (``matvec``: x -> K x): the
         K-optimal combination x0 of the kept solutions, and its residual rhs - K x0 (the products
