@@ -71,3 +71,30 @@ def linear_system(mesh: DeviceMesh, pattern, pos, tri, material, element, rhs=No
         load = pattern.expand(np.asarray(rhs, dtype=np.float64))
     return LinearSystem(pattern, mesh, pos, tri, material, element, load, prescribed,
                         np.ones(pattern.node_count, dtype=bool), version)
+
+
+class ScipyChecked:
+    """A solver that also solves each system with scipy's spsolve. ``steps``: per solve, (its
+    reduced solution, scipy's, its relative residual ||K x - b|| / ||b||, the DOFs, whether it
+    factored, its CG iterations), read from the inner solver's stats."""
+
+    name = "checked"
+
+    def __init__(self, inner):
+        self.inner, self.stats, self.steps = inner, inner.stats, []
+
+    def notify_topology_changed(self, node_map, touched_nodes):
+        self.inner.notify_topology_changed(node_map, touched_nodes)
+
+    def solve(self, system):
+        from warp_paper.solvers import ScipySolver
+
+        result = self.inner.solve(system)
+        pattern = system.pattern
+        x = pattern.reduce(result.node_displacement)
+        expected = pattern.reduce(ScipySolver(resolve_device("cpu")).solve(system).node_displacement)
+        rhs = system.rhs
+        residual = np.linalg.norm(system.matrix() @ x - rhs) / (np.linalg.norm(rhs) or 1.0) if rhs.size else 0.0
+        stats = self.inner.stats
+        self.steps.append((x, expected, residual, pattern.free_count, stats.last_factored, stats.last_iterations))
+        return result

@@ -9,6 +9,7 @@ import json
 
 import numpy as np
 import pytest
+from helpers import ScipyChecked as Checked
 from helpers import device_mesh, linear_system, make_scenario
 
 from warp_paper import Material, grid_mesh
@@ -31,28 +32,6 @@ FIXED_PATH = SolverConfig(sksparse_adaptive=False)
 it must be."""
 
 
-class Checked:
-    """A solver that also solves each system with scipy's spsolve and keeps both answers (reduced)."""
-
-    name = "checked"
-
-    def __init__(self, inner):
-        self.inner, self.stats, self.steps = inner, inner.stats, []
-
-    def notify_topology_changed(self, node_map, touched_nodes):
-        self.inner.notify_topology_changed(node_map, touched_nodes)
-
-    def solve(self, system):
-        result = self.inner.solve(system)
-        pattern = system.pattern
-        x = pattern.reduce(result.node_displacement)
-        expected = pattern.reduce(ScipySolver(CPU).solve(system).node_displacement)
-        rhs = system.rhs
-        residual = np.linalg.norm(system.matrix() @ x - rhs) / (np.linalg.norm(rhs) or 1.0) if rhs.size else 0.0
-        self.steps.append((x, expected, residual, pattern.free_count, self.inner.stats.last_factored))
-        return result
-
-
 def _tearing(sim, steps: int) -> int:
     """Step ``sim`` once, set the toughness to 0.9 of that step's largest separation value (so that
     it tears every step), then step ``steps`` times; returns the fracture events of those."""
@@ -70,7 +49,7 @@ def _checked_run(name: str, steps: int, config: SolverConfig = SolverConfig(), *
 
 def _assert_every_step_matches(checked: Checked) -> None:
     assert checked.steps
-    for k, (x, expected, residual, n, _) in enumerate(checked.steps):
+    for k, (x, expected, residual, n, *_) in enumerate(checked.steps):
         assert residual <= RTOL, f"step {k}: relative residual {residual:.2e}"
         scale = np.abs(expected).max() if n else 1.0
         np.testing.assert_allclose(x, expected, rtol=0, atol=DISPLACEMENT_TOL * scale, err_msg=f"step {k}")
@@ -134,7 +113,7 @@ def test_detached_piece_changes_the_dof_prefix_and_still_matches_scipy():
     checked, sim, _ = _checked_run("pull-apart", 60, mesh_grid=8, run_mode="elastic")
     assert sim.detached, "the scene is meant to tear a piece off"
     _assert_every_step_matches(checked)
-    sizes = [n for *_, n, _ in checked.steps]
+    sizes = [step[3] for step in checked.steps]
     drop = int(np.argmax(np.diff(sizes) < 0)) + 1  # the step whose system lost the piece's DOFs
     assert sizes[drop] < sizes[drop - 1] and checked.steps[drop][4], "a new prefix is factored afresh"
 

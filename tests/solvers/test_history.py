@@ -5,11 +5,10 @@ it in one CG iteration, every step still equal to scipy's solve."""
 
 import numpy as np
 import pytest
-from helpers import make_scenario
+from helpers import ScipyChecked, make_scenario
 
-from warp_paper.fem.device import resolve_device
 from warp_paper.model import NodeMap
-from warp_paper.solvers import CholmodUpdateSolver, ScipySolver
+from warp_paper.solvers import CholmodUpdateSolver
 from warp_paper.solvers.cholmod_update import available as sksparse_available
 from warp_paper.solvers.history import SolutionHistory, appended_dof_map
 
@@ -106,32 +105,12 @@ def test_a_rebuild_gives_appended_dofs_their_sources_interpolated_values(rng):
     np.testing.assert_allclose(node_map.appended(node), got[8:].reshape(2, 2), rtol=1e-15)
 
 
-class _CheckedSksparse:
-    """sksparse, each solve also solved by scipy: (its CG iterations, largest difference relative
-    to scipy's largest value) per solve."""
-
-    name = "checked"
-
-    def __init__(self, inner):
-        self.inner, self.stats, self.solves = inner, inner.stats, []
-
-    def notify_topology_changed(self, node_map, touched_nodes):
-        self.inner.notify_topology_changed(node_map, touched_nodes)
-
-    def solve(self, system):
-        result = self.inner.solve(system)
-        expected = ScipySolver(resolve_device("cpu")).solve(system)
-        u, v = result.node_displacement, expected.node_displacement
-        self.solves.append((self.inner.stats.last_iterations, np.abs(u - v).max() / np.abs(v).max()))
-        return result
-
-
-def _untorn_sksparse_run(depth: int, steps: int = 8) -> _CheckedSksparse:
+def _untorn_sksparse_run(depth: int, steps: int = 8) -> ScipyChecked:
     sim = make_scenario("paper-fig1b", run_device="cpu", run_mode="paper", run_solver="sksparse",
                         solver_sksparse_adaptive=False, mesh_grid=24, material_tau=1e30).simulator()
     assert isinstance(sim.solver, CholmodUpdateSolver)
     sim.solver.history = SolutionHistory(depth)
-    sim.solver = checked = _CheckedSksparse(sim.solver)
+    sim.solver = checked = ScipyChecked(sim.solver)
     for _ in range(steps):
         assert not sim.step().events
     return checked
@@ -144,8 +123,9 @@ def test_sksparse_steps_that_do_not_tear_converge_from_the_start_in_one_iteratio
     iterations a step; from the kept three it takes at most one from the fourth step on. Every
     step equals scipy's solve to 1e-7 of its largest value (the sksparse tests' tolerance)."""
     alone, kept = _untorn_sksparse_run(1), _untorn_sksparse_run(3)
-    assert min(it for it, _ in alone.solves[3:]) >= 2
-    iterations = [it for it, _ in kept.solves]
+    assert min(step[5] for step in alone.steps[3:]) >= 2
+    iterations = [step[5] for step in kept.steps]
     assert len(iterations) == 8 and max(iterations[3:]) <= 1, iterations
-    for k, (_, difference) in enumerate(alone.solves + kept.solves):
+    for k, (x, expected, *_) in enumerate(alone.steps + kept.steps):
+        difference = np.abs(x - expected).max() / np.abs(expected).max()
         assert difference <= 1e-7, f"solve {k}: {difference:.2e}"
