@@ -86,10 +86,12 @@ def test_depth_eliminated_dofs_zero_and_parallel_solutions(rng):
 
 
 def test_a_rebuild_gives_appended_dofs_their_sources_interpolated_values(rng):
-    """Old DOFs keep their values; an appended node takes (1 - w) src0 + w src1 per axis (a copy:
-    src0 = src1); a solution of another node count than the rebuild's is dropped."""
+    """The newest solution is carried: old DOFs keep their values, an appended node takes
+    (1 - w) src0 + w src1 per axis (a copy: src0 = src1). Older solutions, and one of another
+    node count than the rebuild's, are dropped."""
     solved = np.ones(8, dtype=bool)  # 4 nodes
     history = SolutionHistory()
+    history.record(solved, rng.standard_normal(8))
     x = rng.standard_normal(8)
     history.record(solved, x)
     history.record(np.ones(6, dtype=bool), rng.standard_normal(6))  # another mesh: dropped below

@@ -8,8 +8,9 @@ of the last ``depth`` solutions that is best in K's energy norm: x0 = V c with V
 than the last solution alone, which the span holds, and where the displacement follows the load
 smoothly (a sheet that does not tear) it leaves CG little to do.
 
-A rebuild appends nodes; each takes its sources' interpolated value in every kept solution
-(:func:`appended_dof_map`), so both sides of a new crack start where the cut node was.
+A rebuild appends nodes; each takes its sources' interpolated value in the newest solution
+(:func:`appended_dof_map`), so both sides of a new crack start where the cut node was, and CG
+starts from it alone until two solutions are kept again.
 """
 
 from __future__ import annotations
@@ -68,11 +69,13 @@ class SolutionHistory:
         self.solutions = [*self.solutions[1 - self.depth:], full] if self.depth > 1 else [full]
 
     def follow(self, node_map: NodeMap) -> None:
-        """Carry the kept solutions onto a rebuild's numbering: old DOFs keep their values, the
-        appended ones take their sources' interpolated values. Solutions of another node count
-        than the rebuild's old one (a rebuild missed) are dropped."""
+        """Carry the newest solution onto a rebuild's numbering: old DOFs keep their values, the
+        appended ones take their sources' interpolated values. The older ones are dropped: a
+        tear releases stress that no past solution holds, so after a rebuild the projection
+        would cost its products for no iteration saved (docs/method.md section 13.4). So is a
+        solution of another node count than the rebuild's old one (a rebuild missed)."""
         n_old = 2 * node_map.old_node_count
-        kept = [h for h in self.solutions if h.shape[0] == n_old]
+        kept = [h for h in self.solutions if h.shape[0] == n_old][-1:]
         if node_map.node_source.shape[0] and kept:
             S = appended_dof_map(node_map)
             kept = [np.concatenate([h, S @ h]) for h in kept]
