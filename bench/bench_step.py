@@ -127,8 +127,9 @@ def main(argv=None) -> None:
     ap.add_argument("--set", action="append", default=[], metavar="TABLE.KEY=VALUE",
                     help="a configuration override, as warp-paper run's --set (repeatable): solver options")
     ap.add_argument("--tears", choices=["every", "none"], default="every",
-                    help="every: the toughness follows the sheet so that every step tears (the issue's step); "
-                         "none: it stays out of reach, so the steps only move the nodes")
+                    help="every: the toughness is set below the first step's largest separation value, so that "
+                         "the sheet tears, and the figures are the medians of the steps that tore (the issue's "
+                         "step); none: it stays out of reach, so the steps only move the nodes")
     ap.add_argument("--worker", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--steps", type=int, help=argparse.SUPPRESS)
     add_results_option(ap)

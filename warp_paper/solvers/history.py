@@ -59,9 +59,6 @@ class SolutionHistory:
         self.depth = depth
         self.solutions: list[np.ndarray] = []
 
-    def clear(self) -> None:
-        self.solutions = []
-
     def record(self, solved: np.ndarray, x: np.ndarray) -> None:
         """Keep the solution ``x`` of the DOFs flagged in ``solved`` (2N,) bool, dropping the oldest."""
         full = np.zeros(solved.shape[0])
