@@ -474,6 +474,27 @@ class DeviceMatrix:
         self.data = wp.array(data, dtype=wdtype, device=device)
         self.stored = int(data.shape[0])  # entries held, padding included
 
+    @classmethod
+    def transpose_rows(cls, M, device, dtype=np.float64) -> "DeviceMatrix":
+        """M' (M scipy sparse) in layout 'rows', made from M's entries alone: the same arrays as
+        ``DeviceMatrix(M.T, layout='rows')`` without its passes over every row of M' (the
+        restriction of a rebuild's appended DOFs has a row per coarse DOF, few of them nonempty,
+        and is made again at each tear)."""
+        M = M.tocoo()
+        device = wp.get_device(device)
+        order = np.lexsort((M.row, M.col))  # M' row by row, each row's columns ascending
+        col, row, data = M.col[order], M.row[order], M.data[order]
+        nonempty, start = np.unique(col, return_index=True)
+        self = cls.__new__(cls)
+        self.shape, self.nnz, self.layout = (M.shape[1], M.shape[0]), int(M.nnz), "rows"
+        self.rows = wp.array(nonempty.astype(np.int32), dtype=wp.int32, device=device)
+        self.ptr = wp.array(np.append(start, col.shape[0]).astype(np.int32), dtype=wp.int32, device=device)
+        self.indices = wp.array(row.astype(np.int32), dtype=wp.int32, device=device)
+        wdtype = wp.float32 if np.dtype(dtype) == np.float32 else wp.float64
+        self.data = wp.array(data.astype(dtype), dtype=wdtype, device=device)
+        self.stored = int(data.shape[0])
+        return self
+
     def apply(self, v, b, w, mode: Product, out) -> None:
         rows = out.shape[0]
         if rows != self.shape[0] or v.shape[0] < self.shape[1]:

@@ -166,6 +166,26 @@ def test_compressed_rows_add_the_product_into_the_output(device, dtype, rng):
             M.apply(out, out, out, mode, target)
 
 
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_transpose_rows_is_the_compressed_transpose_made_from_the_entries(device, dtype, rng):
+    import scipy.sparse as sp
+
+    # 9 appended rows over 4000 coarse DOFs (a rebuild's P_ext), one of them empty (an unsolved DOF)
+    P = sp.random(9, 4000, density=0.006, random_state=np.random.RandomState(5), format="csr")
+    P = sp.csr_matrix(P.multiply(np.arange(9)[:, None] != 4))
+    M = krylov.DeviceMatrix.transpose_rows(P, device, dtype=dtype)
+    want = krylov.DeviceMatrix(P.T, device, dtype=dtype, layout="rows")
+    assert M.shape == (4000, 9) and M.layout == "rows" and M.nnz == want.nnz == P.nnz
+    for name in ("rows", "ptr", "indices", "data"):
+        np.testing.assert_array_equal(getattr(M, name).numpy(), getattr(want, name).numpy())
+    v, b = rng.normal(size=9), rng.normal(size=4000)
+    out = wp.array(b, dtype=wp.float64, device=device)
+    M.apply(wp.array(v, dtype=wp.float64, device=device), out, out, Product.ADD, out)
+    stored = P.T.tocsr()
+    stored.data = stored.data.astype(dtype).astype(np.float64)
+    np.testing.assert_allclose(out.numpy(), b + stored @ v, rtol=1e-12, atol=1e-12)
+
+
 def test_sell_layout_places_each_entry_column_major_in_its_slice(rng):
     import scipy.sparse as sp
 
@@ -400,6 +420,36 @@ def test_tearing_run_matches_cholmod_and_keeps_its_hierarchy(device, mode):
     assert sim.solver.stats.setups == 1  # the first hierarchy served every rebuild
     if device.startswith("cuda"):  # graphs on: eager iterations only to load the kernels
         assert sim.solver.stats.eager_iterations <= 2  # the first solve, the first with appended DOFs
+
+
+def test_the_dof_mask_grows_by_the_appended_dofs_and_follows_a_new_pattern(device):
+    sc = make_scenario("pull-apart", *PAPER_PULL_APART, run_device=device, mesh_grid=16)
+    sim = Simulator(sc.model, sc.control, replace(sc.run, solver="warp-amg", device=device))
+    solver, seen = sim.solver, []
+    solve = solver.solve
+    solver.solve = lambda system: seen.append(system.pattern) or solve(system)
+    grown = 0
+    for _ in range(8):
+        held = solver._mask_buffers
+        length = 0 if solver._mask_host is None else solver._mask_host.shape[0]
+        sim.step()
+        want = seen[-1].solved.astype(np.int32)  # the flags of the pattern this step solved
+        np.testing.assert_array_equal(solver._mask_host, want)
+        np.testing.assert_array_equal(solver._mask_device.numpy(), want)
+        grown += solver._mask_buffers is held and want.shape[0] > length > 0  # in place, by the appended DOFs
+    assert len(sim.events) >= 3 and grown >= 2
+    assert solver.stats.setups == 1  # the hierarchy's flags were never compared again, nor needed to be
+
+    # A pattern that is no successor (a DOF taken out of the solve) gets a mask of its own, and
+    # the hierarchy built for the old flags is set up afresh
+    system = sim.next_system()
+    flags = system.pattern.solved.copy()
+    flags[np.flatnonzero(flags)[0]] = False
+    other = StiffnessPattern.build(system.tri_nodes, flags.reshape(-1, 2))
+    u = solve(replace(system, pattern=other)).node_displacement
+    np.testing.assert_array_equal(solver._mask_host, flags.astype(np.int32))
+    np.testing.assert_array_equal(solver._mask_device.numpy(), flags.astype(np.int32))
+    assert solver.stats.setups == 2 and u.reshape(-1)[~flags].tolist() == [0.0] * int((~flags).sum())
 
 
 def test_default_solver_is_warp_amg_for_large_sheets_on_a_gpu():

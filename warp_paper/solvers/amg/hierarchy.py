@@ -245,8 +245,9 @@ class Hierarchy:
             ext = (sp.diags(tail.astype(np.float64)) @ ext).tocsr()
             # The restriction has a row per coarse DOF, few of them nonempty: compressed rows. Both
             # layouts are fixed, whatever the sizes, so that the CG graph's kernels stay the same.
-            held = self._appended = AppendedRows(tail.copy(), self.matrix(ext, layout="sell"),
-                                                 self.matrix(ext.T, layout="rows"))
+            # R_ext from ext's entries: no pass over the coarse level's rows at a tear.
+            R = krylov.DeviceMatrix.transpose_rows(ext, self.device, dtype=np.dtype(self.options.precision))
+            held = self._appended = AppendedRows(tail.copy(), self.matrix(ext, layout="sell"), R)
             self.appended_version += 1
         return held
 

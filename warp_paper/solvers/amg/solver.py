@@ -114,6 +114,9 @@ class WarpAMGSolver:
         self._stale = False
         self._mask_host: Optional[np.ndarray] = None  # the (2N,) int32 mask of the fine level
         self._mask_device: Optional[wp.array] = None  # its device copy
+        self._mask_serial: Optional[int] = None  # the serial of the pattern they were made for
+        self._mask_buffers: Optional[tuple] = None  # (host, device) arrays they are views of, with spare room
+        self._mask_extends_setup = False  # the mask keeps the set-up's flags (only DOFs appended since)
         self._params_key: Optional[tuple] = None  # the material values baked into a graph
         self._staging: dict[str, wp.array] = {}
 
@@ -171,8 +174,8 @@ class WarpAMGSolver:
         phases = self.stats.last_phases = {"capture": 0.0}
         t0 = time.perf_counter()
         solved = pattern.solved  # the pattern's own flags (reduce and expand read them too)
-        mask = solved.astype(np.int32)
-        if self._stale or self.hierarchy is None or not self.hierarchy.compatible(mask):
+        mask = self._mask_for(pattern)
+        if self._stale or self.hierarchy is None or not self._fits(mask):
             self._setup(system, mask)
         fine = self.fine_level(system, mask)
         ext = self._appended(mask)
@@ -231,11 +234,49 @@ class WarpAMGSolver:
         # K passed on without a name here, so that the hierarchy can let it go once PyAMG is done with it;
         # neither the pattern's cached CSR nor the COO values are kept (the set-up's peak memory)
         self.hierarchy = Hierarchy.build(self.device, self.options, system.summed_matrix(), system.node_position, mask)
+        self._mask_extends_setup = mask is self._mask_host
         self._fresh_iterations, self._stale = None, False
         self._hierarchy_version += 1
         self.stats.setups += 1
         self.stats.setup_seconds += time.perf_counter() - t0
         self.stats.level_sizes = self.hierarchy.sizes
+
+    def _mask_for(self, pattern) -> np.ndarray:
+        """The (2N,) int32 mask of ``pattern``'s solved DOFs, on the host (returned) and on the
+        device (``_mask_device``): kept while the pattern is the one it was made for; for its
+        incremental successor (``pattern.parent``: the old DOFs keep their flags) grown by the
+        appended DOFs alone, in spare room of both copies; else made afresh. A new mask drops the
+        CG graph (the kernels read it)."""
+        solved, n = pattern.solved, pattern.solved.shape[0]
+        if self._mask_serial is not None and pattern.serial == self._mask_serial:
+            return self._mask_host
+        held = self._mask_buffers
+        old = 0 if self._mask_host is None else self._mask_host.shape[0]
+        if (self._mask_serial is None or pattern.parent != self._mask_serial or held is None or old > n
+                or held[0].shape[0] < n):
+            capacity = max(16, n * 5 // 4)
+            host = np.zeros(capacity, dtype=np.int32)
+            host[:n] = solved
+            held = self._mask_buffers = (host, wp.array(host, dtype=wp.int32, device=self.device))
+            self._mask_extends_setup = False  # checked against the hierarchy's flags at the next solve
+        elif n > old:
+            host, dev = held
+            host[old:n] = solved[old:]
+            wp.copy(dev, wp.array(host[old:n], dtype=wp.int32, device="cpu"), dest_offset=old, count=n - old)
+        self._mask_host, self._mask_device = held[0][:n], held[1][:n]
+        self._mask_serial = pattern.serial
+        self.cg.drop_graph()
+        return self._mask_host
+
+    def _fits(self, mask: np.ndarray) -> bool:
+        """Whether the hierarchy serves the mask ``mask`` (:meth:`Hierarchy.compatible`); without
+        comparing the flags while the solver's mask only grew since the set-up."""
+        hierarchy = self.hierarchy
+        if self._mask_extends_setup and mask is self._mask_host:
+            return len(hierarchy.levels) > 1 or hierarchy.mask.shape[0] == mask.shape[0]
+        fits = hierarchy.compatible(mask)
+        self._mask_extends_setup = fits and mask is self._mask_host
+        return fits
 
     def _appended(self, mask: np.ndarray):
         """The appended DOFs' device prolongation rows (None without them or with one level); a
@@ -257,8 +298,9 @@ class WarpAMGSolver:
         xd = self.vectors.get("x", n, dtype=krylov.vec2d)
         xd.assign(wp.array(np.ascontiguousarray(x_host, dtype=np.float64), dtype=krylov.vec2d,
                            device="cpu", copy=False))
-        if self._mask_host is None or not np.array_equal(self._mask_host, mask):
+        if mask is not self._mask_host and (self._mask_host is None or not np.array_equal(self._mask_host, mask)):
             self._mask_host, self._mask_device = mask.copy(), wp.array(mask, dtype=wp.int32, device=self.device)
+            self._mask_serial, self._mask_buffers, self._mask_extends_setup = None, None, False
             self.cg.drop_graph()
         material, element = system.material, system.element
         count, corners = mesh.corners(system.tri_nodes, n).arrays()
