@@ -1,5 +1,6 @@
 """Where the warp-amg solve spends its time at 1e6 triangles on a GPU: each kernel of a CG
-iteration and of the V-cycle (per level, thread-per-row against lanes-per-row CSR), an eager
+iteration and of the V-cycle (per level, thread-per-row against lanes-per-row CSR), the coarsest
+level's dense product inside a CUDA graph (a thread per row against blocks of lanes), an eager
 iteration against its CUDA-graph replay, and whole solves warm and cold.
 
     python bench/gpu/solve_profile.py [--grids 24,708] [--device cuda]
@@ -66,6 +67,30 @@ def hierarchy_products(solver, system, device, t) -> list:
     return rows
 
 
+DENSE_LANES = (0, 32, 64, 128)
+
+
+def coarse_dense_graph(hierarchy, device, t, launches: int = 50) -> dict:
+    """The coarsest level's dense product inside a CUDA graph of ``launches`` of them, per launch,
+    with a thread per row (lanes 0) and with blocks of 32, 64 and 128 lanes per row
+    (krylov.dense_apply): an eager launch's own overhead hides the difference."""
+    a = hierarchy.coarse_inverse
+    rng = np.random.default_rng(1)
+    v = wp.array(rng.normal(size=a.shape[1]), dtype=wp.float64, device=device)
+    out = wp.zeros(a.shape[0], dtype=wp.float64, device=device)
+    want = a.numpy() @ v.numpy()
+    rows = {}
+    for lanes in DENSE_LANES:
+        krylov.dense_apply(a, v, out, lanes=lanes)  # loads the kernel outside the capture
+        err = float(np.abs(out.numpy() - want).max() / max(np.abs(want).max(), 1e-300))
+        with wp.ScopedCapture(device=device, force_module_load=False) as cap:
+            for _ in range(launches):
+                krylov.dense_apply(a, v, out, lanes=lanes)
+        rows[f"coarse_dense_graph_lanes{lanes}"] = t(lambda: wp.capture_launch(cap.graph)) / launches
+        rows[f"coarse_dense_lanes{lanes}_rel_err"] = err
+    return rows
+
+
 def profile(grid: int, args) -> dict:
     sim = simulator(grid, "paper", args.device, "warp-amg")
     for _ in range(2):
@@ -99,6 +124,14 @@ def profile(grid: int, args) -> dict:
             it()
         rows["iteration_graph"] = t(lambda: wp.capture_launch(cap.graph))
         rows["iteration_graph_x10"] = t(lambda: [wp.capture_launch(cap.graph) for _ in range(10)]) / 10
+        rows.update(coarse_dense_graph(hierarchy, args.device, t))
+        default, krylov.DENSE_LANES = krylov.DENSE_LANES, 0  # the iteration with a thread per dense row
+        try:
+            with wp.ScopedCapture(device=args.device, force_module_load=False) as cap0:
+                it()
+            rows["iteration_graph_dense_lanes0"] = t(lambda: wp.capture_launch(cap0.graph))
+        finally:
+            krylov.DENSE_LANES = default
     rows["sync"] = t(lambda: None)
     levels = hierarchy_products(solver, system, args.device, t)
     # a whole solve, warm (from the last solution) and cold

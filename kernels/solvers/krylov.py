@@ -228,6 +228,20 @@ def _dense_apply_kernel(a: wp.array2d(dtype=f64), v: wp.array(dtype=f64), out: w
 
 
 @wp.kernel
+def _dense_apply_lanes_kernel(a: wp.array2d(dtype=f64), v: wp.array(dtype=f64), out: wp.array(dtype=f64)):
+    # A block of lanes per row: the lanes read the row side by side (coalesced) and the block sums
+    # their partial sums, so a few hundred rows still give the GPU thousands of threads.
+    i, lane = wp.tid()
+    lanes = wp.block_dim()
+    s = f64(0.0)
+    for j in range(lane, a.shape[1], lanes):
+        s += a[i, j] * v[j]
+    total = wp.tile_sum(wp.tile(s))
+    if lane == 0:
+        out[i] = total[0]
+
+
+@wp.kernel
 def _scale_kernel(w: wp.array(dtype=f64), b: wp.array(dtype=f64), out: wp.array(dtype=f64)):
     i = wp.tid()
     out[i] = w[i] * b[i]
@@ -514,9 +528,23 @@ class DeviceMatrix:
             csr_apply(self.ptr, self.indices, self.data, v, b, w, mode, out, lanes=self.layout == "lanes")
 
 
-def dense_apply(a, v, out) -> None:
-    """out = a v for a small dense (n, n) matrix (the coarsest level's inverse)."""
-    wp.launch(_dense_apply_kernel, dim=out.shape[0], inputs=[a, v, out], device=out.device)
+DENSE_LANES = 64
+"""Lanes per row of :func:`dense_apply` on a GPU (0: a thread per row, as on the CPU). A thread per
+row left the GPU nearly idle on a coarsest level of a few hundred rows, each thread's loop over its
+row bound by the loads' latency (bench/gpu/solve_profile.py times both inside a CUDA graph)."""
+
+
+def dense_apply(a, v, out, lanes: int | None = None) -> None:
+    """out = a v for a small dense (n, n) matrix (the coarsest level's inverse): a block of
+    ``lanes`` lanes per row, or with ``lanes`` 0 a thread per row. By default DENSE_LANES on a GPU,
+    a thread per row on the CPU (whose kernels run serially)."""
+    if lanes is None:
+        lanes = DENSE_LANES if out.device.is_cuda else 0
+    if lanes:
+        wp.launch_tiled(_dense_apply_lanes_kernel, dim=[out.shape[0]], inputs=[a, v, out], block_dim=lanes,
+                        device=out.device)
+    else:
+        wp.launch(_dense_apply_kernel, dim=out.shape[0], inputs=[a, v, out], device=out.device)
 
 
 def scale(w, b, out) -> None:

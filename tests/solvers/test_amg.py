@@ -186,6 +186,18 @@ def test_transpose_rows_is_the_compressed_transpose_made_from_the_entries(device
     np.testing.assert_allclose(out.numpy(), b + stored @ v, rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.parametrize("lanes", [None, 0, 32, 64])
+def test_dense_product_matches_numpy_with_lanes_or_a_thread_per_row(device, lanes, rng):
+    # 855 rows: the coarsest level PyAMG leaves at grid 100; 7 rows: fewer than a block's lanes
+    for n in (855, 7):
+        a, v = rng.normal(size=(n, n)), rng.normal(size=n)
+        out = wp.zeros(n, dtype=wp.float64, device=device)
+        krylov.dense_apply(wp.array(a, dtype=wp.float64, device=device), wp.array(v, dtype=wp.float64, device=device),
+                           out, lanes=lanes)
+        want = a @ v
+        np.testing.assert_allclose(out.numpy(), want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
+
+
 def test_sell_layout_places_each_entry_column_major_in_its_slice(rng):
     import scipy.sparse as sp
 
