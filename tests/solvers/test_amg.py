@@ -355,6 +355,19 @@ def test_more_sweeps_converge_in_fewer_iterations_to_the_same_solution(rng):
         _amg(system, sweeps=0)
 
 
+def test_each_cg_iteration_preconditions_once_and_none_is_left_unused(rng):
+    mesh, system = _system(rng, "cpu", n=24)
+    expected = _cholmod(system)
+    solver = _amg(system)
+    _reduced(system, solver)  # sets the hierarchy up
+    calls, vcycle = [], solver.hierarchy.vcycle
+    solver.hierarchy.vcycle = lambda *args, **kwargs: calls.append(1) or vcycle(*args, **kwargs)
+    x = _reduced(replace(system, node_load=1.3 * system.node_load), solver)
+    np.testing.assert_allclose(x, 1.3 * expected, rtol=1e-7, atol=1e-7 * np.abs(expected).max())
+    # one V-cycle an iteration: none before the loop, none after the converged one
+    assert solver.stats.last_iterations >= 1 and len(calls) == solver.stats.last_iterations
+
+
 def test_strength_threshold_keeps_weak_connections_out_of_the_aggregates(rng):
     mesh, system = _system(rng, "cpu", n=24)
     expected = _cholmod(system)

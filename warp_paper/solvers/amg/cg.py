@@ -99,9 +99,10 @@ class PreconditionedCG:
         residual = _norm(work.s["rr"]) / bnorm
         if residual <= self.settings.rtol:
             return 0, residual
-        hierarchy.vcycle(fine, work.r, work.z, ext, vectors, self.settings.sweeps)
-        wp.copy(work.p, work.z)
-        krylov.dot(work.r, work.z, work.s["rz"])
+        # The iteration begins with the V-cycle (:meth:`iteration`): from p = 0 its first direction
+        # is z itself, so the first V-cycle is the graph's too, not an eager one before the loop.
+        work.p.zero_()
+        work.s["rz"].fill_(1.0)
         return self._loop(lambda: self.iteration(hierarchy, vectors, fine, x, work, ext), work, bnorm, residual,
                           graph_key, kernels)
 
@@ -144,15 +145,17 @@ class PreconditionedCG:
 
     def iteration(self, hierarchy: Hierarchy, vectors: DeviceVectors, fine: FineLevel, x: wp.array, work: CGVectors,
                    ext) -> None:
-        """One CG iteration, all on the device (no host synchronisation, so it can be captured)."""
+        """One CG iteration, all on the device (no host synchronisation, so it can be captured):
+        z = M r, the direction p = z + (r.z / rz) p, then x and r along it (|r|^2 into rr). It
+        starts from the preconditioning, so that a converged loop leaves no V-cycle unused."""
         s = work.s
-        fine.apply(work.p, work.p, work.p, Product.MULTIPLY, work.ap)
-        krylov.dot(work.p, work.ap, s["pap"])
-        krylov.cg_step(x, work.r, work.p, work.ap, s["rz"], s["pap"], s["rr"])
         hierarchy.vcycle(fine, work.r, work.z, ext, vectors, self.settings.sweeps)
         krylov.dot(work.r, work.z, s["rz_new"])
         krylov.cg_direction(work.p, work.z, s["rz_new"], s["rz"])
         krylov.copy_scalar(s["rz_new"], s["rz"])
+        fine.apply(work.p, work.p, work.p, Product.MULTIPLY, work.ap)
+        krylov.dot(work.p, work.ap, s["pap"])
+        krylov.cg_step(x, work.r, work.p, work.ap, s["rz"], s["pap"], s["rr"])
 
     def _capture(self, iteration, graph_key: tuple) -> None:
         t0 = time.perf_counter()
