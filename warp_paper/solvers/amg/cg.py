@@ -107,14 +107,15 @@ class PreconditionedCG:
                           graph_key, kernels)
 
     def _start(self, hierarchy, vectors, fine, b, x, ext, work) -> Optional[float]:
-        """|b|, and the first residual r = b - K x (None, x = 0, when b = 0: no load on the solved DOFs)."""
+        """|b|, and the first residual r = b - K x (None, x = 0, when b = 0: no load on the solved DOFs).
+        Both are launched before |b| is read, so the host waits for the device once."""
         krylov.dot(b, b, work.s["bb"])
+        fine.apply(x, b, b, Product.RESIDUAL, work.r)
+        krylov.dot(work.r, work.r, work.s["rr"])
         bnorm = _norm(work.s["bb"])
         if bnorm == 0.0:
             x.zero_()
             return None
-        fine.apply(x, b, b, Product.RESIDUAL, work.r)
-        krylov.dot(work.r, work.r, work.s["rr"])
         return bnorm
 
     def _loop(self, iteration, work: CGVectors, bnorm: float, residual: float, graph_key: tuple,
