@@ -455,13 +455,13 @@ def test_the_dof_mask_grows_by_the_appended_dofs_and_follows_a_new_pattern(devic
     solver.solve = lambda system: seen.append(system.pattern) or solve(system)
     grown = 0
     for _ in range(8):
-        held = solver._mask_buffers
-        length = 0 if solver._mask_host is None else solver._mask_host.shape[0]
+        before = solver.dof_mask
         sim.step()
         want = seen[-1].solved.astype(np.int32)  # the flags of the pattern this step solved
-        np.testing.assert_array_equal(solver._mask_host, want)
-        np.testing.assert_array_equal(solver._mask_device.numpy(), want)
-        grown += solver._mask_buffers is held and want.shape[0] > length > 0  # in place, by the appended DOFs
+        np.testing.assert_array_equal(solver.dof_mask, want)
+        np.testing.assert_array_equal(solver.dof_mask_device.numpy(), want)
+        # grown in place by the appended DOFs: the same buffer, more of it
+        grown += before is not None and solver.dof_mask.base is before.base and want.shape[0] > before.shape[0]
     assert len(sim.events) >= 3 and grown >= 2
     assert solver.stats.setups == 1  # the hierarchy's flags were never compared again, nor needed to be
 
@@ -472,8 +472,8 @@ def test_the_dof_mask_grows_by_the_appended_dofs_and_follows_a_new_pattern(devic
     flags[np.flatnonzero(flags)[0]] = False
     other = StiffnessPattern.build(system.tri_nodes, flags.reshape(-1, 2))
     u = solve(replace(system, pattern=other)).node_displacement
-    np.testing.assert_array_equal(solver._mask_host, flags.astype(np.int32))
-    np.testing.assert_array_equal(solver._mask_device.numpy(), flags.astype(np.int32))
+    np.testing.assert_array_equal(solver.dof_mask, flags.astype(np.int32))
+    np.testing.assert_array_equal(solver.dof_mask_device.numpy(), flags.astype(np.int32))
     assert solver.stats.setups == 2 and u.reshape(-1)[~flags].tolist() == [0.0] * int((~flags).sum())
 
 

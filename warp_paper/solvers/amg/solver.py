@@ -120,6 +120,17 @@ class WarpAMGSolver:
         self._params_key: Optional[tuple] = None  # the material values baked into a graph
         self._staging: dict[str, wp.array] = {}
 
+    @property
+    def dof_mask(self) -> Optional[np.ndarray]:
+        """The (2N,) int32 solved-DOF mask of the last solve's pattern on the host (a view of a
+        buffer with spare room, which the DOFs of the next rebuilds grow into), None before one."""
+        return self._mask_host
+
+    @property
+    def dof_mask_device(self) -> Optional[wp.array]:
+        """:attr:`dof_mask` on the solver's device."""
+        return self._mask_device
+
     # -- the interface ---------------------------------------------------------------------
     def notify_topology_changed(self, node_map: NodeMap, touched_nodes: np.ndarray) -> None:
         """Follow a rebuild: a DOF it appended takes its sources' interpolated row of the fine
