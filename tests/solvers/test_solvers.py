@@ -177,7 +177,8 @@ def test_pattern_followed_through_rebuilds_equals_a_fresh_build(monkeypatch):
     fresh build of the rebuilt mesh gives: the same reduced numbering and the same entries."""
     updates = []
     updated = StiffnessPattern.updated
-    monkeypatch.setattr(StiffnessPattern, "updated", lambda self, *a: updates.append(1) or updated(self, *a))
+    monkeypatch.setattr(StiffnessPattern, "updated",
+                        lambda self, *a, **k: updates.append(k.get("appended_only", False)) or updated(self, *a, **k))
     sim = make_scenario("pull-apart", *PAPER_PULL_APART, mesh_grid=12, run_device="cpu").simulator()
     first = sim.model.tri_count
     for _ in range(10):
@@ -191,3 +192,34 @@ def test_pattern_followed_through_rebuilds_equals_a_fresh_build(monkeypatch):
         np.testing.assert_array_equal(pattern.rows, fresh.rows)
         np.testing.assert_array_equal(pattern.cols, fresh.cols)
     assert len(updates) >= 5 and sim.model.tri_count > first  # it tore, and followed the rebuilds
+    # every rebuild only appended nodes: the new pattern read the appended nodes' flags alone
+    assert all(updates), updates
+
+
+def test_a_control_replaced_after_a_rebuild_is_read_whole_by_the_next_pattern(monkeypatch):
+    """After a rebuild the next pattern reads only the appended nodes' flags when the control is
+    the one the rebuild remapped; a control put in its place is compared whole, so a node it
+    fixes leaves the solve."""
+    updates = []
+    updated = StiffnessPattern.updated
+    monkeypatch.setattr(StiffnessPattern, "updated",
+                        lambda self, *a, **k: updates.append(k.get("appended_only", False)) or updated(self, *a, **k))
+    sim = make_scenario("pull-apart", *PAPER_PULL_APART, mesh_grid=12, run_device="cpu").simulator()
+
+    def until_torn():
+        assert any(sim.step().events for _ in range(20)), "the sheet did not tear"
+
+    until_torn()
+    free = np.flatnonzero(~sim.control.node_fixed & sim.next_system().node_solved)
+    assert updates == [True]  # the remapped control: the appended nodes only
+    until_torn()
+    count = len(updates)
+    node = int(free[0])  # a node solved for so far, fixed by the new control
+    fixed, fixed_dof = sim.control.node_fixed.copy(), sim.control.node_fixed_dof.copy()
+    fixed[node], fixed_dof[node] = True, True
+    sim.control = replace(sim.control, node_fixed=fixed, node_fixed_dof=fixed_dof)
+    pattern = sim.next_system().pattern
+    assert updates[count:] == [False]  # compared whole: the flag that changed makes a fresh build
+    assert pattern.dof_free[2 * node] == -1 and pattern.dof_free[2 * node + 1] == -1
+    fresh = StiffnessPattern.build(sim.model.tri_nodes, sim.next_system().node_solved[:, None] & ~fixed_dof)
+    np.testing.assert_array_equal(pattern.dof_free, fresh.dof_free)

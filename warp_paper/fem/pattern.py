@@ -105,9 +105,11 @@ class StiffnessPattern:
         pattern._fill(tri_nodes, np.arange(len(tri_nodes)))
         return pattern
 
-    def updated(self, tri_nodes: np.ndarray, node_solved: np.ndarray, changed: np.ndarray) -> "StiffnessPattern":
+    def updated(self, tri_nodes: np.ndarray, node_solved: np.ndarray, changed: np.ndarray,
+                appended_only: bool = False) -> "StiffnessPattern":
         """The pattern after a rebuild that changed or appended the triangles ``changed``
-        (``node_solved`` as in :meth:`build`).
+        (``node_solved`` as in :meth:`build`; with ``appended_only``, the flags of the nodes
+        appended since this pattern alone, the caller vouching that the old nodes keep theirs).
 
         Incremental (the cost of the change) when every old node keeps its solved flag, as when a
         rebuild only appends nodes: the old DOFs keep their reduced indices and the appended ones
@@ -115,15 +117,18 @@ class StiffnessPattern:
         pattern has one successor).
         """
         dof_solved = _dof_mask(node_solved)
-        n_old, n_new = self.node_count, dof_solved.shape[0] // 2
-        if n_new < n_old or not np.array_equal(dof_solved[: 2 * n_old], self.solved[: 2 * n_old]):
-            return self.build(tri_nodes, dof_solved.reshape(-1, 2))
+        n_old = self.node_count
+        if appended_only:
+            n_new, tail = n_old + dof_solved.shape[0] // 2, dof_solved
+        else:
+            n_new, tail = dof_solved.shape[0] // 2, dof_solved[2 * n_old:]
+            if n_new < n_old or not np.array_equal(dof_solved[: 2 * n_old], self.solved[: 2 * n_old]):
+                return self.build(tri_nodes, dof_solved.reshape(-1, 2))
         held = self.buffers
         rows, cols, dof_buf, solved_buf = held.rows, held.cols, held.dof_free, held.solved
         if dof_buf.shape[0] < 2 * n_new:
             grow = max(2 * n_new, dof_buf.shape[0] * 3 // 2)
             dof_buf, solved_buf = np.resize(dof_buf, grow), np.resize(solved_buf, grow)
-        tail = dof_solved[2 * n_old:]
         k = int(np.count_nonzero(tail))
         solved_buf[2 * n_old: 2 * n_new] = tail
         dof_buf[2 * n_old: 2 * n_new] = -1

@@ -478,10 +478,10 @@ class Simulator:
         # A node's row changes when one of its triangles changed, or when it was cut (its source).
         touched = np.unique(np.concatenate([model.tri_nodes[changed.astype(np.int64)].ravel(),
                                             node_map.node_source.ravel()]))
-        self.control = self.control.remapped(node_map)
+        control, self.control = self.control, self.control.remapped(node_map)
         self.solver.notify_topology_changed(node_map, touched)
         self.mesh.update_topology(model.tri_nodes, changed, model.node_count, touched)
-        self.topology.rebuilt(model, node_map, changed, touched, self.mesh)
+        self.topology.rebuilt(model, node_map, changed, touched, self.mesh, control, self.control)
         return node_map, events
 
     # -- runs ------------------------------------------------------------------------------------

@@ -3,8 +3,9 @@
 A step reuses the stiffness pattern, the per-node toughness, the pieces and the nodes in the
 solve while the topology stands. A rebuild (:meth:`TopologyCache.rebuilt`) clears what it
 invalidates and follows what it can: the pattern is updated for the triangles the rebuild changed
-(by the next step), and the pieces are followed through the cut without a global search
-(docs/method.md section 12).
+(by the next step), reading the solved flags of the appended nodes alone when the old nodes keep
+theirs (the pieces followed, the control the rebuild's remap), and the pieces are followed
+through the cut without a global search (docs/method.md section 12).
 """
 
 from __future__ import annotations
@@ -45,6 +46,10 @@ class TopologyCache:
         self._pattern: Optional[StiffnessPattern] = None  # the last pattern built
         self._pattern_current = False
         self._changed_tris: Optional[np.ndarray] = None  # triangles changed or appended since it was built
+        self._pattern_control: Optional[Control] = None  # the control the last pattern was made for
+        # The control whose fixed DOFs, with node_solved, keep the last pattern's flags on its nodes
+        # (set by rebuilds that only appended nodes): the next pattern then reads the appended ones.
+        self._kept_flags_control: Optional[Control] = None
 
     def piece_labels(self, model: Model) -> np.ndarray:
         """(N,) piece of each node: followed through the last rebuild when possible, else from a
@@ -62,19 +67,29 @@ class TopologyCache:
         """The stiffness pattern of the nodes solved for, updated incrementally for the triangles
         the rebuilds changed."""
         if not self._pattern_current:
-            solve_mask = node_solved[:, None] & ~control.node_fixed_dof  # per DOF: a roller solves one
-            if self._pattern is None or self._changed_tris is None:
+            last = self._pattern
+            if last is None or self._changed_tris is None:
+                solve_mask = node_solved[:, None] & ~control.node_fixed_dof  # per DOF: a roller solves one
                 self._pattern = StiffnessPattern.build(model.tri_nodes, solve_mask)
+            elif control is self._kept_flags_control:  # the old nodes keep their flags: the appended ones only
+                n = last.node_count
+                tail = node_solved[n:, None] & ~control.node_fixed_dof[n:]
+                self._pattern = last.updated(model.tri_nodes, tail, self._changed_tris, appended_only=True)
             else:
-                self._pattern = self._pattern.updated(model.tri_nodes, solve_mask, self._changed_tris)
-            self._pattern_current, self._changed_tris = True, None
+                solve_mask = node_solved[:, None] & ~control.node_fixed_dof
+                self._pattern = last.updated(model.tri_nodes, solve_mask, self._changed_tris)
+            self._pattern_current, self._changed_tris, self._kept_flags_control = True, None, None
+            self._pattern_control = control
         return self._pattern
 
     def rebuilt(self, model: Model, node_map: NodeMap, changed: np.ndarray, touched: np.ndarray,
-                mesh: DeviceMesh) -> None:
+                mesh: DeviceMesh, control: Optional[Control] = None, remapped: Optional[Control] = None) -> None:
         """Follow a rebuild that made ``model``, changed (or appended) the triangles ``changed``
         and touched the nodes ``touched``; ``mesh`` (brought up to date first) gives the corner
-        table the pieces are followed through."""
+        table the pieces are followed through. ``remapped``: ``control`` (the one before the
+        rebuild) remapped through it (Control.remapped, which keeps the old nodes' fixed DOFs)."""
+        held = self._pattern_control if self._pattern_current else self._kept_flags_control
+        carried = self._pattern is not None and remapped is not None and control is held
         self.version += 1
         if touched.size:
             self.stiffness_version += 1
@@ -94,5 +109,7 @@ class TopologyCache:
             # fixed nodes only grew in number: every node keeps its flag, new ones their source's.
             self.node_solved = np.concatenate([self.node_solved, self.node_solved[node_map.node_source[:, 0]]])
         else:
-            self.node_solved = None
+            self.node_solved, carried = None, False
+        # node_solved and the control's fixed DOFs keep the old nodes' values: so do the pattern's flags
+        self._kept_flags_control = remapped if carried else None
         self.piece = labels
