@@ -32,8 +32,7 @@ from ..types import linalg
 
 __all__ = ["Product", "CHUNK", "fine_apply", "fine_diagonal", "csr_apply", "sell_layout", "default_layout",
            "DeviceMatrix",
-           "dense_apply", "scale", "dot", "cg_step", "cg_direction", "zero_unmasked", "copy_scalar", "cg_arm",
-           "cg_continue", "gram3",
+           "dense_apply", "scale", "dot", "cg_step", "cg_direction", "zero_unmasked", "copy_scalar", "gram3",
            "combine3"]
 
 CHUNK = 1024
@@ -307,25 +306,6 @@ def _zero_unmasked_kernel(v: wp.array(dtype=f64), mask: wp.array(dtype=wp.int32)
 @wp.kernel
 def _copy_scalar_kernel(src: wp.array(dtype=f64), dst: wp.array(dtype=f64)):
     dst[0] = src[0]
-
-
-@wp.kernel
-def _cg_arm_kernel(count: wp.array(dtype=wp.int32), go: wp.array(dtype=wp.int32), start: wp.int32):
-    count[0] = start
-    go[0] = wp.int32(1)
-
-
-@wp.kernel
-def _cg_continue_kernel(rr: wp.array(dtype=f64), bb: wp.array(dtype=f64), rtol: f64, limit: wp.int32,
-                        count: wp.array(dtype=wp.int32), go: wp.array(dtype=wp.int32)):
-    k = count[0] + 1
-    count[0] = k
-    # On while not converged and below the limit: sqrt(rr) / sqrt(bb), as the host computes the
-    # relative residual (IEEE square roots and division: the same bits), so that both agree on where
-    # the loop stopped. A NaN compares false: the loop stops, for the caller to report.
-    go[0] = wp.int32(0)
-    if wp.sqrt(rr[0]) / wp.sqrt(bb[0]) > rtol and k < limit:
-        go[0] = wp.int32(1)
 
 
 @wp.kernel
@@ -604,17 +584,6 @@ def zero_unmasked(v, mask) -> None:
 def copy_scalar(src, dst) -> None:
     """dst[0] = src[0] on the device."""
     wp.launch(_copy_scalar_kernel, dim=1, inputs=[src, dst], device=dst.device)
-
-
-def cg_arm(count, go, start: int) -> None:
-    """count[0] = start, go[0] = 1: a device-side CG loop (:func:`cg_continue`) about to run."""
-    wp.launch(_cg_arm_kernel, dim=1, inputs=[count, go, wp.int32(start)], device=go.device)
-
-
-def cg_continue(rr, bb, rtol: float, limit: int, count, go) -> None:
-    """After a CG iteration on the device: count[0] += 1, and go[0] = 1 while |r| / |b| > rtol
-    (rr = |r|^2, bb = |b|^2) and count < limit, else 0 (the condition of a captured while loop)."""
-    wp.launch(_cg_continue_kernel, dim=1, inputs=[rr, bb, f64(rtol), wp.int32(limit), count, go], device=go.device)
 
 
 def gram3(v, kv, b, out) -> None:

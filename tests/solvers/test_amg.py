@@ -291,19 +291,16 @@ def test_a_zero_load_keeps_the_warm_start_and_sets_nothing_up(rng):
     assert solver.stats.last_iterations == plain.stats.last_iterations
 
 
-@pytest.mark.parametrize("loop_graph", [True, False])
-def test_cg_graph_is_replayed_until_a_rebuild_and_then_recaptured_without_an_eager_iteration(loop_graph):
-    """The GPU's graph paths, run on the CPU (Warp captures CPU graphs, conditional nodes too):
-    the whole loop in one graph, or one iteration replayed (a driver without conditional nodes).
-    The same results as eager iterations, one capture while nothing changes, and after each
-    rebuild a capture without an eager iteration once the kernels are loaded."""
+def test_cg_graph_is_replayed_until_a_rebuild_and_then_recaptured_without_an_eager_iteration():
+    """The GPU's graph path, run on the CPU (Warp captures CPU graphs too): the same results as
+    eager iterations, one capture while nothing changes, and after each rebuild a capture
+    without an eager iteration once the kernels are loaded."""
     sc = make_scenario("pull-apart", *PAPER_PULL_APART, mesh_grid=16, run_device="cpu")
     runs = {}
     for use_graph in (False, True):
         np.random.seed(0)  # PyAMG's spectral radius estimate starts from a random vector
         sim = Simulator(sc.model, sc.control, replace(sc.run, solver="warp-amg", device="cpu"))
-        assert sim.solver.cg.loop_graph  # a CPU capture records conditional nodes
-        sim.solver.cg.settings.use_graph, sim.solver.cg.loop_graph = use_graph, loop_graph
+        sim.solver.cg.settings.use_graph = use_graph
         runs[use_graph] = (sim, [sim.step() for _ in range(6)])
     (_, eager), (sim, graphed) = runs[False], runs[True]
     assert sum(bool(r.events) for r in graphed) >= 4
@@ -323,24 +320,6 @@ def test_cg_graph_is_replayed_until_a_rebuild_and_then_recaptured_without_an_eag
             sim.mesh, system.node_position, system.tri_nodes, system.material, system.element, u))
         assert np.linalg.norm(residual) <= 1e-8 * np.linalg.norm(loaded.rhs)
     assert stats.captures == held
-
-
-def test_cg_loop_condition_counts_and_stops_at_convergence_the_limit_or_a_nan(device):
-    count, go = wp.zeros(1, dtype=wp.int32, device=device), wp.zeros(1, dtype=wp.int32, device=device)
-
-    def step(rr: float, bb: float, limit: int = 10) -> tuple:
-        krylov.cg_continue(wp.array([rr], dtype=wp.float64, device=device),
-                           wp.array([bb], dtype=wp.float64, device=device), 1e-3, limit, count, go)
-        return int(count.numpy()[0]), int(go.numpy()[0])
-
-    krylov.cg_arm(count, go, 3)
-    assert (int(count.numpy()[0]), int(go.numpy()[0])) == (3, 1)
-    assert step(4e-6, 1.0) == (4, 1)  # |r| / |b| = 2e-3 > 1e-3: on
-    rtol_exactly = (1e-3 * 7.0) ** 2  # |r| / |b| = 1e-3 in the host's arithmetic: converged
-    assert float(np.sqrt(rtol_exactly)) / float(np.sqrt(49.0)) <= 1e-3
-    assert step(rtol_exactly, 49.0) == (5, 0)
-    assert step(4e-6, 1.0, limit=6) == (6, 0)  # the limit
-    assert step(float("nan"), 1.0) == (7, 0)  # a NaN stops the loop, for the caller to report
 
 
 @pytest.mark.parametrize("sweeps,precision", [(1, "float32"), (3, "float32"), (1, "float64")])

@@ -1,11 +1,7 @@
 """warp-amg's conjugate-gradient loop on the device, preconditioned by the V-cycle.
 
 CG keeps alpha, beta and the residual norm on the device, so an iteration needs no host
-synchronisation: on a GPU the whole loop is captured as one CUDA graph, a conditional while node
-around an iteration and a one-thread kernel that counts it and decides whether to go on
-(:func:`krylov.cg_continue`), so that a solve launches the graph once and reads the iteration count
-and the residual once, and stops at the iteration that converged. Where the driver has no
-conditional nodes (CUDA below 12.4) one iteration is captured instead and replayed, the host reading
+synchronisation: on a GPU one iteration is captured as a CUDA graph and replayed, the host reading
 the residual every ``check_every`` iterations. A graph reads its arrays by address, so it is
 replayed only while nothing it reads was reallocated (the work vectors drop it when they are) and
 its key (:meth:`PreconditionedCG.graph_key`) is unchanged.
@@ -35,9 +31,8 @@ _SCALARS = ("rz", "rz_new", "pap", "rr", "bb")
 @dataclass
 class CGSettings:
     """rtol: stop at |b - K u| <= rtol |b|. max_iterations: per loop. check_every: iterations
-    between residual checks where a graph of one iteration is replayed (no conditional nodes).
-    use_graph: capture the loop (or an iteration) and replay it. sweeps: the V-cycle's fine-level
-    sweeps each side."""
+    between residual checks when graphs replay. use_graph: capture and replay an iteration.
+    sweeps: the V-cycle's fine-level sweeps each side."""
 
     rtol: float
     max_iterations: int
@@ -74,10 +69,6 @@ class PreconditionedCG:
         self.graph = None
         self._graph_key: Optional[tuple] = None
         self._loaded: Optional[tuple] = None  # the kernel set whose modules an eager iteration has loaded
-        # The whole loop in one graph where the device has conditional nodes (a CPU capture records them)
-        self.loop_graph = device.is_cpu or wp.is_conditional_graph_supported()
-        self._count = wp.zeros(1, dtype=wp.int32, device=device)  # the loop graph's iteration count
-        self._go = wp.zeros(1, dtype=wp.int32, device=device)  # and its condition
 
     def drop_graph(self) -> None:
         """Forget the captured iteration (an array it reads was reallocated)."""
@@ -130,8 +121,6 @@ class PreconditionedCG:
     def _loop(self, iteration, work: CGVectors, bnorm: float, residual: float, graph_key: tuple,
               kernels: tuple) -> tuple:
         settings = self.settings
-        if settings.use_graph and self.loop_graph:
-            return self._loop_graph(iteration, work, bnorm, residual, graph_key, kernels)
         iters = 0
         while iters < settings.max_iterations:
             if settings.use_graph and self.graph is not None and self._graph_key == graph_key:
@@ -154,35 +143,6 @@ class PreconditionedCG:
             if not residual > settings.rtol:  # converged, or NaN (reported by the caller)
                 break
         return iters, residual
-
-    def _loop_graph(self, iteration, work: CGVectors, bnorm: float, residual: float, graph_key: tuple,
-                    kernels: tuple) -> tuple:
-        """The loop as one graph (module docstring): captured when its key changed (after an eager
-        iteration that loads the kernels' modules, the first time they are launched), then
-        launched from the iterations done so far; one read of the count and the residual."""
-        settings, iters, rr = self.settings, 0, work.s["rr"]
-        if self.graph is None or self._graph_key != graph_key:
-            if self._loaded != kernels:
-                iteration()  # eager: loads the kernels' modules before a capture
-                iters, self._loaded = 1, kernels
-                self.stats.eager_iterations += 1
-                residual = _norm(rr) / bnorm
-                if not residual > settings.rtol or iters >= settings.max_iterations:
-                    return iters, residual
-
-            def body():
-                iteration()
-                krylov.cg_continue(rr, work.s["bb"], settings.rtol, settings.max_iterations, self._count, self._go)
-
-            t0 = time.perf_counter()
-            with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
-                wp.capture_while(self._go, body)
-            self.graph, self._graph_key = capture.graph, graph_key
-            self.stats.captures += 1
-            self.stats.last_phases["capture"] += time.perf_counter() - t0
-        krylov.cg_arm(self._count, self._go, iters)
-        wp.capture_launch(self.graph)
-        return int(self._count.numpy()[0]), _norm(rr) / bnorm
 
     def iteration(self, hierarchy: Hierarchy, vectors: DeviceVectors, fine: FineLevel, x: wp.array, work: CGVectors,
                    ext) -> None:
