@@ -194,6 +194,7 @@ def test_lower_matrix_follows_rebuilds_as_a_fresh_build(rng):
         assert dataclasses.replace(pattern).parent is None
         np.testing.assert_array_equal(lower.slot, compared.slot)
         np.testing.assert_array_equal(lower.apart, compared.apart)
+        np.testing.assert_array_equal(lower.apart, np.flatnonzero(lower.slot == lower.slots))  # kept incrementally
         np.testing.assert_array_equal(lower.indices, compared.indices)
         dense = pattern.to_scipy(values).toarray()
         n = pattern.free_count

@@ -38,12 +38,31 @@ class LowerMatrix:
         ordered = key[order]
         first = np.ones(ordered.size, dtype=bool)
         first[1:] = ordered[1:] != ordered[:-1]
-        self.slot = np.empty(key.size, dtype=np.int64)
-        self.slot[order] = np.cumsum(first) - 1
-        self._rows, self._cols = pattern.rows.copy(), pattern.cols.copy()
+        slot = np.empty(key.size, dtype=np.int64)
+        slot[order] = np.cumsum(first) - 1
+        # The entries' rows, cols and slots, views of buffers with spare room for the entries the
+        # rebuilds append (a rebuild then writes only what it changed or appended)
+        self._buffers = tuple(np.empty(max(16, key.size * 5 // 4), dtype=a.dtype)
+                              for a in (pattern.rows, pattern.cols, slot))
+        self._take(key.size, pattern.rows, pattern.cols, slot)
         self.apart = np.zeros(0, dtype=np.int64)
         self.followed = pattern.serial  # the serial of the pattern followed last
         self._structure(ordered[first], pattern.free_count)
+
+    def _take(self, m: int, rows: np.ndarray, cols: np.ndarray, slot: np.ndarray, start: int = 0) -> None:
+        """Hold m entries: ``rows``, ``cols`` and ``slot`` (entries start to m) written into the
+        buffers (grown by half when too small, the first ``start`` kept), the first m viewed."""
+        if self._buffers[0].shape[0] < m:
+            grow = max(m, self._buffers[0].shape[0] * 3 // 2)
+            held = []
+            for buf in self._buffers:
+                bigger = np.empty(grow, dtype=buf.dtype)
+                bigger[:start] = buf[:start]
+                held.append(bigger)
+            self._buffers = tuple(held)
+        for buf, a in zip(self._buffers, (rows, cols, slot)):
+            buf[start:m] = a
+        self._rows, self._cols, self.slot = (buf[:m] for buf in self._buffers)
 
     def _structure(self, keys: np.ndarray, n: int) -> None:
         """CSC structure of the sorted unique ``keys`` over ``n`` columns."""
@@ -93,15 +112,15 @@ class LowerMatrix:
         if changed.size == 0:
             return
         if m > m_old:
-            self._rows = np.concatenate([self._rows, rows[m_old:]])
-            self._cols = np.concatenate([self._cols, cols[m_old:]])
-            self.slot = np.concatenate([self.slot, np.zeros(m - m_old, dtype=np.int64)])
+            self._take(m, rows[m_old:], cols[m_old:], np.zeros(m - m_old, dtype=np.int64), start=m_old)
         self._rows[changed], self._cols[changed] = rows[changed], cols[changed]
         key = cols[changed].astype(np.int64) * KEY + rows[changed]
         at = np.minimum(np.searchsorted(self._keys, key), self.slots - 1)
         held = self._keys[at] == key
         self.slot[changed] = np.where(held, at, self.slots)
-        self.apart = np.flatnonzero(self.slot == self.slots)
+        # Kept apart: those that were and did not change, and the changed ones without a slot
+        # (sorted, as np.flatnonzero(self.slot == self.slots) over every entry would give them)
+        self.apart = np.union1d(self.apart[~np.isin(self.apart, changed)], changed[~held])
 
     @property
     def apart_count(self) -> int:
