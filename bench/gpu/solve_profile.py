@@ -67,7 +67,7 @@ def hierarchy_products(solver, system, device, t) -> list:
     return rows
 
 
-DENSE_LANES = (0, 32, 64, 128)
+LANE_COUNTS = (0, 32, 64, 128)
 
 
 def coarse_dense_graph(hierarchy, device, t, launches: int = 50) -> dict:
@@ -80,7 +80,7 @@ def coarse_dense_graph(hierarchy, device, t, launches: int = 50) -> dict:
     out = wp.zeros(a.shape[0], dtype=wp.float64, device=device)
     want = a.numpy() @ v.numpy()
     rows = {}
-    for lanes in DENSE_LANES:
+    for lanes in LANE_COUNTS:
         krylov.dense_apply(a, v, out, lanes=lanes)  # loads the kernel outside the capture
         err = float(np.abs(out.numpy() - want).max() / max(np.abs(want).max(), 1e-300))
         with wp.ScopedCapture(device=device, force_module_load=False) as cap:

@@ -465,27 +465,32 @@ class DeviceMatrix:
     def __init__(self, M, device, dtype=np.float64, layout: str | None = None):
         M = M.tocsr()
         M.sort_indices()
-        device = wp.get_device(device)
-        self.shape, self.nnz = M.shape, int(M.nnz)
-        rows = M.shape[0]
+        shape, rows = M.shape, M.shape[0]
         if layout is None:
-            layout = default_layout(rows, M.nnz, device.is_cuda)
+            layout = default_layout(rows, M.nnz, wp.get_device(device).is_cuda)
         if layout not in LAYOUTS:
             raise ValueError(f"DeviceMatrix layout must be one of {', '.join(LAYOUTS)}, got {layout!r}")
-        self.layout = layout
-        wdtype = wp.float32 if np.dtype(dtype) == np.float32 else wp.float64
-        self.rows = None
+        nonempty = None
         if layout == "rows":
             nonempty = np.flatnonzero(np.diff(M.indptr))
-            self.rows = wp.array(nonempty.astype(np.int32), dtype=wp.int32, device=device)
             M = M[nonempty]
         if layout == "sell":
             ptr, indices, data = sell_layout(M.indptr, M.indices, M.data, dtype)
         else:
-            ptr, indices, data = M.indptr.astype(np.int32), M.indices.astype(np.int32), M.data.astype(dtype)
-        self.ptr = wp.array(ptr, dtype=wp.int32, device=device)
-        self.indices = wp.array(indices, dtype=wp.int32, device=device)
-        self.data = wp.array(data, dtype=wdtype, device=device)
+            ptr, indices, data = M.indptr, M.indices, M.data
+        self._store(shape, M.nnz, layout, nonempty, ptr, indices, data, device, dtype)
+
+    def _store(self, shape: tuple, nnz: int, layout: str, nonempty, ptr, indices, data, device, dtype) -> None:
+        """Hold the arrays of ``layout`` on ``device`` (``nonempty``: the stored rows' numbers, for
+        'rows'), the values as ``dtype``."""
+        device = wp.get_device(device)
+        self.shape, self.nnz, self.layout = shape, int(nnz), layout
+        # (no host copy where an array has its stored type already: the set-up's peak memory)
+        self.rows = None if nonempty is None else wp.array(nonempty.astype(np.int32), dtype=wp.int32, device=device)
+        self.ptr = wp.array(ptr.astype(np.int32, copy=False), dtype=wp.int32, device=device)
+        self.indices = wp.array(indices.astype(np.int32, copy=False), dtype=wp.int32, device=device)
+        wdtype = wp.float32 if np.dtype(dtype) == np.float32 else wp.float64
+        self.data = wp.array(data.astype(dtype, copy=False), dtype=wdtype, device=device)
         self.stored = int(data.shape[0])  # entries held, padding included
 
     @classmethod
@@ -495,18 +500,12 @@ class DeviceMatrix:
         restriction of a rebuild's appended DOFs has a row per coarse DOF, few of them nonempty,
         and is made again at each tear)."""
         M = M.tocoo()
-        device = wp.get_device(device)
         order = np.lexsort((M.row, M.col))  # M' row by row, each row's columns ascending
         col, row, data = M.col[order], M.row[order], M.data[order]
         nonempty, start = np.unique(col, return_index=True)
         self = cls.__new__(cls)
-        self.shape, self.nnz, self.layout = (M.shape[1], M.shape[0]), int(M.nnz), "rows"
-        self.rows = wp.array(nonempty.astype(np.int32), dtype=wp.int32, device=device)
-        self.ptr = wp.array(np.append(start, col.shape[0]).astype(np.int32), dtype=wp.int32, device=device)
-        self.indices = wp.array(row.astype(np.int32), dtype=wp.int32, device=device)
-        wdtype = wp.float32 if np.dtype(dtype) == np.float32 else wp.float64
-        self.data = wp.array(data.astype(dtype), dtype=wdtype, device=device)
-        self.stored = int(data.shape[0])
+        self._store((M.shape[1], M.shape[0]), M.nnz, "rows", nonempty, np.append(start, col.shape[0]), row, data,
+                    device, dtype)
         return self
 
     def apply(self, v, b, w, mode: Product, out) -> None:

@@ -173,6 +173,8 @@ def test_transpose_rows_is_the_compressed_transpose_made_from_the_entries(device
     # 9 appended rows over 4000 coarse DOFs (a rebuild's P_ext), one of them empty (an unsolved DOF)
     P = sp.random(9, 4000, density=0.006, random_state=np.random.RandomState(5), format="csr")
     P = sp.csr_matrix(P.multiply(np.arange(9)[:, None] != 4))
+    P.eliminate_zeros()  # row 4 holds no entry, as diags(tail) @ ext leaves the unsolved DOFs' rows
+    assert P.indptr[5] == P.indptr[4]
     M = krylov.DeviceMatrix.transpose_rows(P, device, dtype=dtype)
     want = krylov.DeviceMatrix(P.T, device, dtype=dtype, layout="rows")
     assert M.shape == (4000, 9) and M.layout == "rows" and M.nnz == want.nnz == P.nnz
@@ -450,20 +452,23 @@ def test_tearing_run_matches_cholmod_and_keeps_its_hierarchy(device, mode):
 def test_the_dof_mask_grows_by_the_appended_dofs_and_follows_a_new_pattern(device):
     sc = make_scenario("pull-apart", *PAPER_PULL_APART, run_device=device, mesh_grid=16)
     sim = Simulator(sc.model, sc.control, replace(sc.run, solver="warp-amg", device=device))
-    solver, seen = sim.solver, []
+    solver, seen, compared = sim.solver, [], []
     solve = solver.solve
     solver.solve = lambda system: seen.append(system.pattern) or solve(system)
     grown = 0
-    for _ in range(8):
+    for i in range(8):
         before = solver.dof_mask
         sim.step()
+        if i == 0:  # the hierarchy of the first solve: count its comparisons of the flags from here on
+            compatible = solver.hierarchy.compatible
+            solver.hierarchy.compatible = lambda mask: compared.append(1) or compatible(mask)
         want = seen[-1].solved.astype(np.int32)  # the flags of the pattern this step solved
         np.testing.assert_array_equal(solver.dof_mask, want)
         np.testing.assert_array_equal(solver.dof_mask_device.numpy(), want)
         # grown in place by the appended DOFs: the same buffer, more of it
         grown += before is not None and solver.dof_mask.base is before.base and want.shape[0] > before.shape[0]
     assert len(sim.events) >= 3 and grown >= 2
-    assert solver.stats.setups == 1  # the hierarchy's flags were never compared again, nor needed to be
+    assert solver.stats.setups == 1 and not compared  # the hierarchy's flags were never compared again
 
     # A pattern that is no successor (a DOF taken out of the solve) gets a mask of its own, and
     # the hierarchy built for the old flags is set up afresh

@@ -220,6 +220,6 @@ def test_a_control_replaced_after_a_rebuild_is_read_whole_by_the_next_pattern(mo
     sim.control = replace(sim.control, node_fixed=fixed, node_fixed_dof=fixed_dof)
     pattern = sim.next_system().pattern
     assert updates[count:] == [False]  # compared whole: the flag that changed makes a fresh build
-    assert pattern.dof_free[2 * node] == -1 and pattern.dof_free[2 * node + 1] == -1
+    assert pattern.parent is None and pattern.dof_free[2 * node] == -1 and pattern.dof_free[2 * node + 1] == -1
     fresh = StiffnessPattern.build(sim.model.tri_nodes, sim.next_system().node_solved[:, None] & ~fixed_dof)
     np.testing.assert_array_equal(pattern.dof_free, fresh.dof_free)

@@ -48,7 +48,8 @@ class TopologyCache:
         self._changed_tris: Optional[np.ndarray] = None  # triangles changed or appended since it was built
         self._pattern_control: Optional[Control] = None  # the control the last pattern was made for
         # The control whose fixed DOFs, with node_solved, keep the last pattern's flags on its nodes
-        # (set by rebuilds that only appended nodes): the next pattern then reads the appended ones.
+        # (set by a rebuild whose pieces were followed, node_solved carried, and whose control was the
+        # last pattern's, remapped): the next pattern then reads the appended nodes' flags alone.
         self._kept_flags_control: Optional[Control] = None
 
     def piece_labels(self, model: Model) -> np.ndarray:
@@ -71,7 +72,8 @@ class TopologyCache:
             if last is None or self._changed_tris is None:
                 solve_mask = node_solved[:, None] & ~control.node_fixed_dof  # per DOF: a roller solves one
                 self._pattern = StiffnessPattern.build(model.tri_nodes, solve_mask)
-            elif control is self._kept_flags_control:  # the old nodes keep their flags: the appended ones only
+            elif control is self._kept_flags_control and node_solved is self.node_solved:
+                # the old nodes keep their flags: the appended ones only
                 n = last.node_count
                 tail = node_solved[n:, None] & ~control.node_fixed_dof[n:]
                 self._pattern = last.updated(model.tri_nodes, tail, self._changed_tris, appended_only=True)
@@ -89,7 +91,7 @@ class TopologyCache:
         table the pieces are followed through. ``remapped``: ``control`` (the one before the
         rebuild) remapped through it (Control.remapped, which keeps the old nodes' fixed DOFs)."""
         held = self._pattern_control if self._pattern_current else self._kept_flags_control
-        carried = self._pattern is not None and remapped is not None and control is held
+        carried = self._pattern is not None and None not in (control, remapped) and control is held
         self.version += 1
         if touched.size:
             self.stiffness_version += 1

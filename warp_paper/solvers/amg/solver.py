@@ -122,8 +122,9 @@ class WarpAMGSolver:
 
     @property
     def dof_mask(self) -> Optional[np.ndarray]:
-        """The (2N,) int32 solved-DOF mask of the last solve's pattern on the host (a view of a
-        buffer with spare room, which the DOFs of the next rebuilds grow into), None before one."""
+        """The (2N,) int32 solved-DOF mask of the last solve that ran CG, on the host (a view of a
+        buffer with spare room, which the DOFs of the next rebuilds grow into; a copy when
+        :meth:`fine_level` was given a mask of its own), None before one."""
         return self._mask_host
 
     @property
@@ -186,7 +187,7 @@ class WarpAMGSolver:
         t0 = time.perf_counter()
         solved = pattern.solved  # the pattern's own flags (reduce and expand read them too)
         mask = self._mask_for(pattern)
-        if self._stale or self.hierarchy is None or not self._fits(mask):
+        if self._stale or self.hierarchy is None or not self._serves(mask):
             self._setup(system, mask)
         fine = self.fine_level(system, mask)
         ext = self._appended(mask)
@@ -256,8 +257,8 @@ class WarpAMGSolver:
         """The (2N,) int32 mask of ``pattern``'s solved DOFs, on the host (returned) and on the
         device (``_mask_device``): kept while the pattern is the one it was made for; for its
         incremental successor (``pattern.parent``: the old DOFs keep their flags) grown by the
-        appended DOFs alone, in spare room of both copies; else made afresh. A new mask drops the
-        CG graph (the kernels read it)."""
+        appended DOFs alone, in spare room of both copies; else made afresh. A mask of new size or
+        content drops the CG graph (the kernels read it)."""
         solved, n = pattern.solved, pattern.solved.shape[0]
         if self._mask_serial is not None and pattern.serial == self._mask_serial:
             return self._mask_host
@@ -274,14 +275,18 @@ class WarpAMGSolver:
             host, dev = held
             host[old:n] = solved[old:]
             wp.copy(dev, wp.array(host[old:n], dtype=wp.int32, device="cpu"), dest_offset=old, count=n - old)
+        else:  # a successor without new DOFs: the same mask, the same memory
+            self._mask_serial = pattern.serial
+            return self._mask_host
         self._mask_host, self._mask_device = held[0][:n], held[1][:n]
         self._mask_serial = pattern.serial
         self.cg.drop_graph()
         return self._mask_host
 
-    def _fits(self, mask: np.ndarray) -> bool:
-        """Whether the hierarchy serves the mask ``mask`` (:meth:`Hierarchy.compatible`); without
-        comparing the flags while the solver's mask only grew since the set-up."""
+    def _serves(self, mask: np.ndarray) -> bool:
+        """Whether the hierarchy serves the mask ``mask`` (:meth:`Hierarchy.compatible`), without
+        comparing the flags while the solver's mask only grew since the set-up; notes whether it
+        did grow from the set-up's, for the next solve."""
         hierarchy = self.hierarchy
         if self._mask_extends_setup and mask is self._mask_host:
             return len(hierarchy.levels) > 1 or hierarchy.mask.shape[0] == mask.shape[0]
