@@ -173,3 +173,30 @@ def test_the_solver_table_reaches_the_solver():
     sim.step()
     sim.drop_solver_cache()  # a checkpoint's fresh solver keeps the options
     assert sim.solver.refactor_below == 0
+
+
+@pytest.mark.parametrize("solver", ["cholmod", "warp-amg"])
+def test_a_control_put_in_place_is_read_by_the_next_step(solver):
+    """A control replaced between steps (no rebuild in between) is read whole: a node it fixes
+    leaves the solve at once and stays put; a control of another node count is refused."""
+    from dataclasses import replace
+
+    from warp_paper.errors import InputError
+
+    sim = make_scenario("pull-apart", *PAPER_PULL_APART, mesh_grid=12, run_device="cpu", run_solver=solver,
+                        material_tau=1e30).simulator()
+    sim.step()
+    sim.step()  # no tear: the pattern is current
+    node = int(np.flatnonzero(~sim.control.node_fixed & (np.abs(sim.state.node_displacement).sum(axis=1) > 0))[0])
+    fixed, fixed_dof = sim.control.node_fixed.copy(), sim.control.node_fixed_dof.copy()
+    fixed[node], fixed_dof[node] = True, True
+    sim.control = replace(sim.control, node_fixed=fixed, node_fixed_dof=fixed_dof)
+    pattern = sim.next_system().pattern
+    assert pattern.dof_free[2 * node] == -1 and pattern.dof_free[2 * node + 1] == -1
+    record = sim.step()
+    assert record.state.node_displacement[node].tolist() == [0.0, 0.0]
+    assert record.node_fixed[node]
+    other = make_scenario("pull-apart", *PAPER_PULL_APART, mesh_grid=8, run_device="cpu").control
+    with pytest.raises(InputError, match="control has .* nodes, the model"):
+        sim.control = other
+    assert sim.control.node_fixed[node]  # the refused control left the current one in place

@@ -193,6 +193,23 @@ class Simulator:
         self.drag: Optional[tuple] = None
         self.pending_load: Optional[float] = None  # the load of the last event of a step stopped at its cap
 
+    @property
+    def control(self) -> Control:
+        """What drives the sheet. A control put in its place (``sim.control = replace(sim.control,
+        ...)``: a node newly fixed, another load) is read whole by the next step: the nodes in the
+        solve and the stiffness pattern are derived from it anew (the pieces stand). InputError for
+        one of another node count or with no fixed DOF."""
+        return self._control
+
+    @control.setter
+    def control(self, control: Control) -> None:
+        if control.node_count != self.model.node_count:
+            raise InputError(f"control has {control.node_count} nodes, the model {self.model.node_count}")
+        if not control.node_fixed_dof.any():
+            raise InputError("boundary: no node is fixed; fix at least two nodes so the sheet is held")
+        self._control = control
+        self.topology.control_replaced()
+
     def _derive_anew(self, topology_version: int) -> None:
         self.mesh = DeviceMesh(self.device, self.config.dtype)
         self.analysis = FractureAnalysis(self.mesh)
@@ -478,7 +495,8 @@ class Simulator:
         # A node's row changes when one of its triangles changed, or when it was cut (its source).
         touched = np.unique(np.concatenate([model.tri_nodes[changed.astype(np.int64)].ravel(),
                                             node_map.node_source.ravel()]))
-        control, self.control = self.control, self.control.remapped(node_map)
+        control = self._control
+        self._control = control.remapped(node_map)  # the rebuild's own remap: the topology follows it below
         self.solver.notify_topology_changed(node_map, touched)
         self.mesh.update_topology(model.tri_nodes, changed, model.node_count, touched)
         self.topology.rebuilt(model, node_map, changed, touched, self.mesh, control, self.control)

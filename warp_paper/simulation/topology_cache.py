@@ -84,6 +84,16 @@ class TopologyCache:
             self._pattern_control = control
         return self._pattern
 
+    def control_replaced(self) -> None:
+        """A control was put in place of the one the cache's data were derived with: the nodes in
+        the solve and the pattern are derived anew by the next step (the pattern compared whole;
+        the pieces stand)."""
+        self.node_solved, self._kept_flags_control = None, None
+        if self._pattern is not None:
+            self._pattern_current = False
+            if self._changed_tris is None:
+                self._changed_tris = np.zeros(0, dtype=np.int64)
+
     def rebuilt(self, model: Model, node_map: NodeMap, changed: np.ndarray, touched: np.ndarray,
                 mesh: DeviceMesh, control: Optional[Control] = None, remapped: Optional[Control] = None) -> None:
         """Follow a rebuild that made ``model``, changed (or appended) the triangles ``changed``
