@@ -162,10 +162,7 @@ class Simulator:
 
     def __init__(self, model: Model, control: Control, config: RunConfig = RunConfig(),
                  solver: SolverConfig = SolverConfig()):
-        if control.node_count != model.node_count:
-            raise InputError(f"control has {control.node_count} nodes, the model {model.node_count}")
-        if not control.node_fixed_dof.any():
-            raise InputError("boundary: no node is fixed; fix at least two nodes so the sheet is held")
+        self._check_control(control, model)
         self.config, self.solver_config = config, solver
         self.mode = MODES[config.mode]
         self.device = resolve_device(config.device)
@@ -203,12 +200,17 @@ class Simulator:
 
     @control.setter
     def control(self, control: Control) -> None:
-        if control.node_count != self.model.node_count:
-            raise InputError(f"control has {control.node_count} nodes, the model {self.model.node_count}")
-        if not control.node_fixed_dof.any():
-            raise InputError("boundary: no node is fixed; fix at least two nodes so the sheet is held")
+        self._check_control(control, self.model)
         self._control = control
         self.topology.control_replaced()
+
+    @staticmethod
+    def _check_control(control: Control, model: Model) -> None:
+        """InputError for a control of another node count than ``model`` or with no fixed DOF."""
+        if control.node_count != model.node_count:
+            raise InputError(f"control has {control.node_count} nodes, the model {model.node_count}")
+        if not control.node_fixed_dof.any():
+            raise InputError("boundary: no node is fixed; fix at least two nodes so the sheet is held")
 
     def _derive_anew(self, topology_version: int) -> None:
         self.mesh = DeviceMesh(self.device, self.config.dtype)
