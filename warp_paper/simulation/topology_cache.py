@@ -46,11 +46,11 @@ class TopologyCache:
         self._pattern: Optional[StiffnessPattern] = None  # the last pattern built
         self._pattern_current = False
         self._changed_tris: Optional[np.ndarray] = None  # triangles changed or appended since it was built
-        self._pattern_control: Optional[Control] = None  # the control the last pattern was made for
-        # The control whose fixed DOFs, with node_solved, keep the last pattern's flags on its nodes
-        # (set by a rebuild whose pieces were followed, node_solved carried, and whose control was the
-        # last pattern's, remapped): the next pattern then reads the appended nodes' flags alone.
-        self._kept_flags_control: Optional[Control] = None
+        # The control whose fixed DOFs, with node_solved, give the last pattern's flags on its nodes:
+        # the one it was made for, then its remap through each rebuild whose pieces were followed
+        # (node_solved carried); None once that chain breaks. The next pattern then reads the
+        # appended nodes' flags alone.
+        self._flags_control: Optional[Control] = None
 
     def piece_labels(self, model: Model) -> np.ndarray:
         """(N,) piece of each node: followed through the last rebuild when possible, else from a
@@ -68,27 +68,24 @@ class TopologyCache:
         """The stiffness pattern of the nodes solved for, updated incrementally for the triangles
         the rebuilds changed."""
         if not self._pattern_current:
-            last = self._pattern
-            if last is None or self._changed_tris is None:
-                solve_mask = node_solved[:, None] & ~control.node_fixed_dof  # per DOF: a roller solves one
-                self._pattern = StiffnessPattern.build(model.tri_nodes, solve_mask)
-            elif control is self._kept_flags_control and node_solved is self.node_solved:
-                # the old nodes keep their flags: the appended ones only
+            last, changed = self._pattern, self._changed_tris
+            if (last is not None and changed is not None and control is self._flags_control
+                    and node_solved is self.node_solved):  # the old nodes keep their flags: the appended ones only
                 n = last.node_count
                 tail = node_solved[n:, None] & ~control.node_fixed_dof[n:]
-                self._pattern = last.updated(model.tri_nodes, tail, self._changed_tris, appended_only=True)
+                self._pattern = last.updated(model.tri_nodes, tail, changed, appended_only=True)
             else:
-                solve_mask = node_solved[:, None] & ~control.node_fixed_dof
-                self._pattern = last.updated(model.tri_nodes, solve_mask, self._changed_tris)
-            self._pattern_current, self._changed_tris, self._kept_flags_control = True, None, None
-            self._pattern_control = control
+                solve_mask = node_solved[:, None] & ~control.node_fixed_dof  # per DOF: a roller solves one
+                self._pattern = (StiffnessPattern.build(model.tri_nodes, solve_mask) if last is None or changed is None
+                                 else last.updated(model.tri_nodes, solve_mask, changed))
+            self._pattern_current, self._changed_tris, self._flags_control = True, None, control
         return self._pattern
 
     def control_replaced(self) -> None:
         """A control was put in place of the one the cache's data were derived with: the nodes in
         the solve and the pattern are derived anew by the next step (the pattern compared whole;
         the pieces stand)."""
-        self.node_solved, self._kept_flags_control = None, None
+        self.node_solved, self._flags_control = None, None
         if self._pattern is not None:
             self._pattern_current = False
             if self._changed_tris is None:
@@ -100,8 +97,7 @@ class TopologyCache:
         and touched the nodes ``touched``; ``mesh`` (brought up to date first) gives the corner
         table the pieces are followed through. ``remapped``: ``control`` (the one before the
         rebuild) remapped through it (Control.remapped, which keeps the old nodes' fixed DOFs)."""
-        held = self._pattern_control if self._pattern_current else self._kept_flags_control
-        carried = self._pattern is not None and None not in (control, remapped) and control is held
+        carried = self._pattern is not None and None not in (control, remapped) and control is self._flags_control
         self.version += 1
         if touched.size:
             self.stiffness_version += 1
@@ -123,5 +119,5 @@ class TopologyCache:
         else:
             self.node_solved, carried = None, False
         # node_solved and the control's fixed DOFs keep the old nodes' values: so do the pattern's flags
-        self._kept_flags_control = remapped if carried else None
+        self._flags_control = remapped if carried else None
         self.piece = labels
