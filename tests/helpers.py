@@ -76,7 +76,8 @@ def linear_system(mesh: DeviceMesh, pattern, pos, tri, material, element, rhs=No
 class ScipyChecked:
     """A solver that also solves each system with scipy's spsolve. ``steps``: per solve, (its
     reduced solution, scipy's, its relative residual ||K x - b|| / ||b||, the DOFs, whether it
-    factored, its CG iterations), read from the inner solver's stats."""
+    factored, its CG iterations, whether it assembled the whole K (the system's COO values)),
+    read from the inner solver's stats."""
 
     name = "checked"
 
@@ -90,11 +91,13 @@ class ScipyChecked:
         from warp_paper.solvers import ScipySolver
 
         result = self.inner.solve(system)
+        assembled = "values" in system.__dict__  # the cached property, before scipy reads it
         pattern = system.pattern
         x = pattern.reduce(result.node_displacement)
         expected = pattern.reduce(ScipySolver(resolve_device("cpu")).solve(system).node_displacement)
         rhs = system.rhs
         residual = np.linalg.norm(system.matrix() @ x - rhs) / (np.linalg.norm(rhs) or 1.0) if rhs.size else 0.0
         stats = self.inner.stats
-        self.steps.append((x, expected, residual, pattern.free_count, stats.last_factored, stats.last_iterations))
+        self.steps.append((x, expected, residual, pattern.free_count, stats.last_factored, stats.last_iterations,
+                           assembled))
         return result

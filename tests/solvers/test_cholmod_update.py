@@ -72,12 +72,16 @@ def test_paper_mode_torn_every_step_matches_scipy(adaptive):
 
 
 def test_matrix_free_product_above_the_threshold_matches_scipy(monkeypatch):
-    """Large systems multiply by K through the kernel (LinearSystem.apply) instead of the lower CSC."""
+    """Large systems multiply by K through the kernel (LinearSystem.apply) instead of the lower CSC,
+    and a solve on the kept factor reads the entries of the touched triangles alone: the whole K
+    is assembled only where the solve factors."""
     monkeypatch.setattr(cholmod_update, "MATRIX_FREE_ABOVE", 0)
     checked, _, events = _checked_run("paper-fig1b", 8, FIXED_PATH, mesh_grid=12)
     assert events >= 6
     _assert_every_step_matches(checked)
     assert checked.inner.stats.updates >= 4
+    kept = [assembled for *_, factored, iterations, assembled in checked.steps if not factored and iterations]
+    assert len(kept) >= 4 and not any(kept)
 
 
 def test_paper_mode_refactors_on_the_kept_analysis_when_the_pattern_is_unchanged(rng):

@@ -143,6 +143,34 @@ def test_submatrix_from_incident_triangles_equals_the_full_pass(rng):
     np.testing.assert_allclose(pattern.submatrix(values, dofs), dense[np.ix_(dofs, dofs)], rtol=1e-12)
 
 
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_triangle_values_hold_the_whole_assemblys_bits_at_those_triangles(device, dtype, rng):
+    """LinearSystem.triangle_values, assembled for a few triangles alone (no whole assembly) or
+    read from the whole one, is the whole assembly's entries of those triangles, bit for bit; the
+    submatrix made of them is the full pass's."""
+    mesh = ref.random_mesh(rng, "grid", 10)
+    pos, tri = mesh.node_position, mesh.tri_nodes
+    pattern = StiffnessPattern.build(tri, ~(pos[:, 1] <= 1e-9))
+    def system():
+        return linear_system(device_mesh(device, dtype), pattern, pos, tri, MATERIAL, "cst",
+                             rhs=np.ones(pattern.free_count))
+    dofs = np.sort(rng.choice(pattern.free_count, 9, replace=False))
+    tris = pattern.incident_triangles(tri, dofs)
+    alone = system()
+    part = alone.triangle_values(tris)
+    assert "values" not in alone.__dict__ and alone.assembly_seconds > 0  # the whole K was never assembled
+    whole = system()
+    values = whole.values
+    at = (tris[:, None] * 24 + np.arange(24)).reshape(-1)
+    assert part.dtype == np.float64 and part.shape == (24 * tris.size,)
+    np.testing.assert_array_equal(part, values[at])
+    np.testing.assert_array_equal(whole.triangle_values(tris), values[at])
+    np.testing.assert_array_equal(pattern.submatrix(part, dofs, tris, values_of_tris=True),
+                                  pattern.submatrix(values, dofs))
+    with pytest.raises(ValueError, match="needs the triangles"):
+        pattern.submatrix(part, dofs, values_of_tris=True)
+
+
 def test_summed_matrix_equals_the_cached_one_and_is_symmetric_on_torn_patterns():
     """pattern.summed (the multigrid set-up's matrix, built afresh) is to_scipy's matrix with its
     duplicates summed, on the patterns a tearing run follows."""

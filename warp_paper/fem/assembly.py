@@ -4,23 +4,40 @@ section 2): its reduced COO values in the pattern's layout, and K u without form
 from __future__ import annotations
 
 import numpy as np
+import warp as wp
 
 from warp_paper.kernels.fem import stiffness
 
 from ..model import Material
 from .device_mesh import DeviceMesh
-from .pattern import StiffnessPattern
+from .pattern import ENTRIES_PER_TRI, StiffnessPattern
 
 __all__ = ["stiffness_values", "apply_stiffness"]
 
 
 def stiffness_values(mesh: DeviceMesh, node_position: np.ndarray, tri_nodes: np.ndarray, material: Material,
-                     element: str, pattern: StiffnessPattern) -> np.ndarray:
-    """The reduced COO values of K at ``node_position``, float64 (nnz,) [N/m]."""
+                     element: str, pattern: StiffnessPattern, tris: np.ndarray | None = None) -> np.ndarray:
+    """The reduced COO values of K at ``node_position``, float64 (nnz,) [N/m]; with ``tris``, the
+    entries of those triangles alone, (ENTRIES_PER_TRI len(tris),) in their order (the same bits as
+    the whole assembly's at those entries: the kernel computes each triangle on its own).
+
+    A float64 mesh on the CPU writes straight into the returned array; elsewhere the kernel writes
+    a device buffer (kept for the next call) and the result is its host copy."""
     x = mesh.positions(node_position)
-    tri = mesh.triangles(tri_nodes)
-    values = mesh.buffers.get("k_values", pattern.nnz, mesh.scalar)
-    stiffness.eval_tri_stiffness(x, tri, mesh.params(material, element), mesh.dof_free(pattern), values)
+    if tris is None:
+        tri, count, name = mesh.triangles(tri_nodes), pattern.nnz, "k_values"
+    else:
+        part = np.ascontiguousarray(tri_nodes[np.asarray(tris, dtype=np.int64)], dtype=np.int32)
+        tri, count, name = wp.array(part, dtype=wp.int32, device=mesh.device), part.shape[0] * ENTRIES_PER_TRI, None
+    params, dof_free = mesh.params(material, element), mesh.dof_free(pattern)
+    if mesh.device.is_cpu and mesh.scalar == wp.float64:
+        out = np.empty(count)
+        stiffness.eval_tri_stiffness(x, tri, params, dof_free, wp.array(out, dtype=wp.float64, device=mesh.device,
+                                                                         copy=False))
+        return out
+    values = mesh.buffers.get(name, count, mesh.scalar) if name else wp.empty(count, dtype=mesh.scalar,
+                                                                               device=mesh.device)
+    stiffness.eval_tri_stiffness(x, tri, params, dof_free, values)
     return values.numpy().astype(np.float64)  # a copy: the device buffer is reused next call
 
 

@@ -177,14 +177,19 @@ class StiffnessPattern:
         flat[self.solved] = reduced
         return flat.reshape(-1, 2)
 
-    def submatrix(self, values: np.ndarray, dofs: np.ndarray, tris: np.ndarray | None = None) -> np.ndarray:
+    def submatrix(self, values: np.ndarray, dofs: np.ndarray, tris: np.ndarray | None = None,
+                  values_of_tris: bool = False) -> np.ndarray:
         """Dense symmetric K_ff[dofs, dofs] for a small index set: one pass over the entries, or
         over the entries of ``tris`` alone when given (they must hold every triangle of the dofs'
-        nodes, e.g. :meth:`incident_triangles`)."""
+        nodes, e.g. :meth:`incident_triangles`). With ``values_of_tris``, ``values`` holds the
+        entries of ``tris`` alone, in their order (LinearSystem.triangle_values), not every entry."""
         rows, cols, vals = self.rows, self.cols, values
         if tris is not None:
             at = (np.asarray(tris, dtype=np.int64)[:, None] * ENTRIES_PER_TRI + np.arange(ENTRIES_PER_TRI)).reshape(-1)
-            rows, cols, vals = rows[at], cols[at], values[at]
+            rows, cols = rows[at], cols[at]
+            vals = values if values_of_tris else values[at]
+        elif values_of_tris:
+            raise ValueError("values_of_tris needs the triangles (tris)")
         where = np.full(self.free_count, -1, dtype=np.int64)
         where[dofs] = np.arange(len(dofs))
         r, c = where[rows], where[cols]

@@ -24,7 +24,7 @@ import warp as wp
 
 from ..fem.assembly import apply_stiffness, stiffness_values
 from ..fem.device_mesh import DeviceMesh
-from ..fem.pattern import StiffnessPattern
+from ..fem.pattern import ENTRIES_PER_TRI, StiffnessPattern
 from ..model import Material, NodeMap
 
 __all__ = ["LinearSystem", "SolveResult", "LinearSolver", "SolveStats"]
@@ -70,6 +70,20 @@ class LinearSystem:
                                   self.pattern)
         self.assembly_seconds += time.perf_counter() - t0
         return values
+
+    def triangle_values(self, tris: np.ndarray) -> np.ndarray:
+        """The COO values of the entries of the triangles ``tris`` alone, (ENTRIES_PER_TRI
+        len(tris),) in their order: read from :attr:`values` where they were assembled, else
+        assembled for those triangles only (the bits are the same either way)."""
+        values = self.__dict__.get("values")  # the cached property's value, where it was read
+        tris = np.asarray(tris, dtype=np.int64)
+        if values is not None:
+            return values[(tris[:, None] * ENTRIES_PER_TRI + np.arange(ENTRIES_PER_TRI)).reshape(-1)]
+        t0 = time.perf_counter()
+        part = stiffness_values(self.mesh, self.node_position, self.tri_nodes, self.material, self.element,
+                                self.pattern, tris)
+        self.assembly_seconds += time.perf_counter() - t0
+        return part
 
     @cached_property
     def rhs(self) -> np.ndarray:

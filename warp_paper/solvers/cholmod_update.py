@@ -230,16 +230,20 @@ class CholmodUpdateSolver:
         if key is not None and key == self._key and not self._touched and pattern.free_count == self._factor.covered:
             self.stats.last_iterations, self.stats.last_factored = 0, False
             return self._factor.solve(rhs)
+        # Matrix-free, CG multiplies with the kernel and the update reads the entries of the
+        # triangles it touches alone: no assembly of the whole K (nor its COO values held)
+        matrix_free = pattern.free_count >= MATRIX_FREE_ABOVE
+        values = None if matrix_free else system.values  # the product's (the update reads its part)
         try:
-            self._update(pattern, system.values, system.tri_nodes)
+            self._update(system)
         except cholmod.CholmodError:  # the updated matrix is not definite: factor K itself
             return self._factor_and_solve(system, analyse=True)
         t_cg = time.perf_counter()
-        if pattern.free_count >= MATRIX_FREE_ABOVE:
+        if matrix_free:
             matvec = system.apply
         else:
             self._follow(pattern)
-            matvec = self._lower.product(system.values, pattern.free_count)
+            matvec = self._lower.product(values, pattern.free_count)
         x, iterations, converged = self._cg(matvec, rhs, pattern.solved)
         cg_seconds = time.perf_counter() - t_cg
         self.stats.last_iterations, self.stats.last_factored = iterations, False
@@ -325,10 +329,11 @@ class CholmodUpdateSolver:
             raise SingularSystemError(f"stiffness matrix is not positive definite ({exc}); "
                                       "is every piece held by at least two fixed nodes?") from exc
 
-    def _update(self, pattern: StiffnessPattern, values: np.ndarray, tri_nodes) -> None:
-        """Bring the touched rows and the appended DOFs into F. The first update of a supernodal
-        factor also converts it to the simplicial form updates need: a cost of the factor's."""
-        f = self._factor
+    def _update(self, system: LinearSystem) -> None:
+        """Bring the touched rows and the appended DOFs into F (from the entries of the triangles
+        at those DOFs alone). The first update of a supernodal factor also converts it to the
+        simplicial form updates need: a cost of the factor's."""
+        f, pattern = self._factor, system.pattern
         n = pattern.free_count
         if not self._touched and n == f.covered:
             return
@@ -338,8 +343,8 @@ class CholmodUpdateSolver:
         dofs = pattern.dof_free[np.concatenate([2 * nodes, 2 * nodes + 1])]
         dofs = np.unique(dofs[(dofs >= 0) & (dofs < f.covered)]).astype(np.int64)
         dofs = np.concatenate([dofs, np.arange(f.covered, n)])
-        tris = None if tri_nodes is None else pattern.incident_triangles(tri_nodes, dofs)
-        rank = f.update(dofs, pattern.submatrix(values, dofs, tris))
+        tris = pattern.incident_triangles(system.tri_nodes, dofs)
+        rank = f.update(dofs, pattern.submatrix(system.triangle_values(tris), dofs, tris, values_of_tris=True))
         f.covered, self._covered_dofs = n, pattern.dof_free.copy()
         self._touched = set()
         self.stats.updates += 1
