@@ -27,42 +27,45 @@ class LowerMatrix:
 
     size: DOFs the CSC spans. indptr, indices: its structure (sorted rows). slot: (nnz_coo,)
     the CSC slot of each COO entry, or ``slots`` (one past the last) for the entries kept apart,
-    whose indices are ``apart``. The pattern's rows and cols are copied: a pattern's buffers are
-    reused by its successor (StiffnessPattern.updated).
+    whose indices are ``apart``. No copy of the pattern's rows and cols is held (a pattern's
+    buffers are reused by its successor, StiffnessPattern.updated): an entry's (row, col) is its
+    slot's key, or for an entry kept apart its own key, so that the followed pattern costs the
+    slots alone (8 bytes an entry, with spare room for the entries rebuilds append).
     """
 
+    COMPARE_CHUNK = 1 << 22
+    """Entries compared at a time when a pattern that is not the followed one's successor comes."""
+
     def __init__(self, pattern: StiffnessPattern):
-        rows, cols = pattern.rows.astype(np.int64), pattern.cols.astype(np.int64)
-        key = cols * KEY + rows
+        m = pattern.nnz
+        key = pattern.cols.astype(np.int64) * KEY + pattern.rows
         order = np.argsort(key, kind="stable")
         ordered = key[order]
-        first = np.ones(ordered.size, dtype=bool)
-        first[1:] = ordered[1:] != ordered[:-1]
-        slot = np.empty(key.size, dtype=np.int64)
-        slot[order] = np.cumsum(first) - 1
-        # The entries' rows, cols and slots, views of buffers with spare room for the entries the
-        # rebuilds append (a rebuild then writes only what it changed or appended)
-        self._buffers = tuple(np.empty(max(16, key.size * 5 // 4), dtype=a.dtype)
-                              for a in (pattern.rows, pattern.cols, slot))
-        self._take(key.size, pattern.rows, pattern.cols, slot)
+        del key  # the temporaries of the sort are the pattern's largest: one at a time where it can
+        first = np.empty(m, dtype=bool)
+        first[:1] = True
+        np.not_equal(ordered[1:], ordered[:-1], out=first[1:])
+        rank = np.cumsum(first)
+        rank -= 1
+        # The slots, a view of a buffer with spare room for the entries the rebuilds append (a
+        # rebuild then writes only what it changed or appended)
+        self._buffer = np.empty(max(16, m * 5 // 4), dtype=np.int64)
+        self.slot = self._buffer[:m]
+        self.slot[order] = rank
+        del order, rank
         self.apart = np.zeros(0, dtype=np.int64)
+        self._apart_keys = np.zeros(0, dtype=np.int64)  # the key of each entry kept apart
         self.followed = pattern.serial  # the serial of the pattern followed last
         self._structure(ordered[first], pattern.free_count)
 
-    def _take(self, m: int, rows: np.ndarray, cols: np.ndarray, slot: np.ndarray, start: int = 0) -> None:
-        """Hold m entries: ``rows``, ``cols`` and ``slot`` (entries start to m) written into the
-        buffers (grown by half when too small, the first ``start`` kept), the first m viewed."""
-        if self._buffers[0].shape[0] < m:
-            grow = max(m, self._buffers[0].shape[0] * 3 // 2)
-            held = []
-            for buf in self._buffers:
-                bigger = np.empty(grow, dtype=buf.dtype)
-                bigger[:start] = buf[:start]
-                held.append(bigger)
-            self._buffers = tuple(held)
-        for buf, a in zip(self._buffers, (rows, cols, slot)):
-            buf[start:m] = a
-        self._rows, self._cols, self.slot = (buf[:m] for buf in self._buffers)
+    def _take(self, m: int) -> None:
+        """Hold m entries: the slot buffer grown by half when too small (its entries kept), the
+        first m viewed; the slots of the entries past the old count are for the caller to write."""
+        if self._buffer.shape[0] < m:
+            bigger = np.empty(max(m, self._buffer.shape[0] * 3 // 2), dtype=np.int64)
+            bigger[: self.slot.shape[0]] = self.slot
+            self._buffer = bigger
+        self.slot = self._buffer[:m]
 
     def _structure(self, keys: np.ndarray, n: int) -> None:
         """CSC structure of the sorted unique ``keys`` over ``n`` columns."""
@@ -72,19 +75,29 @@ class LowerMatrix:
         np.cumsum(np.bincount((keys // KEY).astype(np.int64), minlength=n), out=self.indptr[1:])
         self._diagonal = self.indptr[:-1].astype(np.int64)  # each column's first row is its own
 
+    def _keys_of(self, at: np.ndarray) -> np.ndarray:
+        """The (col, row) key each of the entries ``at`` has in the followed pattern."""
+        slot = self.slot[at]
+        held = slot < self.slots
+        key = np.empty(slot.shape[0], dtype=np.int64)
+        key[held] = self._keys[slot[held]]
+        if not held.all():
+            key[~held] = self._apart_keys[np.searchsorted(self.apart, at[~held])]
+        return key
+
     def merge(self, n: int) -> None:
         """Give the entries kept apart slots of their own, for a CSC over ``n`` DOFs: a merge of
         their few keys into the sorted ones, and one pass to renumber the slots."""
         if not self.apart.size and n == self.size:
             return
-        apart_key = self._cols[self.apart].astype(np.int64) * KEY + self._rows[self.apart]
+        apart_key = self._apart_keys
         added = np.unique(apart_key)  # none is in _keys: that is why they were kept apart
         keys = np.insert(self._keys, np.searchsorted(self._keys, added), added)
         renumber = np.searchsorted(keys, self._keys)
         held = self.slot < self.slots
         self.slot[held] = renumber[self.slot[held]]
         self.slot[self.apart] = np.searchsorted(keys, apart_key)
-        self.apart = np.zeros(0, dtype=np.int64)
+        self.apart, self._apart_keys = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
         self._structure(keys, n)
 
     def follow(self, pattern: StiffnessPattern) -> None:
@@ -96,15 +109,16 @@ class LowerMatrix:
         only the entries it rewrote; any other pattern is compared entry by entry."""
         if pattern.serial == self.followed:
             return
-        m_old, m = self._rows.shape[0], pattern.nnz
+        m_old, m = self.slot.shape[0], pattern.nnz
         if m < m_old or pattern.free_count < self.size:
             raise ValueError("the pattern is no successor of the followed one; build a new LowerMatrix")
         rows, cols = pattern.rows, pattern.cols
         if pattern.parent == self.followed:  # made by updated(), which records what it rewrote
-            at = pattern.rewritten
-            changed = at[(rows[at] != self._rows[at]) | (cols[at] != self._cols[at])]
+            changed = self._changed(pattern.rewritten, rows, cols)
         else:
-            changed = np.flatnonzero((rows[:m_old] != self._rows) | (cols[:m_old] != self._cols))
+            step = self.COMPARE_CHUNK
+            changed = np.concatenate([np.zeros(0, dtype=np.int64)] + [
+                self._changed(np.arange(a, min(a + step, m_old)), rows, cols) for a in range(0, m_old, step)])
         if changed.size > m_old // 4:
             raise ValueError("most entries of the pattern changed; build a new LowerMatrix")
         changed = np.concatenate([changed, np.arange(m_old, m)])
@@ -112,15 +126,23 @@ class LowerMatrix:
         if changed.size == 0:
             return
         if m > m_old:
-            self._take(m, rows[m_old:], cols[m_old:], np.zeros(m - m_old, dtype=np.int64), start=m_old)
-        self._rows[changed], self._cols[changed] = rows[changed], cols[changed]
+            self._take(m)
         key = cols[changed].astype(np.int64) * KEY + rows[changed]
         at = np.minimum(np.searchsorted(self._keys, key), self.slots - 1)
         held = self._keys[at] == key
         self.slot[changed] = np.where(held, at, self.slots)
         # Kept apart: those that were and did not change, and the changed ones without a slot
         # (sorted, as np.flatnonzero(self.slot == self.slots) over every entry would give them)
-        self.apart = np.union1d(self.apart[~np.isin(self.apart, changed)], changed[~held])
+        kept = ~np.isin(self.apart, changed)
+        apart = np.concatenate([self.apart[kept], changed[~held]])
+        order = np.argsort(apart, kind="stable")
+        self.apart = apart[order]
+        self._apart_keys = np.concatenate([self._apart_keys[kept], key[~held]])[order]
+
+    def _changed(self, at: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """The entries of ``at`` whose (row, col) in ``rows``, ``cols`` is not the followed one's."""
+        at = np.asarray(at, dtype=np.int64)
+        return at[self._keys_of(at) != cols[at].astype(np.int64) * KEY + rows[at]]
 
     @property
     def apart_count(self) -> int:
@@ -149,7 +171,7 @@ class LowerMatrix:
         diagonal[: self.size] = lower.data[self._diagonal]
         upper = lower.T
         apart = self.apart
-        r, c, v = self._rows[apart].astype(np.int64), self._cols[apart].astype(np.int64), values[apart]
+        r, c, v = self._apart_keys % KEY, self._apart_keys // KEY, values[apart]
         off = r != c
 
         def multiply(x):
