@@ -74,9 +74,13 @@ class UpdateStats(FactorStats):
 
 class _Factor:
     """A CHOLMOD factor of the extended matrix, and the matrix it factors: the lower CSC it was
-    made of (its sorted (col, row) keys and values) with the entries the updates rewrote."""
+    made of (its sorted (col, row) keys and values) with the entries the updates rewrote.
 
-    def __init__(self, symbolic, lower_ext, covered: int):
+    ``keys``: the sorted keys of the CSC's first ``covered`` columns (the LowerMatrix's own array,
+    which it replaces rather than changes, so that it is held once); the spare columns past them
+    hold their diagonals alone, the CSC's last entries."""
+
+    def __init__(self, symbolic, lower_ext, covered: int, keys: np.ndarray):
         self.factor = symbolic.copy()
         self.factor.cholesky_inplace(lower_ext)
         singular = singular_pivots(self.factor)
@@ -84,12 +88,22 @@ class _Factor:
             raise cholmod.CholmodNotPositiveDefiniteError(singular)
         self.size = lower_ext.shape[0]
         self.covered = covered  # DOFs whose real rows F holds; the slots past them are spare
-        column = np.repeat(np.arange(self.size, dtype=np.int64), np.diff(lower_ext.indptr))
-        self._keys = column * KEY + lower_ext.indices  # sorted: CSC with sorted rows
+        if lower_ext.nnz != keys.size + self.size - covered:
+            raise ValueError(f"the CSC has {lower_ext.nnz} entries, its keys and spare diagonals "
+                             f"{keys.size + self.size - covered}")
+        self._keys, self._real = keys, covered  # the columns the keys cover
         self._values = lower_ext.data.copy()  # rewritten in place by updates
         self._added_keys = np.zeros(0, dtype=np.int64)  # entries updates gave F outside that CSC
         self._added_values = np.zeros(0)
         self.updates = 0
+
+    def _locate(self, keys: np.ndarray):
+        """(found, index into the CSC's values) of each of ``keys``: among the real columns' keys,
+        or a spare column's diagonal."""
+        found, at = _find(self._keys, keys)
+        col = keys // KEY
+        spare = (col >= self._real) & (col < self.size) & (keys % KEY == col)
+        return found | spare, np.where(spare, self._keys.size + col - self._real, at)
 
     def solve(self, r: np.ndarray) -> np.ndarray:
         """F^-1 r for r over the first len(r) DOFs (the rest of the extension is zero)."""
@@ -101,7 +115,7 @@ class _Factor:
     def matrix_block(self, dofs: np.ndarray) -> np.ndarray:
         """Dense [dofs, dofs] block of the matrix F factors (``dofs`` ascending)."""
         keys = _pair_keys(dofs)
-        held, at = _find(self._keys, keys)
+        held, at = self._locate(keys)
         value = np.where(held, self._values[at], 0.0)
         if self._added_keys.size:
             added, added_at = _find(self._added_keys, keys)
@@ -131,7 +145,7 @@ class _Factor:
     def _record(self, keys: np.ndarray, value: np.ndarray) -> None:
         """F's entries at ``keys`` are ``value`` now: in the CSC's values where it has the entry,
         else among the added ones (kept sorted, a later value replacing an earlier one)."""
-        held, at = _find(self._keys, keys)
+        held, at = self._locate(keys)
         self._values[at[held]] = value[held]
         keys, value = keys[~held], value[~held]
         if keys.size:
@@ -323,7 +337,7 @@ class CholmodUpdateSolver:
                 self._analysed = pattern
                 self.stats.analyses += 1
             with all_threads():  # a supernodal factor's dense blocks pay for threads (a simplicial one calls no BLAS)
-                return _Factor(self._symbolic, lower_ext, n)
+                return _Factor(self._symbolic, lower_ext, n, self._lower.keys)
         except cholmod.CholmodNotPositiveDefiniteError as exc:
             self._factor = None
             raise SingularSystemError(f"stiffness matrix is not positive definite ({exc}); "

@@ -145,6 +145,12 @@ class LowerMatrix:
         return at[self._keys_of(at) != cols[at].astype(np.int64) * KEY + rows[at]]
 
     @property
+    def keys(self) -> np.ndarray:
+        """The CSC's sorted (col, row) keys (col * KEY + row), one per slot: an array replaced, never
+        changed, when the structure changes (a factor made of the CSC may hold it)."""
+        return self._keys
+
+    @property
     def apart_count(self) -> int:
         return int(self.apart.size)
 
