@@ -169,6 +169,8 @@ def test_triangle_values_hold_the_whole_assemblys_bits_at_those_triangles(device
                                   pattern.submatrix(values, dofs))
     with pytest.raises(ValueError, match="needs the triangles"):
         pattern.submatrix(part, dofs, values_of_tris=True)
+    none = system().triangle_values(np.zeros(0, dtype=np.int64))
+    assert none.dtype == np.float64 and none.shape == (0,)
 
 
 def test_summed_matrix_equals_the_cached_one_and_is_symmetric_on_torn_patterns():

@@ -30,6 +30,8 @@ def stiffness_values(mesh: DeviceMesh, node_position: np.ndarray, tri_nodes: np.
         part = np.ascontiguousarray(tri_nodes[np.asarray(tris, dtype=np.int64)], dtype=np.int32)
         tri, count, name = wp.array(part, dtype=wp.int32, device=mesh.device), part.shape[0] * ENTRIES_PER_TRI, None
     params, dof_free = mesh.params(material, element), mesh.dof_free(pattern)
+    if count == 0:
+        return np.zeros(0)
     if mesh.device.is_cpu and mesh.scalar == wp.float64:
         out = np.empty(count)
         stiffness.eval_tri_stiffness(x, tri, params, dof_free, wp.array(out, dtype=wp.float64, device=mesh.device,
