@@ -12,6 +12,7 @@ import functools
 import numpy as np
 import warp as wp
 
+from .. import parallel
 from ..types import TRUSS, linalg
 from .material import lame_func, material_struct
 
@@ -110,9 +111,10 @@ def _kernels(scalar):
     @wp.kernel(module="unique")
     def eval_tri_stiffness_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
                                   params: Params, dof_free: wp.array(dtype=wp.int32),
-                                  values: wp.array(dtype=scalar)):
-        # One thread per triangle writing its 24 entries as scalar stores.
-        t = wp.tid()
+                                  values: wp.array(dtype=scalar), first: int):
+        # One thread per triangle writing its 24 entries as scalar stores (the launch's triangles
+        # start at ``first``: kernels.parallel)
+        t = wp.tid() + first
         m00, m11, m22, m01, m12, m20 = masked_blocks(node_position, tri_nodes, params, dof_free, t)
         emit(values, t, 0, m00)
         emit(values, t, 1, m11)
@@ -123,8 +125,8 @@ def _kernels(scalar):
 
     @wp.kernel(module="unique")
     def apply_stiffness_kernel(node_position: wp.array(dtype=vec2), tri_nodes: wp.array2d(dtype=wp.int32),
-                               params: Params, u: wp.array(dtype=vec2), out: wp.array(dtype=vec2)):
-        t = wp.tid()
+                               params: Params, u: wp.array(dtype=vec2), out: wp.array(dtype=vec2), first: int):
+        t = wp.tid() + first
         i0, i1, i2, k00, k11, k22, k01, k12, k20 = triangle_blocks(node_position, tri_nodes, params, t)
         u0 = u[i0]
         u1 = u[i1]
@@ -223,12 +225,34 @@ def eval_tri_stiffness(node_position: wp.array, tri_nodes: wp.array, params, dof
         mat22 = linalg(values.dtype).mat22
         view = wp.array(ptr=values.ptr, dtype=mat22, shape=(6 * m,), device=values.device, copy=False)
         wp.launch(kernels[2], dim=m, inputs=[node_position, tri_nodes, params, dof_free, view], device=values.device)
-    else:
-        wp.launch(kernels[0], dim=m, inputs=[node_position, tri_nodes, params, dof_free, values], device=values.device)
+    else:  # on the CPU cut into ranges run side by side (kernels.parallel): the same bits
+        device = values.device
+        parallel.launch(kernels[0], device, parallel.ranges(device, m),
+                        lambda k, first, count: [node_position, tri_nodes, params, dof_free, values, first])
 
 
-def apply_stiffness(node_position: wp.array, tri_nodes: wp.array, params, u: wp.array, out: wp.array) -> None:
+def apply_stiffness(node_position: wp.array, tri_nodes: wp.array, params, u: wp.array, out: wp.array,
+                    scratch: wp.array | None = None) -> None:
     """Accumulate out += K u over all triangles (u, out: (N,) vec2). Rows of DOFs that are not
-    solved for (a detached piece's) receive only their own piece's terms: callers drop them."""
+    solved for (a detached piece's) receive only their own piece's terms: callers drop them.
+
+    On the CPU from kernels.parallel.SPLIT_FROM triangles the triangles are cut into ranges run on
+    host threads at once; the first adds into ``out``, each other one into its own N rows of
+    ``scratch`` (a vec2 array of the same device and dtype, at least (ranges - 1) N long, zeroed
+    here; made when None), added to ``out`` in range order after (a CPU atomic is no atomic across
+    threads). The sums' order, so their bits, depend on the size alone."""
+    device, n = out.device, out.shape[0]
     kernel = _kernels(out.dtype._wp_scalar_type_)[1]
-    wp.launch(kernel, dim=tri_nodes.shape[0], inputs=[node_position, tri_nodes, params, u, out], device=out.device)
+    parts = parallel.ranges(device, tri_nodes.shape[0])
+    extra = (len(parts) - 1) * n
+    if extra and (scratch is None or scratch.shape[0] < extra):
+        scratch = wp.empty(extra, dtype=out.dtype, device=device)
+    targets = [out] + [scratch[k * n:(k + 1) * n] for k in range(len(parts) - 1)]
+    if extra:
+        scratch[:extra].zero_()
+    parallel.launch(kernel, device, parts, lambda k, first, count: [node_position, tri_nodes, params, u,
+                                                                    targets[k], first])
+    if extra:
+        host = out.numpy()  # on the CPU a view of out
+        for part in targets[1:]:
+            host += part.numpy()

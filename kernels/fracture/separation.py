@@ -7,6 +7,7 @@ import functools
 
 import warp as wp
 
+from .. import parallel
 from ..types import linalg
 
 __all__ = ["separation_func", "eval_node_separation"]
@@ -56,9 +57,13 @@ def eval_node_separation(node_force_tensile: wp.array, node_force_compressive: w
                          node_tensile_outer: wp.array, node_compressive_outer: wp.array,
                          node_separation: wp.array, node_separation_value: wp.array,
                          node_separation_normal: wp.array) -> None:
-    """zeta (N,) mat22 [N], its largest eigenvalue (N,) [N] and unit eigenvector (N,) vec2."""
+    """zeta (N,) mat22 [N], its largest eigenvalue (N,) [N] and unit eigenvector (N,) vec2. On the
+    CPU the nodes are cut into ranges run at once (kernels.parallel), each on views of its rows:
+    the same bits."""
     kernel = _kernel(node_separation_value.dtype)
-    wp.launch(kernel, dim=node_separation.shape[0],
-              inputs=[node_force_tensile, node_force_compressive, node_tensile_outer, node_compressive_outer,
-                      node_separation, node_separation_value, node_separation_normal],
-              device=node_separation.device)
+    device = node_separation.device
+    arrays = [node_force_tensile, node_force_compressive, node_tensile_outer, node_compressive_outer,
+              node_separation, node_separation_value, node_separation_normal]
+    n = node_separation.shape[0]
+    parallel.launch(kernel, device, parallel.ranges(device, n),
+                    lambda k, start, count: arrays if count == n else [a[start:start + count] for a in arrays])

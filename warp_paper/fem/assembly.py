@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from warp_paper.kernels import parallel
 from warp_paper.kernels.fem import stiffness
 
 from ..model import Material
@@ -49,7 +50,10 @@ def apply_stiffness(mesh: DeviceMesh, node_position: np.ndarray, tri_nodes: np.n
     x = mesh.positions(node_position)
     tri = mesh.triangles(tri_nodes)
     u = mesh.buffers.upload("u_apply", node_vector, mesh.vec2)
-    out = mesh.buffers.get("k_times_u", len(node_position), mesh.vec2)
+    n = len(node_position)
+    out = mesh.buffers.room("k_times_u", n, mesh.vec2)
     out.zero_()
-    stiffness.apply_stiffness(x, tri, mesh.params(material, element), u, out)
+    parts = len(parallel.ranges(mesh.device, len(tri_nodes)))
+    scratch = mesh.buffers.room("k_times_u_parts", (parts - 1) * n, mesh.vec2) if parts > 1 else None
+    stiffness.apply_stiffness(x, tri, mesh.params(material, element), u, out, scratch)
     return out.numpy().astype(np.float64)  # a copy (astype copies): the buffer is reused

@@ -68,6 +68,16 @@ class DeviceBuffers:
             self._arrays[name] = held
         return held
 
+    def room(self, name: str, count: int, dtype) -> wp.array:
+        """A device array of ``count`` items (contents undefined), a view of a buffer kept with a
+        quarter to spare: the counts of a tearing run's steps grow by a few items, and a new
+        buffer each time costs the fresh pages of its whole size."""
+        held = self._arrays.get(name)
+        if held is None or held.shape[0] < count or held.dtype != dtype:
+            held = wp.empty(max(16, count * 5 // 4), dtype=dtype, device=self.device)
+            self._arrays[name] = held
+        return held[:count]
+
     def upload(self, name: str, array, dtype, host_dtype=None) -> wp.array:
         """``array`` (as ``host_dtype``, default the buffers' dtype) on the device: wrapped without
         a copy on the CPU, copied into a buffer on a GPU. A 1-d device array of ``dtype`` on this

@@ -17,6 +17,7 @@ import weakref
 import numpy as np
 import warp as wp
 
+from warp_paper.kernels import parallel
 from warp_paper.kernels.fracture import fused, selection, separation
 
 from ..fem.device_mesh import DeviceMesh
@@ -154,26 +155,32 @@ class FractureAnalysis:
         u = buffers.upload("u", node_displacement, mesh.vec2)
         tri = mesh.triangles(tri_nodes)
         params = mesh.params(material, element)
-        s = buffers.get("tri_stress", m, mesh.mat22)
-        sp = buffers.get("tri_stress_tensile", m, mesh.mat22)
-        sm = buffers.get("tri_stress_compressive", m, mesh.mat22)
-        fp = buffers.get("node_force_tensile", n, mesh.vec2)
-        fm = buffers.get("node_force_compressive", n, mesh.vec2)
-        zeta = buffers.get("node_separation", n, mesh.mat22)
-        value = buffers.get("node_separation_value", n, mesh.scalar)
-        normal = buffers.get("node_separation_normal", n, mesh.vec2)
+        s = buffers.room("tri_stress", m, mesh.mat22)
+        sp = buffers.room("tri_stress_tensile", m, mesh.mat22)
+        sm = buffers.room("tri_stress_compressive", m, mesh.mat22)
+        fp = buffers.room("node_force_tensile", n, mesh.vec2)
+        fm = buffers.room("node_force_compressive", n, mesh.vec2)
+        zeta = buffers.room("node_separation", n, mesh.mat22)
+        value = buffers.room("node_separation_value", n, mesh.scalar)
+        normal = buffers.room("node_separation_normal", n, mesh.vec2)
         first = buffers.get("first_inverted", 1, wp.int32)
         first.fill_(m)
+        extra = len(parallel.ranges(mesh.device, m)) - 1  # the CPU's ranges past the first, each with its own sums
+        scratch = (buffers.room("first_inverted_parts", extra, wp.int32),) if extra else None
         if deterministic:
-            fused.eval_tri_analysis(x, tri, u, params, s, sp, sm, first)
+            fused.eval_tri_analysis(x, tri, u, params, s, sp, sm, first, scratch=scratch)
             offset, corner = mesh.corners(tri_nodes, n).arrays()
             fused.gather_node_separation(x, tri, params, sp, sm, offset, corner, fp, fm, zeta, value, normal)
         else:
-            sums = (fp, fm, buffers.get("node_tensile_outer", n, mesh.mat22),
-                    buffers.get("node_compressive_outer", n, mesh.mat22))
+            sums = (fp, fm, buffers.room("node_tensile_outer", n, mesh.mat22),
+                    buffers.room("node_compressive_outer", n, mesh.mat22))
             for buf in sums:
                 buf.zero_()
-            fused.eval_tri_analysis(x, tri, u, params, s, sp, sm, first, node_sums=sums)
+            if extra:
+                scratch += tuple(buffers.room(f"{name}_parts", extra * n, a.dtype) for name, a in
+                                 zip(("node_force_tensile", "node_force_compressive", "node_tensile_outer",
+                                      "node_compressive_outer"), sums))
+            fused.eval_tri_analysis(x, tri, u, params, s, sp, sm, first, node_sums=sums, scratch=scratch)
             separation.eval_node_separation(*sums, zeta, value, normal)
         inverted = int(first.numpy()[0])
         arrays = dict(zip(AnalysisResult.FIELDS, (s, sp, sm, fp, fm, zeta, value, normal)))
@@ -194,6 +201,6 @@ class FractureAnalysis:
             raise ValueError(f"score: {n} values, {len(node_toughness)} toughnesses, {len(node_eligible)} flags")
         tau = buffers.mirror("score_tau", node_toughness, mesh.scalar, mesh.dtype)
         eligible = buffers.upload("score_eligible", node_eligible, wp.int32, np.int32)
-        out = buffers.get("node_score", n, mesh.scalar)
+        out = buffers.room("node_score", n, mesh.scalar)
         selection.score_fracture_nodes(value, tau, eligible, out)
         return buffers.host(out)

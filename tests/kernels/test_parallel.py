@@ -1,0 +1,106 @@
+"""CPU launches cut into ranges on host threads (kernels/parallel.py): the ranges cover the launch,
+a GPU launch is never cut, and every cut kernel gives the one launch's result: the same bits where
+each element writes its own outputs, the float64 NumPy reference's K u and the one launch's sums
+to rounding where the ranges accumulate, on one core as on several."""
+
+import numpy as np
+import pytest
+import reference as ref
+import warp as wp
+from helpers import analysis, device_mesh
+
+from warp_paper.fem.assembly import apply_stiffness, stiffness_values
+from warp_paper.fem.pattern import StiffnessPattern
+from warp_paper.kernels import parallel
+from warp_paper.model import Material
+
+MATERIAL = Material(E=2.5e3, A=0.3, t=0.1, nu=0.27)
+
+
+@pytest.fixture
+def cut(monkeypatch):
+    """Every CPU launch of 8 elements or more cut into ranges (the tests' meshes are small)."""
+    monkeypatch.setattr(parallel, "SPLIT_FROM", 8)
+
+
+@pytest.fixture(params=["threads", "one core"])
+def cores(request, monkeypatch):
+    """The ranges on the pool's threads, or one after another (a machine with one core)."""
+    if request.param == "one core":
+        monkeypatch.setattr(parallel, "executor", lambda: None)
+    return request.param
+
+
+def test_ranges_cover_the_launch_and_a_gpu_launch_is_never_cut(device):
+    dev = wp.get_device(device)
+    for dim in (0, 1, parallel.SPLIT_FROM - 1, parallel.SPLIT_FROM, 10**6 + 3):
+        parts = parallel.ranges(dev, dim)
+        cut = dev.is_cpu and dim >= parallel.SPLIT_FROM
+        assert len(parts) == (parallel.PARTS if cut else 1)
+        assert parts[0][0] == 0 and sum(count for _, count in parts) == dim
+        assert all(a + n == b for (a, n), (b, _) in zip(parts[:-1], parts[1:]))
+
+
+def _mesh(rng):
+    mesh = ref.random_mesh(rng, "grid", 9)
+    u = rng.normal(size=mesh.node_position.shape) * 1e-2
+    return mesh, u
+
+
+@pytest.mark.parametrize("element", ["truss", "cst"])
+def test_cut_stiffness_values_and_product_match_one_launch_and_numpy(element, rng, cut, cores, monkeypatch):
+    mesh, u = _mesh(rng)
+    pos, tri = mesh.node_position, mesh.tri_nodes
+    pattern = StiffnessPattern.build(tri, ~(pos[:, 1] <= 1e-9))
+    dm = device_mesh("cpu")
+    assert len(parallel.ranges(dm.device, len(tri))) == parallel.PARTS
+    values = stiffness_values(dm, pos, tri, MATERIAL, element, pattern)
+    product = apply_stiffness(dm, pos, tri, MATERIAL, element, u)
+    monkeypatch.setattr(parallel, "SPLIT_FROM", 1 << 30)  # one launch
+    whole = device_mesh("cpu")
+    np.testing.assert_array_equal(values, stiffness_values(whole, pos, tri, MATERIAL, element, pattern))
+    single = apply_stiffness(whole, pos, tri, MATERIAL, element, u)
+    np.testing.assert_allclose(product, single, rtol=1e-13, atol=1e-13 * np.abs(single).max())
+    K = ref.global_stiffness(pos, tri, MATERIAL.E, MATERIAL.A, MATERIAL.t, MATERIAL.nu, element)
+    np.testing.assert_allclose(product.ravel(), K @ u.ravel(), rtol=1e-9, atol=1e-9 * np.abs(single).max())
+
+
+@pytest.mark.parametrize("deterministic", [False, True])
+def test_cut_analysis_matches_one_launch(deterministic, rng, cut, cores, monkeypatch):
+    """Stresses (and the gather variant's every field) are the one launch's bits; the scatter
+    variant's summed fields agree to rounding; the first inverted triangle is the lowest of all
+    ranges' (one in the last range is inverted here)."""
+    mesh, u = _mesh(rng)
+    pos, tri = mesh.node_position, mesh.tri_nodes
+    m = len(tri)
+    c = int(tri[-1].max())  # a node of the last triangles alone: what it inverts lies in the last range
+    a, b = (int(v) for v in tri[-1] if v != c)
+    assert np.flatnonzero((tri == c).any(axis=1)).min() >= parallel.ranges(wp.get_device("cpu"), m)[-1][0]
+    u[c] = pos[a] + pos[b] - 2 * pos[c]  # moved to its mirror image through the edge's midpoint
+    assert len(parallel.ranges(wp.get_device("cpu"), m)) == parallel.PARTS
+    cut_result = analysis("cpu").evaluate(pos, tri, u, MATERIAL, "cst", deterministic)
+    cut_result.materialize()
+    monkeypatch.setattr(parallel, "SPLIT_FROM", 1 << 30)
+    whole = analysis("cpu").evaluate(pos, tri, u, MATERIAL, "cst", deterministic)
+    whole.materialize()
+    assert whole.first_inverted >= 0 and cut_result.first_inverted == whole.first_inverted
+    for key in whole.FIELDS:
+        got, expected = np.asarray(getattr(cut_result, key)), np.asarray(getattr(whole, key))
+        if deterministic or key.startswith("tri_"):
+            assert got.tobytes() == expected.tobytes(), key
+        else:
+            scale = np.abs(expected).max() or 1.0
+            np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12 * scale, err_msg=key)
+
+
+def test_buffers_with_room_are_reused_while_they_fit(device):
+    """DeviceBuffers.room: a view of the asked count, the same memory while a growing count fits
+    the quarter kept spare, a larger buffer past it (and for another dtype)."""
+    buffers = device_mesh(device).buffers
+    first = buffers.room("work", 1000, wp.float64)
+    assert first.shape == (1000,) and first.dtype == wp.float64
+    grown = buffers.room("work", 1200, wp.float64)
+    assert grown.shape == (1200,) and grown.ptr == first.ptr  # within the 1250 kept
+    beyond = buffers.room("work", 1300, wp.float64)
+    assert beyond.shape == (1300,) and beyond.ptr != first.ptr
+    assert buffers.room("work", 10, wp.int32).dtype == wp.int32
