@@ -29,6 +29,10 @@ def test_table_follows_rebuilds_incrementally(device, scenario):
         count, rows = (a.numpy() for a in table.arrays())  # the device copy equals the host's
         np.testing.assert_array_equal(count, table.count[: model.node_count])
         np.testing.assert_array_equal(rows, table.table[: model.node_count])
+        # triangles_at: the triangles with a corner at the nodes, as a pass over every triangle finds
+        nodes = np.unique(np.concatenate([model.tri_nodes[-3:].ravel(), [0, model.node_count - 1]]))
+        every = np.flatnonzero(np.isin(model.tri_nodes, nodes).any(axis=1))
+        np.testing.assert_array_equal(table.triangles_at(nodes), every)
     assert events >= 3
     assert table.full_builds == 1
 

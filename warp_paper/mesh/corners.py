@@ -101,6 +101,11 @@ class NodeCorners:
         self.count[nodes] = counts
         self._upload_rows(nodes, block, counts)
 
+    def triangles_at(self, nodes: np.ndarray) -> np.ndarray:
+        """The triangles with a corner at one of ``nodes``, ascending: those nodes' rows alone."""
+        rows = self.table[np.asarray(nodes, dtype=np.int64)]
+        return np.unique(rows[rows >= 0] // 3).astype(np.int64)
+
     # -- device mirror ------------------------------------------------------------------------
     def _upload_all(self) -> None:
         copy = not self.device.is_cpu  # on the CPU the device arrays wrap the host tables

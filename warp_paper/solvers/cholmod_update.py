@@ -203,7 +203,8 @@ class CholmodUpdateSolver:
         self._symbolic = None  # CHOLMOD's analysis of _analysed (no numeric values)
         self._supernodal = False  # the analysis's kind
         self._analysed = None  # the pattern analysed
-        self._covered_dofs = None  # dof_free when F last took the system's rows (a copy)
+        self._covered_dofs = None  # dof_free when F last took the system's rows
+        self._covered_serial = None  # the serial of that pattern
         self._lower: LowerMatrix | None = None
         self._touched: set = set()
         self._key = None  # the version of the matrix F factors exactly, None when it is not exact
@@ -300,9 +301,18 @@ class CholmodUpdateSolver:
         return "values" if pattern is self._analysed and not self._touched else "pattern"
 
     def _is_prefix(self, pattern: StiffnessPattern) -> bool:
-        """True when the DOFs F holds keep their reduced index in ``pattern``."""
+        """True when the DOFs F holds keep their reduced index in ``pattern``: by construction for
+        the pattern F took last and its incremental successor (StiffnessPattern.updated keeps the
+        old DOFs' indices), else compared."""
+        if pattern.serial == self._covered_serial or pattern.parent == self._covered_serial:
+            return True
         old = self._covered_dofs
         return old.shape[0] <= pattern.dof_free.shape[0] and np.array_equal(old, pattern.dof_free[: old.shape[0]])
+
+    def _cover(self, pattern: StiffnessPattern) -> None:
+        """F holds the rows of ``pattern``'s DOFs: its dof_free is kept (not copied: a successor
+        writes only past it, a new build makes new arrays) for later patterns to be compared with."""
+        self._covered_dofs, self._covered_serial = pattern.dof_free, pattern.serial
 
     def _factor_and_solve(self, system: LinearSystem, analyse: bool) -> np.ndarray:
         """Factor K of ``system`` (analysing its pattern first when ``analyse``) and solve directly."""
@@ -315,7 +325,7 @@ class CholmodUpdateSolver:
         lower_ext = self._lower.csc(values, n + spare, spare_diagonal=1.0)
         lower_ext.data[-spare:] = lower_ext.diagonal()[:n].mean()  # spare slots at K's scale
         self._factor = self._new_factor(pattern, lower_ext, n, analyse or self._analysed is None)
-        self._covered_dofs = pattern.dof_free.copy()
+        self._cover(pattern)
         self._touched, self._key = set(), system.version
         x = self._factor.solve(system.rhs)
         seconds = time.perf_counter() - t0
@@ -357,9 +367,14 @@ class CholmodUpdateSolver:
         dofs = pattern.dof_free[np.concatenate([2 * nodes, 2 * nodes + 1])]
         dofs = np.unique(dofs[(dofs >= 0) & (dofs < f.covered)]).astype(np.int64)
         dofs = np.concatenate([dofs, np.arange(f.covered, n)])
-        tris = pattern.incident_triangles(system.tri_nodes, dofs)
+        # Their triangles from the mesh's corner table (kept up to date through the rebuilds), the
+        # rows of the touched nodes and the nodes appended since F took its rows alone: a superset
+        # of the triangles at those DOFs, the others adding no entry of theirs
+        owners = np.union1d(nodes, np.arange(self._covered_dofs.shape[0] // 2, pattern.node_count))
+        tris = system.mesh.corners(system.tri_nodes, pattern.node_count).triangles_at(owners)
         rank = f.update(dofs, pattern.submatrix(system.triangle_values(tris), dofs, tris, values_of_tris=True))
-        f.covered, self._covered_dofs = n, pattern.dof_free.copy()
+        f.covered = n
+        self._cover(pattern)
         self._touched = set()
         self.stats.updates += 1
         self.stats.update_rank += rank
