@@ -9,5 +9,6 @@ algebra every kernel shares.
 - ``solvers``: the device Krylov kernels of warp-amg (matrix-free fine level, sparse products,
   CG updates);
 - ``texture``: Perlin / turbulence noise for the torn-edge textures (OpenCL, with a NumPy
-  reference).
+  reference);
+- ``parallel``: CPU launches of many elements cut into ranges run on host threads at once.
 """
