@@ -22,6 +22,11 @@ KEY = np.int64(1) << np.int64(32)
 """An entry (row, col) of the lower triangle is keyed col * KEY + row: keys sort column-major."""
 
 
+def _entry_keys(rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """The keys of the entries (rows, cols)."""
+    return cols.astype(np.int64) * KEY + rows
+
+
 class LowerMatrix:
     """Lower-triangle CSC of K_ff with a slot for every COO entry of the followed pattern.
 
@@ -38,7 +43,7 @@ class LowerMatrix:
 
     def __init__(self, pattern: StiffnessPattern):
         m = pattern.nnz
-        key = pattern.cols.astype(np.int64) * KEY + pattern.rows
+        key = _entry_keys(pattern.rows, pattern.cols)
         order = np.argsort(key, kind="stable")
         ordered = key[order]
         del key  # the temporaries of the sort are the pattern's largest: one at a time where it can
@@ -127,7 +132,7 @@ class LowerMatrix:
             return
         if m > m_old:
             self._take(m)
-        key = cols[changed].astype(np.int64) * KEY + rows[changed]
+        key = _entry_keys(rows[changed], cols[changed])
         at = np.minimum(np.searchsorted(self._keys, key), self.slots - 1)
         held = self._keys[at] == key
         self.slot[changed] = np.where(held, at, self.slots)
@@ -142,7 +147,7 @@ class LowerMatrix:
     def _changed(self, at: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """The entries of ``at`` whose (row, col) in ``rows``, ``cols`` is not the followed one's."""
         at = np.asarray(at, dtype=np.int64)
-        return at[self._keys_of(at) != cols[at].astype(np.int64) * KEY + rows[at]]
+        return at[self._keys_of(at) != _entry_keys(rows[at], cols[at])]
 
     @property
     def keys(self) -> np.ndarray:
