@@ -104,3 +104,35 @@ def test_buffers_with_room_are_reused_while_they_fit(device):
     beyond = buffers.room("work", 1300, wp.float64)
     assert beyond.shape == (1300,) and beyond.ptr != first.ptr
     assert buffers.room("work", 10, wp.int32).dtype == wp.int32
+
+
+def test_cut_wrappers_make_their_own_buffers_when_given_none(rng, cut, cores, monkeypatch):
+    """The kernel wrappers called without scratch buffers (as bench/bench_kernels.py does): the
+    cut K u and scatter analysis make their own and give the one launch's result."""
+    from warp_paper.kernels.fem import stiffness
+    from warp_paper.kernels.fracture import fused
+
+    mesh, u = _mesh(rng)
+    dm = device_mesh("cpu")
+    n, m = mesh.node_count, mesh.tri_count
+    x = wp.array(mesh.node_position, dtype=dm.vec2, device="cpu")
+    ud = wp.array(u, dtype=dm.vec2, device="cpu")
+    tri = wp.array(mesh.tri_nodes, dtype=wp.int32, device="cpu")
+    params = dm.params(MATERIAL, "cst")
+
+    def run():
+        out = wp.zeros(n, dtype=dm.vec2, device="cpu")
+        stiffness.apply_stiffness(x, tri, params, ud, out)
+        tri_out = [wp.zeros(m, dtype=dm.mat22, device="cpu") for _ in range(3)]
+        sums = (wp.zeros(n, dtype=dm.vec2, device="cpu"), wp.zeros(n, dtype=dm.vec2, device="cpu"),
+                wp.zeros(n, dtype=dm.mat22, device="cpu"), wp.zeros(n, dtype=dm.mat22, device="cpu"))
+        first = wp.full(1, m, dtype=wp.int32, device="cpu")
+        fused.eval_tri_analysis(x, tri, ud, params, *tri_out, first, node_sums=sums)
+        return [out.numpy().copy()] + [a.numpy().copy() for a in (*tri_out, *sums, first)]
+
+    assert len(parallel.ranges(wp.get_device("cpu"), m)) == parallel.PARTS
+    got = run()
+    monkeypatch.setattr(parallel, "SPLIT_FROM", 1 << 30)
+    expected = run()
+    for a, b in zip(got, expected):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * (np.abs(b).max() or 1.0))
