@@ -110,7 +110,12 @@ def test_unheld_piece_is_removed_from_the_solve():
 
 
 @pytest.mark.parametrize("mode", ["elastic", "paper"])
-def test_low_rank_correction_after_rebuilds_matches_a_fresh_solve(mode):
+def test_low_rank_correction_after_rebuilds_matches_a_fresh_solve(mode, monkeypatch):
+    # The changed set's triangles come from the mesh's corner table, not a pass over every triangle
+    def full_pass(*args):
+        raise AssertionError("the correction passed over every triangle")
+
+    monkeypatch.setattr(StiffnessPattern, "incident_triangles", full_pass)
     sizes = {"mesh_grid": 12} if mode == "paper" else {"mesh_edge_length": 0.02, "run_dt": 0.3}
     sets = PAPER_PULL_APART if mode == "paper" else PAPER_CRITERION
     sim = make_scenario("pull-apart" if mode == "paper" else "edge-notch", *sets, **sizes).simulator()

@@ -107,7 +107,7 @@ class CholmodSolver:
         if not compatible or pattern.free_count < self.refactor_below or (
                 changed and pattern.free_count < self.refactor_after_rebuild_below):
             return self._factor_and_solve(system)
-        precondition = self._preconditioner(pattern, system.values, system.tri_nodes)
+        precondition = self._preconditioner(system)
         if precondition is None:
             return self._factor_and_solve(system)
         matvec = system.apply if pattern.free_count >= MATRIX_FREE_ABOVE else system.matrix().__matmul__
@@ -182,11 +182,12 @@ class CholmodSolver:
             self._W_count = count + len(missing)
         return np.array([self._columns[int(d)] for d in dofs], dtype=np.int64)
 
-    def _preconditioner(self, pattern: StiffnessPattern, values: np.ndarray, tri_nodes: np.ndarray):
+    def _preconditioner(self, system: LinearSystem):
         """M^-1 as a function, or None when the changed set is too large (refactor instead). The
-        entries of the changed set are read from the triangles ``tri_nodes`` of its nodes alone."""
+        entries of the changed set are read from the triangles at its nodes alone."""
         import scipy.linalg as la
 
+        pattern = system.pattern
         n_old, n = self._factor_size, pattern.free_count
         S_o = self._low_rank_set(pattern)
         new = np.arange(n_old, n)
@@ -195,8 +196,7 @@ class CholmodSolver:
         S = np.concatenate([S_o, new])
         if S.size == 0:
             return self._apply_factor_block(np.zeros(0))
-        tris = pattern.incident_triangles(tri_nodes, S)
-        K_S = pattern.submatrix(values, S, tris)
+        K_S = pattern.submatrix(system.values, S, self._changed_triangles(system))
         diag_new = np.diag(K_S)[S_o.size:].copy()
         ext = np.zeros((S.size, S.size))
         ext[: S_o.size, : S_o.size] = self._ref[S_o][:, S_o].toarray()
@@ -222,6 +222,16 @@ class CholmodSolver:
             return y
 
         return precondition
+
+    def _changed_triangles(self, system: LinearSystem) -> np.ndarray:
+        """The triangles at the touched nodes and at the nodes appended since the factor, from
+        the mesh's corner table (their rows alone, no pass over the triangles): a superset of the
+        triangles at S's DOFs, the others adding no entry of S x S."""
+        pattern = system.pattern
+        touched = np.fromiter(self._touched_nodes, dtype=np.int64, count=len(self._touched_nodes))
+        owners = np.union1d(touched[touched < pattern.node_count],
+                            np.arange(self._factor_dofs.shape[0] // 2, pattern.node_count))
+        return system.mesh.corners(system.tri_nodes, pattern.node_count).triangles_at(owners)
 
     def _apply_factor_block(self, diag_new):
         n_old = self._factor_size
