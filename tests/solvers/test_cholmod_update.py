@@ -71,6 +71,17 @@ def test_paper_mode_torn_every_step_matches_scipy(adaptive):
         assert s.factorizations <= 4  # only when the spare slots ran out: the stale factor did the rest
 
 
+def test_a_supernodal_factor_kept_through_tears_matches_scipy():
+    """A supernodal factor (the kind of the largest systems) turns simplicial at its first rank
+    update; the tears that follow go into it as updates, every step within the tolerance."""
+    config = dataclasses.replace(FIXED_PATH, sksparse_simplicial_below=0)
+    checked, sim, events = _checked_run("paper-fig1b", 12, config, mesh_grid=12)
+    assert events >= 10
+    _assert_every_step_matches(checked)
+    s = checked.inner.stats
+    assert s.updates >= 8 and s.update_rank > 0 and s.factorizations <= 2
+
+
 def test_matrix_free_product_above_the_threshold_matches_scipy(monkeypatch):
     """Large systems multiply by K through the kernel (LinearSystem.apply) instead of the lower CSC,
     and a solve on the kept factor reads the entries of the touched triangles alone: the whole K

@@ -47,8 +47,9 @@ class SolverConfig(Table):
                                       "append (at least)", integer_at_least(0))
     sksparse_spare_fraction: float = setting(1 / 64, "sksparse: spare slots as a fraction of the DOFs (the larger "
                                              "of the two counts), in [0, 1)", _fraction)
-    sksparse_simplicial_below: int = setting(50000, "sksparse: systems of fewer DOFs get a simplicial factor, "
-                                             "larger ones a supernodal one", integer_at_least(0))
+    sksparse_simplicial_below: int = setting(250000, "sksparse: systems of fewer DOFs get a simplicial factor "
+                                             "(slower to make above 1e5 DOFs, faster to solve with), larger ones "
+                                             "a supernodal one", integer_at_least(0))
     sksparse_adaptive: bool = setting(False, "sksparse: true: refactor once the kept factor's extra CG iterations "
                                       "have cost a factorization (timed: faster on small sheets, but a run's bits "
                                       "then depend on the machine's speed); false: once CG takes more than "
