@@ -10,10 +10,11 @@ figures are the medians of the timed steps that tore (column 'torn': how many of
 at a fixed toughness the sheet relaxes and stops tearing, at grid 100 after about ten of its
 twenty steps), the other steps' median beside them ('untorn ms'); with ``--tears none`` the
 toughness stays out of reach, and the steps only move the nodes (the steps of a run between its
-tears, where a solver that keeps a factor pays no rebuild).
+tears, where a solver that keeps a factor pays no rebuild). 'mean ms' is the mean of every timed
+step, torn or not, those that factored included: what a long run (``--steps 40``) costs a step.
 
     python bench/bench_step.py [--quick] [--device cpu|cuda] [--grids 8,24,317] [--tears every|none]
-                               [--results DIR]
+                               [--steps N] [--results DIR]
 """
 
 from __future__ import annotations
@@ -82,6 +83,7 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
            "torn": f"{len(torn)}/{steps}",
            "step_ms": 1e3 * statistics.median(t[0] for t in chosen),
            "step_cpu_ms": 1e3 * statistics.median(t[1] for t in chosen), "first_step_s": first_s,
+           "mean_step_ms": 1e3 * statistics.fmean(t[0] for t in timed), "iterations_last": timed[-1][3],
            **{f"{k}_ms": 1e3 * statistics.median(t[4][k] for t in chosen if k in t[4]) for k in phase_names},
            **memory.row(first.tri_count), "paper_s": PAPER_SECONDS.get(grid), "solver": sim.solver.name,
            "iterations": statistics.median(iterations), "iterations_max": max(iterations)}
@@ -131,9 +133,13 @@ def main(argv=None) -> None:
                          "the sheet tears, and the figures are the medians of the steps that tore (the issue's "
                          "step); none: it stays out of reach, so the steps only move the nodes")
     ap.add_argument("--worker", type=int, help=argparse.SUPPRESS)
-    ap.add_argument("--steps", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--steps", type=int, help="timed steps per size (default: 20 up to grid 100, 10 up to 317, "
+                                             "3 above; 3 with --quick): a long run shows how CG's iterations "
+                                             "grow as the crack does (the 'mean ms' column)")
     add_results_option(ap)
     args = ap.parse_args(argv)
+    if args.steps is not None and args.steps < 1:
+        ap.error("--steps needs a count >= 1")
     if args.sweeps is not None and (args.solver != "warp-amg" or args.sweeps < 1):
         ap.error("--sweeps needs --solver warp-amg and a count >= 1")
     if args.amg_precision is not None and args.solver != "warp-amg":
@@ -146,7 +152,7 @@ def main(argv=None) -> None:
     grids = [int(g) for g in args.grids.split(",")] if args.grids else [g for g in GRIDS if not args.quick or g <= 100]
     rows = []
     for grid in grids:
-        steps = 3 if args.quick else (20 if grid <= 100 else 10 if grid <= 317 else 3)
+        steps = args.steps or (3 if args.quick else (20 if grid <= 100 else 10 if grid <= 317 else 3))
         cmd = [sys.executable, str(Path(__file__)), "--worker", str(grid), "--steps", str(steps),
                "--device", args.device]
         if args.no_peers:
@@ -173,7 +179,7 @@ def main(argv=None) -> None:
         ("step_ms", "step ms", ".3f"), ("step_cpu_ms", "step CPU ms", ".3f"),
         ("untorn_step_ms", "untorn ms", ".3f"),
         ("prepare_ms", "prepare", ".3f"), ("assemble_ms", "assemble", ".3f"), ("solve_ms", "solve", ".3f"),
-        ("iterations", "CG its", ".0f"),
+        ("iterations", "CG its", ".0f"), ("mean_step_ms", "mean ms", ".3f"),
         ("kernels_ms", "kernels", ".3f"),
         ("rebuild_ms", "rebuild", ".3f"), ("paper_s", "paper s", ""), ("vs_paper", "x paper", ".0f"),
         ("loop_ms", "loop peer ms", ".1f"), ("vs_loop", "x loop", ".0f"), ("scipy_ms", "scipy peer ms", ".1f"),

@@ -59,6 +59,19 @@ def test_bench_step_without_tears_times_steps_that_only_move_the_nodes(tmp_path)
     assert "| torn |" in (tmp_path / "step_cpu.md").read_text()
 
 
+def test_bench_step_steps_sets_the_timed_steps_and_mean_ms_is_their_mean(tmp_path):
+    """--steps N times N steps of each size; 'mean ms' is the mean of them all, torn or not."""
+    cmd = [sys.executable, str(ROOT / "bench" / "bench_step.py"), "--grids", "8", "--no-peers", "--steps", "5",
+           "--tears", "none", "--results", str(tmp_path)]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    (row,) = json.loads((tmp_path / "step_cpu_notears.json").read_text())["rows"]
+    assert (row["steps"], row["timed_steps"]) == (5, 5)
+    assert row["mean_step_ms"] > 0 and "| mean ms |" in (tmp_path / "step_cpu_notears.md").read_text()
+    bad = subprocess.run([*cmd[:-6], "--steps", "0"], capture_output=True, text=True, timeout=300)
+    assert bad.returncode == 2 and "--steps needs a count >= 1" in bad.stderr
+
+
 def test_python_m_bench_takes_a_results_directory(tmp_path):
     out = subprocess.run([sys.executable, "-m", "bench", "rebuild", "--quick", "--results", str(tmp_path / "r")],
                          cwd=ROOT, capture_output=True, text=True, timeout=300)
