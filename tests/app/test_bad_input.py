@@ -270,6 +270,8 @@ ROWS = [
     row("solver-cholmod-rtol-0", sets("solver.cholmod_rtol=0"), "solver.cholmod_rtol must be positive"),
     row("solver-cholmod-refactor-negative", sets("solver.cholmod_refactor_below=-1"), "solver.cholmod_refactor_below"),
     row("solver-cg-iterations-text", sets('solver.cg_max_iterations="many"'), "solver.cg_max_iterations"),
+    row("solver-sksparse-update-cut-1", sets("solver.sksparse_update_cut=1.0"),
+        "solver.sksparse_update_cut must be a number in [0, 1)"),
     # -- loads -------------------------------------------------------------------------------
     *[row(f"load-rate-{label}", sets(f"load.rate={value}"), "load.rate")
       for label, value in [("0", "0"), ("negative", "-1"), ("text", '"x"'), ("nan", "nan")]],

@@ -114,8 +114,24 @@ def test_paper_mode_refactors_on_the_kept_analysis_when_the_pattern_is_unchanged
     assert solver.stats.analyses == 1  # ... on the one analysis of the unchanged pattern
 
 
+def test_paper_mode_updates_leave_out_the_drift_and_still_match_scipy():
+    """In paper mode a tear's update leaves out the change's directions below sksparse_update_cut
+    of its largest (drift since the factor): a smaller rank than the whole change's on the same
+    run, every step still within the tolerance."""
+    ranks = {}
+    for cut in (0.0, SolverConfig().sksparse_update_cut):
+        checked, _, events = _checked_run("paper-fig1b", 10, dataclasses.replace(FIXED_PATH, sksparse_update_cut=cut),
+                                          mesh_grid=16)
+        assert events >= 8
+        _assert_every_step_matches(checked)
+        ranks[cut] = checked.inner.stats.update_rank
+    assert 0 < ranks[SolverConfig().sksparse_update_cut] < ranks[0.0]
+
+
 def test_elastic_mode_tears_are_rank_updates_and_the_solve_stays_direct():
-    checked, _, events = _checked_run("edge-notch", 10, FIXED_PATH, mesh_edge_length=0.02, run_dt=0.3,
+    # Elastic mode keeps every direction of a change, whatever the cut: the factor stays K's own
+    config = dataclasses.replace(FIXED_PATH, sksparse_update_cut=0.5)
+    checked, _, events = _checked_run("edge-notch", 10, config, mesh_edge_length=0.02, run_dt=0.3,
                                       run_criterion="paper", run_propagation="step")  # _tearing sets tau
     assert events >= 5
     _assert_every_step_matches(checked)

@@ -11,20 +11,23 @@ elimination paths from S instead of the whole factor. A tear changes no entry ou
 entry changes only with a triangle, and a changed triangle's nodes are all touched), so in elastic
 mode F stays the exact factor of K and the solve is direct.
 
-In paper mode K is assembled at the moved positions, so every entry drifts a little each step;
-F then preconditions a conjugate-gradient solve to a relative residual ``rtol``, started from
-the best combination of the last solutions (:mod:`.history`). F is refactored once CG takes
-more than ``refactor_after`` iterations; or, when ``adaptive`` (timed, so the path depends on
-the machine's speed), when keeping it has cost more than refactoring would:
+In paper mode K is assembled at the moved positions, so every entry drifts a little each step, and
+the change at S holds that drift besides the tear: its eigenvalues fall into the tear's (at grid
+100, 1 to 1e-2 of the largest) and the drift's (3e-4 and below), and the update leaves out those
+below ``update_cut`` of the largest (recording the matrix F then holds), a third of the rank and a
+pass of CHOLMOD's fewer. F then preconditions a conjugate-gradient solve to a relative residual
+``rtol``, started from the best combination of the last solutions (:mod:`.history`). F is
+refactored once CG takes more than ``refactor_after`` iterations; or, when ``adaptive`` (timed, so
+the path depends on the machine's speed), when keeping it has cost more than refactoring would:
 when the time of the CG iterations past those of the first solve on F (a fresh factor needs about
 as many) adds up to the time F's factorisation, its solve and its first update took (the
-ski-rental rule: the total is at most twice that of the best choice of refactorisation steps);
-and when one solve on F cost a factorisation on its own (small systems, where updating and
-iterating cost more than factoring), for a run of steps factored afresh that doubles each time F
-is tried again and still loses. The refactorisation is numeric only while the pattern is the one
-analysed (no tear since); a new pattern is analysed once, with the spare slots renewed. F is also
-refactored when the DOFs it holds are no longer a prefix of the system's (a piece left the
-solve), when the spare slots run out, and when CG does not converge.
+ski-rental rule: the total is at most twice that of the best choice of refactorisation steps); and
+when one solve on F cost a factorisation on its own (small systems, where updating and iterating
+cost more than factoring), for a run of steps factored afresh that doubles each time F is tried
+again and still loses. The refactorisation is numeric only while the pattern is the one analysed
+(no tear since); a new pattern is analysed once, with the spare slots renewed. F is also
+refactored when the DOFs it holds are no longer a prefix of the system's (a piece left the solve),
+when the spare slots run out, and when CG does not converge.
 """
 
 from __future__ import annotations
@@ -122,14 +125,18 @@ class _Factor:
             value = np.where(added, self._added_values[added_at], value)
         return value.reshape(dofs.size, dofs.size)  # (i, j) and (j, i) read the same entry
 
-    def update(self, dofs: np.ndarray, block: np.ndarray) -> int:
-        """Make F's [dofs, dofs] block (``dofs`` ascending) equal ``block``; returns the rank of
-        the change."""
-        change = block - self.matrix_block(dofs)
+    def update(self, dofs: np.ndarray, block: np.ndarray, cut: float = 0.0) -> int:
+        """Make F's [dofs, dofs] block (``dofs`` ascending) equal ``block``, or, with ``cut`` > 0,
+        add the change's eigen-directions above ``cut`` times its largest eigenvalue alone (F's
+        block then is the old one plus those, which is what is recorded); returns the rank
+        applied."""
+        old = self.matrix_block(dofs)
+        change = block - old
         w, v = np.linalg.eigh(0.5 * (change + change.T))
-        cut = 1e-14 * max(np.abs(np.diag(block)).max(), np.abs(w).max())
-        rank = 0
-        for part, subtract in ((w > cut, False), (w < -cut, True)):  # add first: F stays definite
+        largest = np.abs(w).max()
+        bound = max(1e-14 * max(np.abs(np.diag(block)).max(), largest), cut * largest)
+        rank, applied = 0, np.zeros_like(change) if cut > 0 else None
+        for part, subtract in ((w > bound, False), (w < -bound, True)):  # add first: F stays definite
             if part.any():
                 columns = v[:, part] * np.sqrt(np.abs(w[part]))
                 k = columns.shape[1]
@@ -137,9 +144,11 @@ class _Factor:
                                   shape=(self.size, k))
                 with one_thread():
                     self.factor.update_inplace(c, subtract=subtract)
+                if applied is not None:
+                    applied += (columns @ columns.T) * (-1.0 if subtract else 1.0)
                 rank += k
         self.updates += 1
-        self._record(_pair_keys(dofs), block.ravel())
+        self._record(_pair_keys(dofs), (block if applied is None else old + applied).ravel())
         return rank
 
     def _record(self, keys: np.ndarray, value: np.ndarray) -> None:
@@ -176,8 +185,10 @@ class CholmodUpdateSolver:
     ||K u - b|| <= rtol ||b||; max_iterations, CG's limit before the factor is rebuilt;
     spare_min and spare_fraction, the spare slots of a new analysis (at least spare_min, and
     spare_fraction of the DOFs); simplicial_below, systems of fewer DOFs get a simplicial factor
-    (faster to factor and to update at that size), larger ones a supernodal one (BLAS on dense
-    blocks; the first update turns it simplicial, as updates need); adaptive, refactor when
+    (faster to solve with, and to make up to about 1e5 DOFs), larger ones a supernodal one (BLAS
+    on dense blocks; the first update turns it simplicial, as updates need); update_cut, in paper
+    mode a rank update leaves out the change's directions below that fraction of its largest
+    (drift, not the tear); adaptive, refactor when
     keeping the factor has cost more than refactoring (timed), or, when False, once CG took more
     than refactor_after iterations and where it must (a new prefix, no spare slot left, CG not
     converging), which makes the solver's path, and so a run's every bit, independent of the
@@ -194,6 +205,7 @@ class CholmodUpdateSolver:
         self.spare_min, self.spare_fraction = config.sksparse_spare_min, config.sksparse_spare_fraction
         self.simplicial_below, self.adaptive = config.sksparse_simplicial_below, config.sksparse_adaptive
         self.refactor_after = config.sksparse_refactor_after
+        self.update_cut = config.sksparse_update_cut
         self.start_over()
 
     def start_over(self) -> None:
@@ -372,7 +384,11 @@ class CholmodUpdateSolver:
         # of the triangles at those DOFs, the others adding no entry of theirs
         owners = np.union1d(nodes, np.arange(self._covered_dofs.shape[0] // 2, pattern.node_count))
         tris = system.mesh.corners(system.tri_nodes, pattern.node_count).triangles_at(owners)
-        rank = f.update(dofs, pattern.submatrix(system.triangle_values(tris), dofs, tris, values_of_tris=True))
+        # Paper mode's K moves with the nodes: the change's smallest directions are the drift since
+        # F, no better than the drift everywhere else, which CG absorbs (elastic mode: F exact)
+        cut = self.update_cut if system.version is None else 0.0
+        block = pattern.submatrix(system.triangle_values(tris), dofs, tris, values_of_tris=True)
+        rank = f.update(dofs, block, cut)
         f.covered = n
         self._cover(pattern)
         self._touched = set()

@@ -50,6 +50,10 @@ class SolverConfig(Table):
     sksparse_simplicial_below: int = setting(250000, "sksparse: systems of fewer DOFs get a simplicial factor "
                                              "(slower to make above 1e5 DOFs, faster to solve with), larger ones "
                                              "a supernodal one", integer_at_least(0))
+    sksparse_update_cut: float = setting(1e-3, "sksparse, paper mode (K moves with the nodes): a tear's rank "
+                                         "update leaves out the directions of its change below this fraction of "
+                                         "the largest (the drift since the factor, which CG absorbs), in [0, 1); "
+                                         "elastic mode keeps them all, so the factor stays exact", _fraction)
     sksparse_adaptive: bool = setting(False, "sksparse: true: refactor once the kept factor's extra CG iterations "
                                       "have cost a factorization (timed: faster on small sheets, but a run's bits "
                                       "then depend on the machine's speed); false: once CG takes more than "
