@@ -10,8 +10,10 @@ figures are the medians of the timed steps that tore (column 'torn': how many of
 at a fixed toughness the sheet relaxes and stops tearing, at grid 100 after about ten of its
 twenty steps), the other steps' median beside them ('untorn ms'); with ``--tears none`` the
 toughness stays out of reach, and the steps only move the nodes (the steps of a run between its
-tears, where a solver that keeps a factor pays no rebuild). 'mean ms' is the mean of every timed
-step, torn or not, those that factored included: what a long run (``--steps 40``) costs a step.
+tears, where a solver that keeps a factor pays no rebuild). WARMUP_STEPS steps run untimed first
+(the costs a run pays once, at its first tear: 'warmup_s' in the JSON). 'mean ms' is the mean of
+every timed step, torn or not, those that factored included: what a long run (``--steps 40``)
+costs a step.
 
     python bench/bench_step.py [--quick] [--device cpu|cuda] [--grids 8,24,317] [--tears every|none]
                                [--steps N] [--results DIR]
@@ -36,6 +38,11 @@ from bench.common import SizeMemory, add_results_option, machine, print_table, w
 from warp_paper.solvers import SOLVERS  # noqa: E402
 
 GRIDS = [8, 12, 16, 20, 24, 100, 317, 708, 1000]
+WARMUP_STEPS = 2
+"""Steps run before the timed ones, after the toughness is set: the sheet's first tear (whose rebuild
+builds the mesh's edge topology: 0.85 s at 1e6 triangles) and the first rank update (where a
+supernodal factor turns simplicial: that step's solve took 3.5 s at 1e6, the next ones 1.0-1.4 s)
+happen once a run, not each step."""
 PAPER_SECONDS = {8: 0.7, 12: 1.8, 16: 4.9, 20: 12.2, 24: 22.2}  # docs/method.md section 9
 LOOP_PEER_MAX, VECTOR_PEER_MAX = 24, 317
 
@@ -64,6 +71,11 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
     else:  # the toughness stays out of reach: steps that only move the nodes (paper mode's drift)
         value = np.linalg.eigvalsh(first.state.node_separation)[:, 1]
         ours_node, ours_value = int(np.argmax(value)), float(value.max())
+    warmup = []
+    for _ in range(WARMUP_STEPS):
+        t0 = time.perf_counter()
+        sim.step()
+        warmup.append(time.perf_counter() - t0)
     timed = []  # per step: seconds, CPU seconds, events, CG iterations, phases
     for _ in range(steps):
         t0, c0 = time.perf_counter(), time.process_time()
@@ -84,6 +96,7 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
            "step_ms": 1e3 * statistics.median(t[0] for t in chosen),
            "step_cpu_ms": 1e3 * statistics.median(t[1] for t in chosen), "first_step_s": first_s,
            "mean_step_ms": 1e3 * statistics.fmean(t[0] for t in timed), "iterations_last": timed[-1][3],
+           "warmup_s": warmup,
            **{f"{k}_ms": 1e3 * statistics.median(t[4][k] for t in chosen if k in t[4]) for k in phase_names},
            **memory.row(first.tri_count), "paper_s": PAPER_SECONDS.get(grid), "solver": sim.solver.name,
            "iterations": statistics.median(iterations), "iterations_max": max(iterations)}

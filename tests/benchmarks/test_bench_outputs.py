@@ -12,6 +12,8 @@ from pathlib import Path
 import pytest
 from helpers import ROOT
 
+from bench.bench_step import WARMUP_STEPS
+
 
 def digest(folder: Path) -> dict:
     return {p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
@@ -67,6 +69,7 @@ def test_bench_step_steps_sets_the_timed_steps_and_mean_ms_is_their_mean(tmp_pat
     assert out.returncode == 0, out.stderr[-2000:]
     (row,) = json.loads((tmp_path / "step_cpu_notears.json").read_text())["rows"]
     assert (row["steps"], row["timed_steps"]) == (5, 5)
+    assert len(row["warmup_s"]) == WARMUP_STEPS  # the first tear's once-a-run costs, untimed
     assert row["mean_step_ms"] > 0 and "| mean ms |" in (tmp_path / "step_cpu_notears.md").read_text()
     bad = subprocess.run([*cmd[:-6], "--steps", "0"], capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2 and "--steps needs a count >= 1" in bad.stderr
