@@ -10,8 +10,9 @@ figures are the medians of the timed steps that tore (column 'torn': how many of
 at a fixed toughness the sheet relaxes and stops tearing, at grid 100 after about ten of its
 twenty steps), the other steps' median beside them ('untorn ms'); with ``--tears none`` the
 toughness stays out of reach, and the steps only move the nodes (the steps of a run between its
-tears, where a solver that keeps a factor pays no rebuild). WARMUP_STEPS steps run untimed first
-(the costs a run pays once, at its first tear: 'warmup_s' in the JSON). 'mean ms' is the mean of
+tears, where a solver that keeps a factor pays no rebuild). Where fewer than 10 steps are timed,
+two run untimed first (the costs a run pays once, at its first tear: 'warmup_s' in the JSON,
+WARMUP_STEPS). 'mean ms' is the mean of
 every timed step, torn or not, those that factored included: what a long run (``--steps 40``)
 costs a step.
 
@@ -38,11 +39,13 @@ from bench.common import SizeMemory, add_results_option, machine, print_table, w
 from warp_paper.solvers import SOLVERS  # noqa: E402
 
 GRIDS = [8, 12, 16, 20, 24, 100, 317, 708, 1000]
-WARMUP_STEPS = 2
-"""Steps run before the timed ones, after the toughness is set: the sheet's first tear (whose rebuild
-builds the mesh's edge topology: 0.85 s at 1e6 triangles) and the first rank update (where a
-supernodal factor turns simplicial: that step's solve took 3.5 s at 1e6, the next ones 1.0-1.4 s)
-happen once a run, not each step."""
+WARMUP_STEPS, WARMUP_BELOW = 2, 10
+"""Where fewer than WARMUP_BELOW steps are timed (the sizes above grid 317), WARMUP_STEPS steps run
+untimed first, after the toughness is set: the sheet's first tear (whose rebuild builds the mesh's
+edge topology: 0.85 s at 1e6 triangles) and the first rank update (where a supernodal factor turns
+simplicial: that step's solve took 3.5 s at 1e6, the next ones 1.0-1.4 s) happen once a run, and
+two such steps of three set the median. Of 10 or 20 they do not, and a small sheet at a fixed
+toughness tears in its first steps alone (grid 8 once in 20)."""
 PAPER_SECONDS = {8: 0.7, 12: 1.8, 16: 4.9, 20: 12.2, 24: 22.2}  # docs/method.md section 9
 LOOP_PEER_MAX, VECTOR_PEER_MAX = 24, 317
 
@@ -72,7 +75,7 @@ def worker(grid: int, steps: int, device: str, peers: bool, solver: str | None =
         value = np.linalg.eigvalsh(first.state.node_separation)[:, 1]
         ours_node, ours_value = int(np.argmax(value)), float(value.max())
     warmup = []
-    for _ in range(WARMUP_STEPS):
+    for _ in range(WARMUP_STEPS if steps < WARMUP_BELOW else 0):
         t0 = time.perf_counter()
         sim.step()
         warmup.append(time.perf_counter() - t0)

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from helpers import ROOT
 
-from bench.bench_step import WARMUP_STEPS
+from bench.bench_step import WARMUP_BELOW, WARMUP_STEPS
 
 
 def digest(folder: Path) -> dict:
@@ -63,14 +63,20 @@ def test_bench_step_without_tears_times_steps_that_only_move_the_nodes(tmp_path)
 
 def test_bench_step_steps_sets_the_timed_steps_and_mean_ms_is_their_mean(tmp_path):
     """--steps N times N steps of each size; 'mean ms' is the mean of them all, torn or not."""
+    assert 5 < WARMUP_BELOW
     cmd = [sys.executable, str(ROOT / "bench" / "bench_step.py"), "--grids", "8", "--no-peers", "--steps", "5",
            "--tears", "none", "--results", str(tmp_path)]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     (row,) = json.loads((tmp_path / "step_cpu_notears.json").read_text())["rows"]
     assert (row["steps"], row["timed_steps"]) == (5, 5)
-    assert len(row["warmup_s"]) == WARMUP_STEPS  # the first tear's once-a-run costs, untimed
+    assert len(row["warmup_s"]) == WARMUP_STEPS  # fewer than WARMUP_BELOW timed: the first tear untimed
     assert row["mean_step_ms"] > 0 and "| mean ms |" in (tmp_path / "step_cpu_notears.md").read_text()
+    many = [*cmd[:-6], "--steps", str(WARMUP_BELOW), *cmd[-4:]]
+    out = subprocess.run(many, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    (row,) = json.loads((tmp_path / "step_cpu_notears.json").read_text())["rows"]
+    assert row["timed_steps"] == WARMUP_BELOW and row["warmup_s"] == []  # enough steps: all timed
     bad = subprocess.run([*cmd[:-6], "--steps", "0"], capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2 and "--steps needs a count >= 1" in bad.stderr
 
