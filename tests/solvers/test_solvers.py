@@ -148,6 +148,22 @@ def test_submatrix_from_incident_triangles_equals_the_full_pass(rng):
     np.testing.assert_allclose(pattern.submatrix(values, dofs), dense[np.ix_(dofs, dofs)], rtol=1e-12)
 
 
+def test_triangles_changed_since_are_those_with_a_touched_or_appended_node(rng):
+    """LinearSystem.triangles_changed_since, read from the corner table kept through rebuilds,
+    is every triangle with a corner at a touched node or at a node appended since, on a torn mesh."""
+    sim = make_scenario("pull-apart", *PAPER_PULL_APART, mesh_grid=12).simulator()
+    before = sim.model.node_count
+    events = sum(len(sim.step().events) for _ in range(6))
+    system = sim.next_system()
+    assert events >= 2 and system.pattern.node_count > before
+    touched = rng.choice(before, 7, replace=False)
+    owners = np.union1d(touched, np.arange(before, system.pattern.node_count))
+    expected = np.flatnonzero(np.isin(system.tri_nodes, owners).any(axis=1))
+    np.testing.assert_array_equal(system.triangles_changed_since(touched, before), expected)
+    # nodes past the mesh's (a rebuild's touched set of an older numbering) are ignored
+    np.testing.assert_array_equal(system.triangles_changed_since(np.append(touched, 10 ** 9), before), expected)
+
+
 @pytest.mark.parametrize("dtype", ["float64", "float32"])
 def test_triangle_values_hold_the_whole_assemblys_bits_at_those_triangles(device, dtype, rng):
     """LinearSystem.triangle_values, assembled for a few triangles alone (no whole assembly) or

@@ -71,6 +71,17 @@ class LinearSystem:
         self.assembly_seconds += time.perf_counter() - t0
         return values
 
+    def triangles_changed_since(self, touched: np.ndarray, node_count: int) -> np.ndarray:
+        """The triangles at the nodes ``touched`` and at those appended after the first
+        ``node_count``, ascending, from the mesh's corner table (those nodes' rows alone, no pass
+        over the triangles): what a solver whose factor took the rows of ``node_count`` nodes
+        reads the changed rows' entries from (a superset of the triangles at their DOFs, the
+        others adding no entry there)."""
+        n = self.pattern.node_count
+        touched = np.asarray(touched, dtype=np.int64)
+        owners = np.union1d(touched[touched < n], np.arange(node_count, n))
+        return self.mesh.corners(self.tri_nodes, n).triangles_at(owners)
+
     def triangle_values(self, tris: np.ndarray) -> np.ndarray:
         """The COO values of the entries of the triangles ``tris`` alone, (ENTRIES_PER_TRI
         len(tris),) in their order: read from :attr:`values` where they were assembled, else

@@ -196,7 +196,9 @@ class CholmodSolver:
         S = np.concatenate([S_o, new])
         if S.size == 0:
             return self._apply_factor_block(np.zeros(0))
-        K_S = pattern.submatrix(system.values, S, self._changed_triangles(system))
+        touched = np.fromiter(self._touched_nodes, dtype=np.int64, count=len(self._touched_nodes))
+        tris = system.triangles_changed_since(touched, self._factor_dofs.shape[0] // 2)
+        K_S = pattern.submatrix(system.values, S, tris)
         diag_new = np.diag(K_S)[S_o.size:].copy()
         ext = np.zeros((S.size, S.size))
         ext[: S_o.size, : S_o.size] = self._ref[S_o][:, S_o].toarray()
@@ -222,16 +224,6 @@ class CholmodSolver:
             return y
 
         return precondition
-
-    def _changed_triangles(self, system: LinearSystem) -> np.ndarray:
-        """The triangles at the touched nodes and at the nodes appended since the factor, from
-        the mesh's corner table (their rows alone, no pass over the triangles): a superset of the
-        triangles at S's DOFs, the others adding no entry of S x S."""
-        pattern = system.pattern
-        touched = np.fromiter(self._touched_nodes, dtype=np.int64, count=len(self._touched_nodes))
-        owners = np.union1d(touched[touched < pattern.node_count],
-                            np.arange(self._factor_dofs.shape[0] // 2, pattern.node_count))
-        return system.mesh.corners(system.tri_nodes, pattern.node_count).triangles_at(owners)
 
     def _apply_factor_block(self, diag_new):
         n_old = self._factor_size

@@ -188,12 +188,11 @@ class CholmodUpdateSolver:
     (faster to solve with, and to make up to about 1e5 DOFs), larger ones a supernodal one (BLAS
     on dense blocks; the first update turns it simplicial, as updates need); update_cut, in paper
     mode a rank update leaves out the change's directions below that fraction of its largest
-    (drift, not the tear); adaptive, refactor when
-    keeping the factor has cost more than refactoring (timed), or, when False, once CG took more
-    than refactor_after iterations and where it must (a new prefix, no spare slot left, CG not
-    converging), which makes the solver's path, and so a run's every bit, independent of the
-    machine's speed. ``device``: the step's Warp device
-    (CHOLMOD runs on the host). InputError where scikit-sparse is not installed.
+    (drift, not the tear); adaptive, refactor when keeping the factor has cost more than
+    refactoring (timed), or, when False, once CG took more than refactor_after iterations and
+    where it must (a new prefix, no spare slot left, CG not converging), which makes the solver's
+    path, and so a run's every bit, independent of the machine's speed. ``device``: the step's
+    Warp device (CHOLMOD runs on the host). InputError where scikit-sparse is not installed.
     """
 
     name = "sksparse"
@@ -379,11 +378,8 @@ class CholmodUpdateSolver:
         dofs = pattern.dof_free[np.concatenate([2 * nodes, 2 * nodes + 1])]
         dofs = np.unique(dofs[(dofs >= 0) & (dofs < f.covered)]).astype(np.int64)
         dofs = np.concatenate([dofs, np.arange(f.covered, n)])
-        # Their triangles from the mesh's corner table (kept up to date through the rebuilds), the
-        # rows of the touched nodes and the nodes appended since F took its rows alone: a superset
-        # of the triangles at those DOFs, the others adding no entry of theirs
-        owners = np.union1d(nodes, np.arange(self._covered_dofs.shape[0] // 2, pattern.node_count))
-        tris = system.mesh.corners(system.tri_nodes, pattern.node_count).triangles_at(owners)
+        # Their triangles from the mesh's corner table (kept up to date through the rebuilds)
+        tris = system.triangles_changed_since(nodes, self._covered_dofs.shape[0] // 2)
         # Paper mode's K moves with the nodes: the change's smallest directions are the drift since
         # F, no better than the drift everywhere else, which CG absorbs (elastic mode: F exact)
         cut = self.update_cut if system.version is None else 0.0
