@@ -11,10 +11,9 @@ at a fixed toughness the sheet relaxes and stops tearing, at grid 100 after abou
 twenty steps), the other steps' median beside them ('untorn ms'); with ``--tears none`` the
 toughness stays out of reach, and the steps only move the nodes (the steps of a run between its
 tears, where a solver that keeps a factor pays no rebuild). Where fewer than 10 steps are timed,
-two run untimed first (the costs a run pays once, at its first tear: 'warmup_s' in the JSON,
-WARMUP_STEPS). 'mean ms' is the mean of
-every timed step, torn or not, those that factored included: what a long run (``--steps 40``)
-costs a step.
+two run untimed first (the costs a run pays once, at its first tear: WARMUP_STEPS; their times are
+the JSON's 'warmup_s'). 'mean ms' is the mean of every timed step, torn or not, those that factored
+included: what a long run (``--steps 40``) costs a step.
 
     python bench/bench_step.py [--quick] [--device cpu|cuda] [--grids 8,24,317] [--tears every|none]
                                [--steps N] [--results DIR]
