@@ -120,3 +120,21 @@ def test_bench_finite_takes_a_results_directory(tmp_path):
     assert out.returncode == 0, out.stderr[-2000:]
     rows = json.loads((tmp_path / "r" / "finite_cpu.json").read_text())["rows"]
     assert len(rows) == 1 and rows[0]["check_ms"] > 0 and rows[0]["triangles"] >= 500
+
+
+def test_amg_staleness_study_measures_each_repair_and_leaves_pyamg_and_the_hierarchy_as_they_were():
+    """bench_amg --tears: one row per repair of the set-up's hierarchy (the set-up's own first, a
+    fresh set-up last), each a converged cold CG count on the same torn system; the set-up and the
+    rebuild's follow are recorded through wrappers that are taken away again."""
+    import pyamg
+
+    from bench.bench_amg import staleness
+    from warp_paper.solvers.amg import Hierarchy
+
+    build, follow = pyamg.smoothed_aggregation_solver, Hierarchy.follow
+    rows = staleness(24, 1)
+    assert pyamg.smoothed_aggregation_solver is build and Hierarchy.follow is follow
+    names = [r["hierarchy"] for r in rows]
+    assert names[0].startswith("the set-up's") and names[-1] == "a fresh set-up" and len(set(names)) == len(names)
+    assert {(r["grid"], r["tears"], r["dofs"]) for r in rows} == {(24, 1, rows[0]["dofs"])}
+    assert all(0 < r["iterations"] < 500 for r in rows) and rows[0]["in_step"] > 0
