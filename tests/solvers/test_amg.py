@@ -23,6 +23,8 @@ from warp_paper.solvers import CholmodSolver, SolverConfig, WarpAMGSolver
 from warp_paper.solvers.cholmod_update import available as sksparse_available
 
 MATERIAL = Material(E=3.0e9, A=1.0e-6, t=1.0e-4, nu=0.3, tau=1e30)
+KEEP = SolverConfig(amg_resetup_after=10**9)
+"""The hierarchy kept through every rebuild (for the tests of what follows a rebuild)."""
 
 
 def _system(rng, device, n=20, element="truss", kind="grid", rhs=None):
@@ -301,7 +303,7 @@ def test_cg_graph_is_replayed_until_a_rebuild_and_then_recaptured_without_an_eag
     runs = {}
     for use_graph in (False, True):
         np.random.seed(0)  # PyAMG's spectral radius estimate starts from a random vector
-        sim = Simulator(sc.model, sc.control, replace(sc.run, solver="warp-amg", device="cpu"))
+        sim = Simulator(sc.model, sc.control, replace(sc.run, solver="warp-amg", device="cpu"), KEEP)
         sim.solver.cg.settings.use_graph = use_graph
         runs[use_graph] = (sim, [sim.step() for _ in range(6)])
     (_, eager), (sim, graphed) = runs[False], runs[True]
@@ -426,7 +428,7 @@ def test_tearing_run_matches_cholmod_and_keeps_its_hierarchy(device, mode):
     sc = make_scenario("pull-apart" if mode == "paper" else "edge-notch", *sets, run_device=device, **sizes)
     runs = {}
     for solver in ("cholmod", "warp-amg"):
-        sim = Simulator(sc.model, sc.control, replace(sc.run, solver=solver, device=device))
+        sim = Simulator(sc.model, sc.control, replace(sc.run, solver=solver, device=device), KEEP)
         inputs, evaluate = [], sim.analysis.evaluate
         sim.analysis.evaluate = lambda x, *a, **k: inputs.append(type(x)) or evaluate(x, *a, **k)
         runs[solver] = (sim, [sim.step(keep_model=True) for _ in range(8)])
@@ -451,7 +453,7 @@ def test_tearing_run_matches_cholmod_and_keeps_its_hierarchy(device, mode):
 
 def test_the_dof_mask_grows_by_the_appended_dofs_and_follows_a_new_pattern(device):
     sc = make_scenario("pull-apart", *PAPER_PULL_APART, run_device=device, mesh_grid=16)
-    sim = Simulator(sc.model, sc.control, replace(sc.run, solver="warp-amg", device=device))
+    sim = Simulator(sc.model, sc.control, replace(sc.run, solver="warp-amg", device=device), KEEP)
     solver, seen, compared = sim.solver, [], []
     solve = solver.solve
     solver.solve = lambda system: seen.append(system.pattern) or solve(system)
@@ -667,3 +669,40 @@ def test_steps_that_do_not_tear_start_from_the_kept_solutions_in_fewer_iteration
     assert sum(kept[3:]) < sum(alone[3:]), (kept, alone)
     for a, b in zip(u, reference):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-7 * np.abs(b).max())
+
+
+@pytest.mark.parametrize("limit", [20, 60])
+def test_a_fresh_hierarchy_once_the_iterations_past_the_first_solves_add_up_to_a_set_up(limit):
+    """warp-amg's count rule: after each set-up the first solve's CG iterations are the baseline,
+    the iterations past it add up over the solves that follow, and once they reach
+    ``amg_resetup_after`` the next solve sets up afresh (and starts a new count)."""
+    sc = make_scenario("pull-apart", *PAPER_PULL_APART, run_device="cpu", mesh_grid=16)
+    sim = Simulator(sc.model, sc.control, replace(sc.run, solver="warp-amg", device="cpu"),
+                    SolverConfig(amg_resetup_after=limit))
+    stats, log = sim.solver.stats, []
+    for _ in range(10):
+        sim.step()
+        log.append((stats.setups, stats.last_iterations))
+    expected, base, excess, setups = [], None, 0, 0
+    for i, (_, its) in enumerate(log):
+        if i == 0 or excess >= limit:  # a set-up: this solve's iterations are the new baseline
+            setups, base, excess = setups + 1, its, 0
+        else:
+            excess += max(its - base, 0)
+        expected.append((setups, its))
+    assert log == expected
+    assert log[-1][0] >= 2  # the rule fired
+    kept = Simulator(sc.model, sc.control, replace(sc.run, solver="warp-amg", device="cpu"), KEEP)
+    for _ in range(10):
+        kept.step()
+    assert kept.solver.stats.setups == 1
+
+
+def test_a_set_up_is_worth_about_its_measured_iterations_on_a_gpu_and_fifteen_on_the_cpu():
+    from warp_paper.solvers.amg.solver import RESETUP_CPU, resetup_after
+
+    assert [resetup_after(True, n) for n in (20000, 200000, 1000000)] == [1400, 7017, 21647]
+    assert resetup_after(False, 20000) == resetup_after(False, 10**6) == RESETUP_CPU == 15
+    assert SolverConfig().amg_resetup_after is None
+    with pytest.raises(InputError, match="amg_resetup_after"):
+        SolverConfig.from_table({"amg_resetup_after": 0})

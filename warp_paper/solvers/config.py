@@ -8,9 +8,10 @@ are new fields here, named with its prefix.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 from ..errors import InputError
-from ..settings import Table, boolean, integer_at_least, number, one_of, setting
+from ..settings import Table, boolean, integer_at_least, number, one_of, optional, setting
 
 __all__ = ["SolverConfig"]
 
@@ -74,6 +75,10 @@ class SolverConfig(Table):
     amg_rtol: float = setting(1e-9, "warp-amg: relative residual CG stops at", number(positive=True))
     amg_max_iterations: int = setting(400, "warp-amg: iterations per solve before a fresh hierarchy is tried, "
                                       "then the solve fails", integer_at_least(1))
+    amg_resetup_after: Optional[int] = setting(
+        None, "warp-amg: set up a fresh hierarchy once the CG iterations past the first solve's count since the "
+        "last set-up add up to this many (what a set-up costs, in iterations); unset: 1400 (DOFs / 20000)^0.7 on a "
+        "GPU, 15 on the CPU", optional(integer_at_least(1)))
     amg_sweeps: int = setting(1, "warp-amg: damped Jacobi sweeps on the fine level before and after the coarse "
                               "correction", integer_at_least(1))
     amg_theta: float = setting(0.1, "warp-amg: strength-of-connection threshold of the aggregation, in [0, 1)",

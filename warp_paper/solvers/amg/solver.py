@@ -6,9 +6,11 @@ matrix-free (:mod:`.fine`), and the V-cycle's coarse levels are built once by Py
 uploaded (:mod:`.hierarchy`). Between set-ups the hierarchy is reused as a preconditioner of the
 changed matrix: the nodes move a little every step in paper mode and a rebuild changes a few rows
 and appends DOFs (which the fine-level Jacobi sweep alone covers), so CG converges in a few more
-iterations. The hierarchy is rebuilt when the iterations grow past ``resetup_growth`` times those
-right after the last set-up, when the set of solved DOFs changes other than by appending, and
-before giving up on a solve that did not converge.
+iterations. The hierarchy is rebuilt once keeping it has cost about what a set-up does: when the
+CG iterations past those of the first solve after the set-up add up to ``resetup_after`` (a set-up's
+cost in iterations, a count, so the path is the same on every run; the ski-rental rule of sksparse's
+adaptive refactorisation, docs/method.md section 13); when the set of solved DOFs changes other than
+by appending; and before giving up on a solve that did not converge.
 
 CG (:mod:`.cg`) starts from the previous solution (:mod:`.warm_start`, new DOFs at their sources'
 interpolated values), or, after two solves without a rebuild, from the combination of the last
@@ -40,14 +42,28 @@ from .hierarchy import Hierarchy, HierarchyOptions
 from .vectors import DeviceVectors
 from .warm_start import WarmStart
 
-__all__ = ["WarpAMGSolver", "AMGStats"]
+__all__ = ["WarpAMGSolver", "AMGStats", "resetup_after"]
 
 OMEGA = 4.0 / 3.0
 """The damped Jacobi sweeps' weight, divided by each level's spectral radius of D^-1 A."""
-RESETUP_GROWTH = 2.0
-"""A fresh hierarchy once a solve takes this many times the first solve's iterations (plus 4)."""
+RESETUP_GPU = (1400.0, 20000, 0.7)
+"""(c, n0, p): on a GPU a set-up costs about c (DOFs / n0)^p CG iterations: its host work grows with
+the DOFs, an iteration on the device less than linearly (launch-bound on small sheets). Measured on
+H100 and H200 hosts: 1400, 8800 and 22000 iterations at 2e4, 2e5 and 1e6 DOFs (bench/results/README.md)."""
+RESETUP_CPU = 15
+"""On the CPU a set-up costs about this many CG iterations at every size measured (2e4 to 1e6 DOFs)."""
 CHECK_EVERY = 4
 """CG iterations between residual checks when a GPU replays captured iterations."""
+
+
+def resetup_after(gpu: bool, dofs: int) -> int:
+    """The CG iterations past the first solve's that a hierarchy of ``dofs`` DOFs may cost, on a
+    GPU or on the CPU, before it is set up afresh: about what a set-up costs there (RESETUP_GPU,
+    RESETUP_CPU)."""
+    if gpu:
+        c, n0, p = RESETUP_GPU
+        return max(1, round(c * (dofs / n0) ** p))
+    return RESETUP_CPU
 
 
 @dataclass
@@ -87,7 +103,9 @@ class WarpAMGSolver:
     operator (each restriction is its prolongation's transpose, rounded alike), so the V-cycle
     stays a symmetric preconditioner and CG converges to the same rtol in the float64 system.
 
-    The module's constants OMEGA, RESETUP_GROWTH and CHECK_EVERY set the rest; ``use_graph``
+    amg_resetup_after: a fresh hierarchy once the CG iterations past the first solve's since the
+    last set-up add up to this many; None: :func:`resetup_after` of the device and the DOFs.
+    The module's constants OMEGA, RESETUP_GPU, RESETUP_CPU and CHECK_EVERY set the rest; ``use_graph``
     (None: on a GPU) captures and replays CG iterations.
 
     hierarchy: the current :class:`Hierarchy` (None before the first set-up). vectors: the device
@@ -100,7 +118,7 @@ class WarpAMGSolver:
         self.device = device
         self.options = HierarchyOptions(theta=config.amg_theta, max_coarse=config.amg_max_coarse, omega=OMEGA,
                                         precision=config.amg_precision)
-        self.resetup_growth = RESETUP_GROWTH
+        self.resetup_after = config.amg_resetup_after  # None: by the device and the DOFs (resetup_after)
         self.stats = AMGStats()
         settings = CGSettings(rtol=config.amg_rtol, max_iterations=config.amg_max_iterations,
                               check_every=CHECK_EVERY if device.is_cuda else 1,
@@ -111,6 +129,7 @@ class WarpAMGSolver:
         self.hierarchy: Optional[Hierarchy] = None
         self._hierarchy_version = 0
         self._fresh_iterations: Optional[int] = None
+        self._excess = 0  # CG iterations past _fresh_iterations since the set-up
         self._stale = False
         self._mask_host: Optional[np.ndarray] = None  # the (2N,) int32 mask of the fine level
         self._mask_device: Optional[wp.array] = None  # its device copy
@@ -234,7 +253,10 @@ class WarpAMGSolver:
                                       f"{rtol:.3g} after {iters} iterations")
         if self._fresh_iterations is None:
             self._fresh_iterations = iters or None  # a solve that needed no iteration sets no baseline
-        elif iters > self.resetup_growth * self._fresh_iterations + 4:
+            return
+        self._excess += max(iters - self._fresh_iterations, 0)
+        limit = self.resetup_after or resetup_after(self.device.is_cuda, self.hierarchy.mask.shape[0])
+        if self._excess >= limit:
             self._stale = True  # the next solve sets up a fresh hierarchy
 
     def set_up(self, system: LinearSystem) -> None:
@@ -247,7 +269,7 @@ class WarpAMGSolver:
         # neither the pattern's cached CSR nor the COO values are kept (the set-up's peak memory)
         self.hierarchy = Hierarchy.build(self.device, self.options, system.summed_matrix(), system.node_position, mask)
         self._mask_extends_setup = mask is self._mask_host
-        self._fresh_iterations, self._stale = None, False
+        self._fresh_iterations, self._stale, self._excess = None, False, 0
         self._hierarchy_version += 1
         self.stats.setups += 1
         self.stats.setup_seconds += time.perf_counter() - t0
