@@ -46,10 +46,14 @@ __all__ = ["WarpAMGSolver", "AMGStats", "resetup_after"]
 
 OMEGA = 4.0 / 3.0
 """The damped Jacobi sweeps' weight, divided by each level's spectral radius of D^-1 A."""
-RESETUP_GPU = (1400.0, 20000, 0.7)
-"""(c, n0, p): on a GPU a set-up costs about c (DOFs / n0)^p CG iterations: its host work grows with
-the DOFs, an iteration on the device less than linearly (launch-bound on small sheets). Measured on
-H100 and H200 hosts: 1400, 8800 and 22000 iterations at 2e4, 2e5 and 1e6 DOFs (bench/results/README.md)."""
+RESETUP_GPU = ((2e4, 300.0), (2e5, 8500.0), (1e6, 22000.0))
+"""(DOFs, CG iterations) a set-up costs on a GPU, interpolated in log-log between these sizes and held
+beyond them: its host work grows with the DOFs, an iteration on the device less than linearly
+(launch-bound on small sheets). At 2e5 and 1e6 DOFs a set-up's time over an iteration's on H100 and
+H200 hosts. At 2e4 a set-up (0.3 s) is worth some 1900 iterations, but there a fresh hierarchy saves
+more than the count rule assumes (the iterations grow fast with a crack that is long for the sheet):
+setting up after 1400 extra iterations kept 52 at the median against 36 after about 300, so 300
+(bench/results/README.md)."""
 RESETUP_CPU = 15
 """On the CPU a set-up costs about this many CG iterations at every size measured (2e4 to 1e6 DOFs)."""
 CHECK_EVERY = 4
@@ -61,8 +65,8 @@ def resetup_after(gpu: bool, dofs: int) -> int:
     GPU or on the CPU, before it is set up afresh: about what a set-up costs there (RESETUP_GPU,
     RESETUP_CPU)."""
     if gpu:
-        c, n0, p = RESETUP_GPU
-        return max(1, round(c * (dofs / n0) ** p))
+        sizes, costs = np.log(np.array(RESETUP_GPU)).T
+        return max(1, round(float(np.exp(np.interp(np.log(max(dofs, 1)), sizes, costs)))))
     return RESETUP_CPU
 
 
