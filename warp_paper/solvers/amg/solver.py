@@ -9,7 +9,7 @@ and appends DOFs (which the fine-level Jacobi sweep alone covers), so CG converg
 iterations. The hierarchy is rebuilt once keeping it has cost about what a set-up does: when the
 CG iterations past those of the first solve after the set-up add up to ``resetup_after`` (a set-up's
 cost in iterations, a count, so the path is the same on every run; the ski-rental rule of sksparse's
-adaptive refactorisation, docs/method.md section 13); when the set of solved DOFs changes other than
+adaptive refactorisation, docs/method.md section 13.1); when the set of solved DOFs changes other than
 by appending; and before giving up on a solve that did not converge.
 
 CG (:mod:`.cg`) starts from the previous solution (:mod:`.warm_start`, new DOFs at their sources'
@@ -55,7 +55,8 @@ more than the count rule assumes (the iterations grow fast with a crack that is 
 setting up after 1400 extra iterations kept 52 at the median against 36 after about 300, so 300
 (bench/results/README.md)."""
 RESETUP_CPU = 15
-"""On the CPU a set-up costs about this many CG iterations at every size measured (2e4 to 1e6 DOFs)."""
+"""On the CPU a set-up costs about this many CG iterations: 0.13 s against 8.4 ms at 2e4 DOFs, 6.4 s
+against 0.45 s at 1e6, on the 2-core development VM."""
 CHECK_EVERY = 4
 """CG iterations between residual checks when a GPU replays captured iterations."""
 
