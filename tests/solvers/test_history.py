@@ -107,6 +107,28 @@ def test_a_rebuild_gives_appended_dofs_their_sources_interpolated_values(rng):
     np.testing.assert_allclose(node_map.appended(node), got[8:].reshape(2, 2), rtol=1e-15)
 
 
+def test_the_appended_values_are_the_dof_maps_product_bit_for_bit(rng):
+    """follow() interpolates without building appended_dof_map's CSR, and gives its product's bits:
+    copies (w = 0) and inserted nodes (w in (0, 1], sources either way round), over values with
+    zeros of both signs."""
+    n, k = 50, 400
+    src = rng.integers(0, n, size=(k, 2))
+    w = rng.random(k)
+    copies = rng.random(k) < 0.3
+    src[copies, 1], w[copies] = src[copies, 0], 0.0
+    w[rng.random(k) < 0.05] = 1.0
+    node_map = NodeMap(old_node_count=n, node_source=src, node_weight=w)
+    x = rng.standard_normal(2 * n)
+    x[rng.random(2 * n) < 0.2] = 0.0
+    x[rng.random(2 * n) < 0.2] = -0.0
+    history = SolutionHistory()
+    history.record(np.ones(2 * n, dtype=bool), x)
+    history.follow(node_map)
+    got = history.solutions[0]
+    assert got[: 2 * n].tobytes() == x.tobytes()
+    assert got[2 * n:].tobytes() == (appended_dof_map(node_map) @ x).tobytes()
+
+
 def _untorn_sksparse_run(depth: int, steps: int = 8) -> ScipyChecked:
     sim = make_scenario("paper-fig1b", run_device="cpu", run_mode="paper", run_solver="sksparse",
                         solver_sksparse_adaptive=False, mesh_grid=24, material_tau=1e30).simulator()

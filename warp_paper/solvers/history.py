@@ -74,8 +74,10 @@ class SolutionHistory:
         n_old = 2 * node_map.old_node_count
         kept = [h for h in self.solutions if h.shape[0] == n_old][-1:]
         if node_map.node_source.shape[0] and kept:
-            S = appended_dof_map(node_map)
-            kept = [np.concatenate([h, S @ h]) for h in kept]
+            # appended_dof_map(node_map) @ h bit for bit without building it: the sparse product's
+            # sum starts from 0.0, which only turns a -0.0 into 0.0 (a copy's two entries are merged
+            # into one, 1.0 h, and 1.0 h + 0.0 h is h)
+            kept = [np.concatenate([h, 0.0 + node_map.appended(h.reshape(-1, 2)).reshape(-1)]) for h in kept]
         self.solutions = kept
 
     def start(self, solved: np.ndarray, matvec: Callable, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
