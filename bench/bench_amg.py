@@ -44,10 +44,13 @@ def jacobi(fine: int = 1, coarse: int = 1) -> dict:
     return {"presmoother": [sweeps(fine), sweeps(coarse)], "postsmoother": [sweeps(fine), sweeps(coarse)]}
 
 
+WARP_AMG = {"strength": ("symmetric", {"theta": 0.1}), **jacobi()}
+"""warp-amg's options in PyAMG's terms (its V-cycle smooths the same way)."""
+
 OPTIONS = [
     ("theta 0, 1 sweep (warp-amg before)", {"strength": ("symmetric", {"theta": 0.0}), **jacobi()}),
     ("theta 0, 2 fine sweeps", {"strength": ("symmetric", {"theta": 0.0}), **jacobi(fine=2)}),
-    ("theta 0.1, 1 sweep (warp-amg now)", {"strength": ("symmetric", {"theta": 0.1}), **jacobi()}),
+    ("theta 0.1, 1 sweep (warp-amg now)", WARP_AMG),
     ("theta 0.1, 2 coarse sweeps", {"strength": ("symmetric", {"theta": 0.1}), **jacobi(coarse=2)}),
     ("theta 0.1, 2 sweeps everywhere", {"strength": ("symmetric", {"theta": 0.1}), **jacobi(2, 2)}),
     ("theta 0, Gauss-Seidel (reference)", {"strength": ("symmetric", {"theta": 0.0})}),
@@ -121,6 +124,7 @@ def staleness(grid: int, tears: int) -> list:
 
     from bench.bench_analysis import tear_every_step
     from warp_paper.solvers.amg import Hierarchy
+    from warp_paper.solvers.amg.solver import OMEGA
 
     setup, follows, build = {}, [], pyamg.smoothed_aggregation_solver
     follow = Hierarchy.follow
@@ -135,9 +139,11 @@ def staleness(grid: int, tears: int) -> list:
         follows.append((S.copy(), n_old))
         return follow(hierarchy, S, n_old)
 
+    state = np.random.get_state()  # the study seeds NumPy's global generator (below): restored at the end
     pyamg.smoothed_aggregation_solver, Hierarchy.follow = recorded_build, recorded_follow
     try:
-        sim = simulator(grid, "paper", "cpu", "warp-amg")
+        # one set-up before the tears (the study is of that hierarchy): the count rule kept off
+        sim = simulator(grid, "paper", "cpu", "warp-amg", extra=("solver.amg_resetup_after=1000000000",))
         tear_every_step(sim, sim.step())
         torn = 0
         while torn < tears:
@@ -159,11 +165,11 @@ def staleness(grid: int, tears: int) -> list:
         gives them), for the DOFs solved now."""
         counts = np.zeros(set_up_mask.shape[0], dtype=np.int64)
         counts[np.flatnonzero(set_up_mask)] = np.diff(M.indptr)
-        rows = [sp.csr_matrix((M.data, M.indices, np.concatenate([[0], np.cumsum(counts)])),
-                              shape=(set_up_mask.shape[0], M.shape[1]))]
-        for S, n_old in follows:
-            rows.append((S @ sp.vstack(rows).tocsr()[:n_old]).tocsr())
-        return sp.vstack(rows).tocsr()[solved]
+        full = sp.csr_matrix((M.data, M.indices, np.concatenate([[0], np.cumsum(counts)])),
+                             shape=(set_up_mask.shape[0], M.shape[1]))
+        for S, n_old in follows:  # each rebuild's sources are among the rows before it (n_old of them)
+            full = sp.vstack([full, S @ full[:n_old]]).tocsr()
+        return full[solved]
 
     def cycle(As, Ps):
         levels = []
@@ -174,12 +180,14 @@ def staleness(grid: int, tears: int) -> list:
                 lv.P = Ps[k].tocsr()
                 lv.R = lv.P.T.tocsr()
             levels.append(lv)
-        return jacobi_cycle(MultilevelSolver(levels, coarse_solver="pinv"))
-
-    def jacobi_cycle(ml):
-        sweep = ("jacobi", {"omega": 4.0 / 3.0, "iterations": 1, "withrho": True})
-        change_smoothers(ml, presmoother=sweep, postsmoother=sweep)
+        ml = MultilevelSolver(levels, coarse_solver="pinv")
+        np.random.seed(0)  # the Jacobi weights' spectral radii start from random vectors: each variant alike
+        change_smoothers(ml, **jacobi())
         return ml
+
+    def fresh(A, B, levels):
+        np.random.seed(0)
+        return build(A, B=B, max_coarse=300, max_levels=levels, keep=False, **WARP_AMG)
 
     def galerkin(Ps):
         As = [K]
@@ -189,7 +197,8 @@ def staleness(grid: int, tears: int) -> list:
 
     def smoothed(T):
         Dinv = sp.diags(1.0 / K.diagonal())
-        return (T - (4.0 / 3.0 / approximate_spectral_radius(Dinv @ K)) * (Dinv @ (K @ T))).tocsr()
+        np.random.seed(0)
+        return (T - (OMEGA / approximate_spectral_radius(Dinv @ K)) * (Dinv @ (K @ T))).tocsr()
 
     P0 = full_rows(setup["P"][0])
     coarse_P = setup["P"][1:]
@@ -208,7 +217,7 @@ def staleness(grid: int, tears: int) -> list:
                                                      shape=(K.shape[0], pieces)), B)
     P_split = smoothed(T_split)
     A1 = (P_split.T @ K @ P_split).tocsr()
-    below = build(A1, B=B_coarse, max_coarse=300, max_levels=11, keep=False, strength=("symmetric", {"theta": 0.1}))
+    below = fresh(A1, B_coarse, 11)
     parent = np.zeros(pieces, dtype=np.int64)
     parent[piece] = aggregate
     per = setup["P"][0].shape[1] // (int(setup["aggregate"].max()) + 1)  # coarse DOFs per aggregate
@@ -223,8 +232,7 @@ def staleness(grid: int, tears: int) -> list:
     if P1_split is not None:
         split_P = [P_split, P1_split] + setup["P"][2:]
         variants.append(("cut aggregates split, the set-up's coarser levels", cycle(galerkin(split_P), split_P)))
-    variants.append(("a fresh set-up", jacobi_cycle(build(K, B=B, max_coarse=300, max_levels=12, keep=False,
-                                                          strength=("symmetric", {"theta": 0.1})))))
+    variants.append(("a fresh set-up", fresh(K, B, 12)))
     b = np.random.default_rng(0).normal(size=K.shape[0])
     rows = []
     for name, ml in variants:
@@ -234,6 +242,7 @@ def staleness(grid: int, tears: int) -> list:
                      "iterations": len(residuals) - 1, "in_step": in_step,
                      "pieces_added": pieces - int(parent.max()) - 1})
         print(f"  {grid}: {name}: {rows[-1]['iterations']} iterations", file=sys.stderr, flush=True)
+    np.random.set_state(state)
     return rows
 
 
