@@ -13,6 +13,7 @@ from warp_paper.fem.device import resolve_device
 from warp_paper.fem.pattern import StiffnessPattern
 from warp_paper.simulation import RunConfig, Simulator
 from warp_paper.solvers import CholmodSolver, ScipySolver, SolverConfig, WarpCGSolver
+from warp_paper.solvers.base import LinearSystem
 
 MATERIAL = Material(E=3.0e9, A=1.0e-6, t=1.0e-4, nu=0.3, tau=1e30)
 CPU = resolve_device("cpu")
@@ -112,10 +113,9 @@ def test_unheld_piece_is_removed_from_the_solve():
 @pytest.mark.parametrize("mode", ["elastic", "paper"])
 def test_low_rank_correction_after_rebuilds_matches_a_fresh_solve(mode, monkeypatch):
     # The changed set's triangles come from the mesh's corner table, not a pass over every triangle
-    def full_pass(*args):
-        raise AssertionError("the correction passed over every triangle")
-
-    monkeypatch.setattr(StiffnessPattern, "incident_triangles", full_pass)
+    from_corners, read = [], LinearSystem.triangles_changed_since
+    monkeypatch.setattr(LinearSystem, "triangles_changed_since",
+                        lambda self, *a: from_corners.append(1) or read(self, *a))
     sizes = {"mesh_grid": 12} if mode == "paper" else {"mesh_edge_length": 0.02, "run_dt": 0.3}
     sets = PAPER_PULL_APART if mode == "paper" else PAPER_CRITERION
     sim = make_scenario("pull-apart" if mode == "paper" else "edge-notch", *sets, **sizes).simulator()
@@ -129,7 +129,7 @@ def test_low_rank_correction_after_rebuilds_matches_a_fresh_solve(mode, monkeypa
         if mode == "elastic" and rec.step >= 1:
             assert sim.solver.stats.last_iterations <= 2  # exact up to rounding: one CG step
     assert events >= 3
-    assert sim.solver.stats.factorizations == 1
+    assert sim.solver.stats.factorizations == 1 and from_corners
     # The corrected solve equals a direct solve of the same system.
     system = sim.next_system()
     corrected = sim.solver.solve(system).node_displacement
@@ -137,11 +137,17 @@ def test_low_rank_correction_after_rebuilds_matches_a_fresh_solve(mode, monkeypa
     np.testing.assert_allclose(corrected, expected, rtol=1e-7, atol=1e-8 * np.abs(expected).max())
 
 
+def _triangles_of_dofs(pattern, tri_nodes, dofs):
+    """The triangles with a node owning one of the reduced ``dofs``."""
+    nodes = np.flatnonzero(pattern.dof_free >= 0)[np.asarray(dofs, dtype=np.int64)] // 2
+    return np.flatnonzero(np.isin(tri_nodes, nodes).any(axis=1))
+
+
 def test_submatrix_from_incident_triangles_equals_the_full_pass(rng):
     mesh, system = _system(rng, n=10)
     pattern, values = system.pattern, system.values
     dofs = rng.choice(pattern.free_count, 12, replace=False)
-    tris = pattern.incident_triangles(mesh.tri_nodes, dofs)
+    tris = _triangles_of_dofs(pattern, mesh.tri_nodes, dofs)
     assert 0 < tris.size < mesh.tri_count
     np.testing.assert_array_equal(pattern.submatrix(values, dofs, tris), pattern.submatrix(values, dofs))
     dense = pattern.to_scipy(values).toarray()
@@ -176,7 +182,7 @@ def test_triangle_values_hold_the_whole_assemblys_bits_at_those_triangles(device
         return linear_system(device_mesh(device, dtype), pattern, pos, tri, MATERIAL, "cst",
                              rhs=np.ones(pattern.free_count))
     dofs = np.sort(rng.choice(pattern.free_count, 9, replace=False))
-    tris = pattern.incident_triangles(tri, dofs)
+    tris = _triangles_of_dofs(pattern, tri, dofs)
     alone = system()
     part = alone.triangle_values(tris)
     assert "values" not in alone.__dict__ and alone.assembly_seconds > 0  # the whole K was never assembled

@@ -181,7 +181,7 @@ class StiffnessPattern:
                   values_of_tris: bool = False) -> np.ndarray:
         """Dense symmetric K_ff[dofs, dofs] for a small index set: one pass over the entries, or
         over the entries of ``tris`` alone when given (they must hold every triangle of the dofs'
-        nodes, e.g. :meth:`incident_triangles`). With ``values_of_tris``, ``values`` holds the
+        nodes, e.g. LinearSystem.triangles_changed_since). With ``values_of_tris``, ``values`` holds the
         entries of ``tris`` alone, in their order (LinearSystem.triangle_values), not every entry."""
         rows, cols, vals = self.rows, self.cols, values
         if tris is not None:
@@ -199,13 +199,6 @@ class StiffnessPattern:
         off = m & (rows != cols)
         np.add.at(out, (c[off], r[off]), vals[off])
         return out
-
-    def incident_triangles(self, tri_nodes: np.ndarray, dofs: np.ndarray) -> np.ndarray:
-        """Triangles with a node that owns one of the reduced ``dofs`` (one gather over the triangles)."""
-        node = np.zeros(self.node_count, dtype=bool)
-        full = np.flatnonzero(self.dof_free >= 0)[np.asarray(dofs, dtype=np.int64)]
-        node[full // 2] = True
-        return np.flatnonzero(node[tri_nodes].any(axis=1))
 
     def to_scipy(self, values: np.ndarray):
         """The full symmetric reduced matrix as scipy CSR (duplicates kept as separate entries,
