@@ -138,3 +138,15 @@ def test_amg_staleness_study_measures_each_repair_and_leaves_pyamg_and_the_hiera
     assert names[0].startswith("the set-up's") and names[-1] == "a fresh set-up" and len(set(names)) == len(names)
     assert {(r["grid"], r["tears"], r["dofs"]) for r in rows} == {(24, 1, rows[0]["dofs"])}
     assert all(0 < r["iterations"] < 500 for r in rows) and rows[0]["in_step"] > 0
+
+
+def test_host_passes_times_the_fresh_and_the_reused_array_at_each_node_count(tmp_path):
+    cmd = [sys.executable, str(ROOT / "bench" / "host_passes.py"), "--nodes", "1000,3000", "--results", str(tmp_path)]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    written = json.loads((tmp_path / "host_passes.json").read_text())
+    assert [r["nodes"] for r in written["rows"]] == [1000, 3000]
+    for r in written["rows"]:
+        assert r["fresh_ms"] > 0 and r["reused_ms"] > 0
+        assert r["ratio"] == pytest.approx(r["fresh_ms"] / r["reused_ms"])
+    assert set(written["settings"]) == {"transparent_hugepage", "GLIBC_TUNABLES", "NUMPY_MADVISE_HUGEPAGE"}
