@@ -17,6 +17,7 @@ from warp_paper.errors import InputError, SingularSystemError
 from warp_paper.fem.device import resolve_device
 from warp_paper.fem.pattern import StiffnessPattern
 from warp_paper.solvers import SOLVERS, CholmodUpdateSolver, ScipySolver, SolverConfig, cholmod_update, make_solver
+from warp_paper.solvers.base import LinearSystem
 from warp_paper.solvers.lower_matrix import LowerMatrix
 
 RTOL = SolverConfig().sksparse_rtol
@@ -137,7 +138,25 @@ def test_elastic_mode_tears_are_rank_updates_and_the_solve_stays_direct():
     _assert_every_step_matches(checked)
     s = checked.inner.stats
     assert s.factorizations == 1 and s.updates >= 5
-    assert s.last_iterations <= 1  # the updated factor is K's own: one CG step at most
+    # The updated factor is K's own: each solve on it is F^-1 b, checked by one matrix-free product,
+    # with no CG iteration and no assembly of the whole K
+    kept = [(iterations, assembled) for *_, factored, iterations, assembled in checked.steps if not factored]
+    assert len(kept) >= 5 and all(k == (0, False) for k in kept)
+
+
+def test_elastic_mode_direct_solve_above_the_tolerance_goes_on_with_cg(monkeypatch):
+    """Where the check of the updated factor's direct solve finds it above the tolerance (here the
+    matrix-free product it checks with is scaled by 1 + 1e-6; CG multiplies with the lower CSC),
+    the solve goes on with CG on the updated factor and still matches scipy."""
+    apply = LinearSystem.apply
+    monkeypatch.setattr(LinearSystem, "apply", lambda self, v: (1.0 + 1e-6) * apply(self, v))
+    checked, _, events = _checked_run("edge-notch", 6, FIXED_PATH, mesh_edge_length=0.02, run_dt=0.3,
+                                      run_criterion="paper", run_propagation="step")
+    assert events >= 3
+    _assert_every_step_matches(checked)
+    kept = [iterations for *_, factored, iterations, _ in checked.steps if not factored]
+    assert kept and all(k >= 1 for k in kept)
+    assert "direct" in checked.inner.stats.last_phases and "cg" in checked.inner.stats.last_phases
 
 
 def test_detached_piece_changes_the_dof_prefix_and_still_matches_scipy():

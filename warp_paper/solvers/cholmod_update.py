@@ -9,7 +9,8 @@ change K[S, S] - F's matrix[S, S], split by its eigenvalues into C C' - D D', is
 CHOLMOD's update and downdate (``Factor.update_inplace``), whose cost follows the factor's
 elimination paths from S instead of the whole factor. A tear changes no entry outside S x S (an
 entry changes only with a triangle, and a changed triangle's nodes are all touched), so in elastic
-mode F stays the exact factor of K and the solve is direct.
+mode F stays the exact factor of K and the solve is direct: F^-1 b, checked by one matrix-free
+product with K, and continued by CG only where its residual is above ``rtol``.
 
 In paper mode K is assembled at the moved positions, so every entry drifts a little each step, and
 the change at S holds that drift besides the tear: its eigenvalues fall into the tear's (at grid
@@ -236,8 +237,9 @@ class CholmodUpdateSolver:
 
     def solve(self, system: LinearSystem) -> SolveResult:
         """The displacements of ``system``: by the kept factor (exact while the version holds and
-        no tear came since), CG preconditioned by it after a rank update, or a new factor (class
-        docstring); systems of MATRIX_FREE_ABOVE DOFs or more multiply matrix-free in CG."""
+        no tear came since, and in elastic mode after a rank update, checked), CG preconditioned
+        by it after a rank update, or a new factor (class docstring); systems of
+        MATRIX_FREE_ABOVE DOFs or more multiply matrix-free in CG."""
         self.stats.last_phases = {}
         pattern, rhs = system.pattern, system.rhs
         if pattern.free_count == 0 or not np.any(rhs):
@@ -259,11 +261,16 @@ class CholmodUpdateSolver:
         # Matrix-free, CG multiplies with the kernel and the update reads the entries of the
         # triangles it touches alone: no assembly of the whole K (nor its COO values held)
         matrix_free = pattern.free_count >= MATRIX_FREE_ABOVE
-        values = None if matrix_free else system.values  # the product's (the update reads its part)
         try:
             self._update(system)
         except cholmod.CholmodError:  # the updated matrix is not definite: factor K itself
             return self._factor_and_solve(system, analyse=True)
+        if key is not None:  # elastic mode: the update left no direction out, F factors K
+            x = self._direct(system, rhs)
+            if x is not None:
+                self._key = key
+                return x
+        values = None if matrix_free else system.values  # the product's (the update read its part)
         t_cg = time.perf_counter()
         if matrix_free:
             matvec = system.apply
@@ -278,6 +285,20 @@ class CholmodUpdateSolver:
             return self._factor_and_solve(system, analyse=pattern is not self._analysed)
         self._key = key if iterations <= 1 else None
         self._charge(iterations, cg_seconds, time.perf_counter() - t0)
+        return x
+
+    def _direct(self, system: LinearSystem, rhs: np.ndarray):
+        """F^-1 rhs, where the update made F the factor of K (elastic mode), kept when one
+        matrix-free product with K shows its residual within ``rtol`` (rounding of the updates
+        since the factorization could leave it above); None then, and CG runs. Neither K's CSC
+        nor its COO values are made for it."""
+        t0 = time.perf_counter()
+        x = self._factor.solve(rhs)
+        residual = np.linalg.norm(rhs - system.apply(x))
+        self.stats.last_phases.update(direct=time.perf_counter() - t0)
+        if not residual <= self.rtol * np.linalg.norm(rhs):
+            return None
+        self.stats.last_iterations, self.stats.last_factored = 0, False
         return x
 
     def _charge(self, iterations: int, cg_seconds: float, step_seconds: float) -> None:
