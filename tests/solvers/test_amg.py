@@ -599,6 +599,34 @@ def test_the_same_system_gets_the_same_hierarchy_and_numpys_generator_is_left_al
     np.testing.assert_array_equal(np.random.rand(3), expected)  # a set-up draws nothing from it
 
 
+def test_each_levels_spectral_radius_is_estimated_once_and_pyamgs_estimator_is_put_back(monkeypatch):
+    """PyAMG's prolongation smoother and the V-cycle's Jacobi weights need the same rho(D^-1 A) of
+    each level: a set-up estimates each once (the fine level's before PyAMG runs, handed to it; the
+    coarser ones PyAMG's, recorded for the weights), and leaves PyAMG's smoothing module as it was."""
+    import pyamg.aggregation.smooth as smooth
+    import pyamg.util.linalg as linalg
+
+    estimated = []
+    estimate = linalg.approximate_spectral_radius
+
+    def counted(A, *args, **kwargs):
+        estimated.append(A.shape[0])
+        return estimate(A, *args, **kwargs)
+
+    monkeypatch.setattr(linalg, "approximate_spectral_radius", counted)
+    monkeypatch.setattr(smooth, "approximate_spectral_radius", counted)
+    sim = make_scenario("pull-apart", *PAPER_PULL_APART, mesh_grid=60, run_device="cpu",
+                        run_solver="warp-amg").simulator()
+    system = sim.next_system()
+    sim.solver.set_up(system)
+    sizes = sim.solver.hierarchy.sizes
+    assert len([n for n in sizes if n > 400]) >= 2  # the fine level and a coarse one are estimated
+    assert sorted(estimated) == sorted(n for n in sizes if n > 400)  # each once (the last level's, dense)
+    assert smooth.approximate_spectral_radius is counted
+    x = _reduced(system, sim.solver)
+    np.testing.assert_allclose(x, _cholmod(system), rtol=0, atol=1e-7 * np.abs(x).max())
+
+
 def test_projection_kernels_match_numpy(device, rng):
     """gram3: the nine dot products of three vectors, their products and b (over a length that is
     no multiple of the reduction's chunk); combine3: their combination."""

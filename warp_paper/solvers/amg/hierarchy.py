@@ -10,11 +10,14 @@ A rebuild appends DOFs; :meth:`Hierarchy.follow` gives each its sources' interpo
 rows on the device as one more prolongation / restriction pair.
 
 A set-up runs with NumPy's global generator seeded (and restored after), so the same system always
-gets the same hierarchy: the spectral radius estimates start from random vectors.
+gets the same hierarchy: the spectral radius estimates start from random vectors. Each level's
+spectral radius rho(D^-1 A) is estimated once: PyAMG's prolongation smoother and the V-cycle's
+Jacobi weight need the same one (:func:`_shared_radii`).
 """
 
 from __future__ import annotations
 
+import threading
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Optional
@@ -47,6 +50,45 @@ def _fixed_random_state():
         yield
     finally:
         np.random.set_state(state)
+
+
+_radii_lock = threading.Lock()
+
+
+@contextmanager
+def _shared_radii(fine_size: int, fine_rho: float):
+    """Inside, PyAMG's estimates of rho(D^-1 A_k) (its Jacobi prolongation smoother's, one per
+    level it smooths a prolongation on) share those of the V-cycle's Jacobi weights, which are
+    the same radii (D^-1 A and D^-1/2 A D^-1/2 have one spectrum): the fine level's, estimated
+    before PyAMG runs, is handed to it, and PyAMG's on the coarser levels are recorded, by level
+    size, into the dict yielded. Each radius is then estimated once (at 1e6 triangles they were
+    1.5 s of an 8.2 s set-up on the CPU, every level's estimated twice). The estimator is
+    replaced in PyAMG's smoothing module for the block (under a lock: the module is the process's)."""
+    from pyamg.aggregation import smooth
+
+    radii: dict[int, float] = {}
+    estimate = smooth.approximate_spectral_radius
+
+    def shared(A, *args, **kwargs):
+        n = A.shape[0]
+        if n == fine_size:
+            return fine_rho
+        radii[n] = rho = estimate(A, *args, **kwargs)
+        return rho
+
+    with _radii_lock:
+        smooth.approximate_spectral_radius = shared
+        try:
+            yield radii
+        finally:
+            smooth.approximate_spectral_radius = estimate
+
+
+def _diagonal(A) -> np.ndarray:
+    """A's diagonal, inf where it is not positive (a zero column of P, a rank-deficient aggregate:
+    that DOF is not smoothed)."""
+    d = A.diagonal()
+    return np.where(d > 0, d, np.inf)
 
 
 def rigid_body_modes(x: np.ndarray) -> np.ndarray:
@@ -116,6 +158,7 @@ class Hierarchy:
         self.P0 = None
         self.P0_device: Optional[krylov.DeviceMatrix] = None
         self._P0_ext = None  # host rows of the DOFs appended since the set-up (interpolated from their sources)
+        self._radii: dict[int, float] = {}  # rho(D^-1 A) of the levels PyAMG smoothed a prolongation on, by size
         self._appended: Optional[AppendedRows] = None
         self.appended_version = 0
 
@@ -132,10 +175,13 @@ class Hierarchy:
             # The host's peak memory at 1e6 triangles is this set-up's: each step below holds no more
             # than it needs. The fine weight first, while only K is held (its spectral radius's Krylov
             # vectors are the size of PyAMG's own transients).
-            self.fine_weight = self._weight(K)[0]
+            fine_rho, _ = self._radius(K)
+            self.fine_weight = options.omega / fine_rho
             B = rigid_body_modes(x)[solved]  # the full-size modes are not held through PyAMG
-            ml = pyamg.smoothed_aggregation_solver(K, B=B, max_coarse=options.max_coarse, max_levels=12,
-                                                   keep=False, strength=("symmetric", {"theta": options.theta}))
+            with _shared_radii(K.shape[0], fine_rho) as radii:
+                ml = pyamg.smoothed_aggregation_solver(K, B=B, max_coarse=options.max_coarse, max_levels=12,
+                                                       keep=False, strength=("symmetric", {"theta": options.theta}))
+            self._radii = radii
             del K, B
             count = len(ml.levels)
             self.sizes = tuple(lvl.A.shape[0] for lvl in ml.levels)
@@ -157,12 +203,22 @@ class Hierarchy:
         return self
 
     def _weight(self, A):
-        """(omega / rho(D^-1 A), the diagonal D), rho through the symmetric D^-1/2 A D^-1/2 (the
-        same spectrum): a dense eigensolve when small."""
+        """(omega / rho(D^-1 A), the diagonal D): rho as PyAMG estimated it for the level's
+        prolongation (:func:`_shared_radii`), else estimated here (:meth:`_radius`)."""
+        rho = self._radii.get(A.shape[0])
+        if rho is None:
+            rho, d = self._radius(A)
+        else:
+            d = _diagonal(A)
+        return self.options.omega / rho, d
+
+    @staticmethod
+    def _radius(A):
+        """(rho(D^-1 A), the diagonal D), rho through the symmetric D^-1/2 A D^-1/2 (the same
+        spectrum): a dense eigensolve when small."""
         from pyamg.util.linalg import approximate_spectral_radius
 
-        d = A.diagonal()
-        d = np.where(d > 0, d, np.inf)  # a zero column of P (a rank-deficient aggregate): not smoothed
+        d = _diagonal(A)
         s = 1.0 / np.sqrt(d)
         # S = diag(s) A diag(s) on one copy of A, scaled in place: the same bits as the two sparse
         # products, which also drop the entries that are zero, and half their memory at 1e6 triangles
@@ -171,10 +227,8 @@ class Hierarchy:
         S.data *= s[S.indices]
         S.eliminate_zeros()
         if S.shape[0] <= 400:
-            rho = float(np.linalg.eigvalsh(S.toarray())[-1])
-        else:
-            rho = approximate_spectral_radius(S, symmetric=True)
-        return self.options.omega / rho, d
+            return float(np.linalg.eigvalsh(S.toarray())[-1]), d
+        return approximate_spectral_radius(S, symmetric=True), d
 
     def _set_fine_prolongation(self, P, solved: np.ndarray, n_full: int) -> None:
         """P0 over all 2N DOFs: PyAMG's rows go to the solved DOFs, the rest stay 0."""
