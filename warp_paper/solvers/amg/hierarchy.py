@@ -158,7 +158,6 @@ class Hierarchy:
         self.P0 = None
         self.P0_device: Optional[krylov.DeviceMatrix] = None
         self._P0_ext = None  # host rows of the DOFs appended since the set-up (interpolated from their sources)
-        self._radii: dict[int, float] = {}  # rho(D^-1 A) of the levels PyAMG smoothed a prolongation on, by size
         self._appended: Optional[AppendedRows] = None
         self.appended_version = 0
 
@@ -181,7 +180,6 @@ class Hierarchy:
             with _shared_radii(K.shape[0], fine_rho) as radii:
                 ml = pyamg.smoothed_aggregation_solver(K, B=B, max_coarse=options.max_coarse, max_levels=12,
                                                        keep=False, strength=("symmetric", {"theta": options.theta}))
-            self._radii = radii
             del K, B
             count = len(ml.levels)
             self.sizes = tuple(lvl.A.shape[0] for lvl in ml.levels)
@@ -192,7 +190,7 @@ class Hierarchy:
             if count > 1:
                 self._set_fine_prolongation(ml.levels[0].P, solved, n_full)
             for k in range(count):
-                self.levels.append(self._level(k, ml.levels[k], count))
+                self.levels.append(self._level(k, ml.levels[k], count, radii))
                 ml.levels[k] = None  # its host matrices are on the device now: the next level's copy has their room
             if count == 1:  # the whole system is the coarsest level: embed it in the 2N DOFs
                 full = np.eye(n_full)
@@ -202,10 +200,11 @@ class Hierarchy:
         self.mask = mask.copy()
         return self
 
-    def _weight(self, A):
+    def _weight(self, A, radii: dict):
         """(omega / rho(D^-1 A), the diagonal D): rho as PyAMG estimated it for the level's
-        prolongation (:func:`_shared_radii`), else estimated here (:meth:`_radius`)."""
-        rho = self._radii.get(A.shape[0])
+        prolongation (``radii``, by level size: :func:`_shared_radii`), else estimated here
+        (:meth:`_radius`)."""
+        rho = radii.get(A.shape[0])
         if rho is None:
             rho, d = self._radius(A)
         else:
@@ -242,9 +241,9 @@ class Hierarchy:
         P0.sort_indices()
         self.P0, self.P0_device = P0, self.matrix(P0)
 
-    def _level(self, k: int, lvl, count: int) -> Level:
+    def _level(self, k: int, lvl, count: int, radii: dict) -> Level:
         last = k == count - 1
-        w, d = self._weight(lvl.A) if k > 0 else (None, None)
+        w, d = self._weight(lvl.A, radii) if k > 0 else (None, None)
         vec = [wp.zeros(self.sizes[k], dtype=wp.float64, device=self.device) for _ in range(4)]
         return Level(A=self.matrix(lvl.A) if k > 0 else None,
                      P=None if last else (self.matrix(lvl.P) if k > 0 else None),
