@@ -3,7 +3,7 @@
 # ../shared/gpu's unpack.sh into /tmp/site and project wheels in .gpu/wheels. Writes the test log
 # and the benchmark results under $OUT (default bench/results/gpu: every benchmark gets --results "$OUT").
 # TEARS=none: step-amg and step-cudss time steps that do not tear (bench_step.py --tears none).
-# step-amg-long: STEPS timed steps (default 20) at GRIDS (default 708), the mean over a long run.
+# STEPS: step-amg's timed steps per size (bench_step.py --steps; e.g. STEPS=20 GRIDS=708, a long run's mean).
 set -uo pipefail
 OUT=${OUT:-bench/results/gpu}
 mkdir -p "$OUT"
@@ -25,8 +25,7 @@ for b in ${BENCHES:-kernels step}; do
     probe) timeout 120 python3 bench/gpu/access_probe.py --results "$OUT" 2>&1 | tail -8 ;;
     copy) timeout 120 python3 bench/gpu/copy_bandwidth.py --results "$OUT" 2>&1 | tail -3 ;;
     determinism) timeout 120 python3 bench/gpu/determinism.py --results "$OUT" 2>&1 | tail -20 ;;
-    step-amg) timeout 400 python3 bench/bench_step.py --results "$OUT" --device cuda --solver warp-amg --grids ${GRIDS:-24,317,708} --tears ${TEARS:-every} --no-peers 2>&1 | tail -8 ;;
-    step-amg-long) timeout 400 python3 bench/bench_step.py --results "$OUT" --device cuda --solver warp-amg --grids ${GRIDS:-708} --steps ${STEPS:-20} --no-peers 2>&1 | tail -3 ;;
+    step-amg) timeout 400 python3 bench/bench_step.py --results "$OUT" --device cuda --solver warp-amg --grids ${GRIDS:-24,317,708} --tears ${TEARS:-every} ${STEPS:+--steps $STEPS} --no-peers 2>&1 | tail -8 ;;
     host-passes) timeout 120 python3 bench/host_passes.py --results "$OUT" 2>&1 | tail -4 ;;
     step-amg32) timeout 400 python3 bench/bench_step.py --results "$OUT" --device cuda --solver warp-amg --dtype float32 --grids ${GRIDS:-24,317,708} --no-peers 2>&1 | tail -8 ;;
     step-cpu) timeout 400 python3 bench/bench_step.py --results "$OUT" --device cpu --solver cholmod --grids ${GRIDS:-24,317,708} --no-peers 2>&1 | tail -8 ;;

@@ -53,7 +53,9 @@ beyond them: its host work grows with the DOFs, an iteration on the device less 
 H200 hosts. At 2e4 a set-up (0.3 s) is worth some 1900 iterations, but there a fresh hierarchy saves
 more than the count rule assumes (the iterations grow fast with a crack that is long for the sheet):
 setting up after 1400 extra iterations kept 52 at the median against 36 after about 300, so 300
-(bench/results/README.md)."""
+(bench/results/README.md). Measured before each level's spectral radius was estimated once
+(hierarchy._shared_radii), which made a set-up about a third cheaper (bench/results/gpu/h200-radii):
+the counts are high by that much until measured again."""
 RESETUP_CPU = 15
 """On the CPU a set-up costs about this many CG iterations: 0.13 s against 8.4 ms at 2e4 DOFs, 6.4 s
 against 0.45 s at 1e6, on the 2-core development VM."""
