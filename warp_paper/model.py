@@ -364,35 +364,76 @@ class Control:
         """The control after a rebuild: copies of a fixed node stay fixed (with its prescribed
         displacement); a node inserted on an edge between two fixed nodes is fixed; a loaded node's
         load is divided equally among its copies so that the total load is unchanged; the regions
-        follow by the same rules (:meth:`Regions.remapped`)."""
+        follow by the same rules (:meth:`Regions.remapped`).
+
+        Existing nodes keep their rows, so the new arrays extend this control's in the spare rows of
+        shared buffers (:class:`_SpareRows`): the work is that of the appended nodes, not of the
+        mesh, and this control's arrays are unchanged. A load divided at a loaded source is the one
+        exception: the loads are copied then, since this control's must stay as they are."""
         s, w = node_map.node_source, node_map.node_weight
         n_old, k = node_map.old_node_count, int(s.shape[0])
+        m = n_old + k
         is_copy = (s[:, 0] == s[:, 1]) | (w == 0.0)
         src = np.where(w == 0.0, s[:, 0], s[:, 1])
-        fixed = np.empty(n_old + k, dtype=bool)
-        fixed[:n_old] = self.node_fixed
+        spare = _SpareRows.extending(self, m)
+        fixed, fixed_dof = spare.rows["node_fixed"][:m], spare.rows["node_fixed_dof"][:m]
         fixed[n_old:] = np.where(is_copy, self.node_fixed[s[:, 0]], self.node_fixed[s[:, 0]] & self.node_fixed[s[:, 1]])
         # Per DOF by the same rule: a copy of a roller keeps its flags, an inserted node is fixed in
         # a DOF where both its sources are (docs/method.md section 20).
-        fixed_dof = np.empty((n_old + k, 2), dtype=bool)
-        fixed_dof[:n_old] = self.node_fixed_dof
         fixed_dof[n_old:] = np.where(is_copy[:, None], self.node_fixed_dof[s[:, 0]],
                                      self.node_fixed_dof[s[:, 0]] & self.node_fixed_dof[s[:, 1]])
         # Each copy takes an equal share of its source's load: only the sources' rows change.
-        load = np.empty((n_old + k, 2))
-        load[:n_old] = self.node_load
         shared, copies = np.unique(src[is_copy], return_counts=True)
+        if np.any(self.node_load[shared]):
+            spare.renew("node_load", self.node_load)
+        load = spare.rows["node_load"][:m]
         load[shared] /= (1.0 + copies)[:, None]
         load[n_old:] = np.where(is_copy[:, None], load[src], 0.0)
-        disp = np.empty((n_old + k, 2))
-        disp[:n_old] = self.node_fixed_displacement
+        disp = spare.rows["node_fixed_displacement"][:m]
         disp[n_old:] = node_map.appended(self.node_fixed_displacement)
         # Built from a validated control by finite operations: the O(N) checks of __init__ are skipped.
         out = object.__new__(Control)
         out.node_fixed, out.node_load, out.node_fixed_displacement, out.load_rate = fixed, load, disp, self.load_rate
         out.regions = None if self.regions is None else self.regions.remapped(node_map)
         out.node_fixed_dof, out.edge_traction = fixed_dof, self.edge_traction  # rest coordinates: unchanged
+        out._spare = spare
         return out
+
+
+class _SpareRows:
+    """The buffers behind the per-node arrays of the controls a run's rebuilds make one from
+    another, with spare rows: each such control's arrays are views of their first rows. ``held`` is
+    the node count of the newest control on them. Extending the newest writes the appended rows in
+    place; extending an older control (its rows past its own may hold a newer one's), or past the
+    capacity, copies into new buffers with a quarter more rows than needed (appends amortised O(1))."""
+
+    NAMES = ("node_fixed", "node_fixed_dof", "node_load", "node_fixed_displacement")
+
+    def __init__(self, control: "Control", capacity: int):
+        self.rows = {}
+        for name in self.NAMES:
+            a = getattr(control, name)
+            self.rows[name] = np.empty((capacity,) + a.shape[1:], a.dtype)
+            self.rows[name][: a.shape[0]] = a
+        self.held = control.node_count
+
+    @classmethod
+    def extending(cls, control: "Control", rows: int) -> "_SpareRows":
+        """Buffers of at least ``rows`` rows whose first rows are ``control``'s arrays, now held by
+        the control of ``rows`` nodes about to be made on them."""
+        spare = getattr(control, "_spare", None)
+        if (spare is None or spare.held != control.node_count or spare.rows["node_load"].shape[0] < rows
+                or any(getattr(control, name).base is not spare.rows[name] for name in cls.NAMES)):
+            spare = cls(control, max(16, rows + rows // 4))
+        spare.held = rows
+        return spare
+
+    def renew(self, name: str, old: np.ndarray) -> None:
+        """A new buffer for ``name`` holding ``old``'s rows, for a change to rows that ``old`` (a
+        view of the current buffer) must keep."""
+        buf = np.empty_like(self.rows[name])
+        buf[: old.shape[0]] = old
+        self.rows[name] = buf
 
 
 @dataclass

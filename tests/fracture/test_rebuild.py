@@ -279,6 +279,51 @@ def test_fixed_and_loaded_nodes_through_control_remapped():
     assert len(q) == 2 and c2.node_fixed[q].all()
 
 
+def _control_arrays(control: Control) -> dict:
+    return {name: getattr(control, name).copy() for name in
+            ("node_fixed", "node_fixed_dof", "node_load", "node_fixed_displacement")}
+
+
+def test_control_remapped_in_a_chain_leaves_every_earlier_control_as_it_was():
+    """Control.remapped extends the arrays in shared buffers' spare rows: each control of a chain
+    must equal the remap of an independent copy and keep its own arrays unchanged after later
+    remaps, also after a second remap of an older control (a branch) and the copy of a loaded
+    node, which divides its load."""
+    model = grid5()
+    fixed = model.node_rest_position[:, 1] == 0.0
+    load = np.where((model.node_rest_position[:, 1] == 4.0)[:, None], [0.0, 1.0], 0.0)
+    disp = model.node_rest_position * [0.25, 0.5]  # distinct per node, so that a misplaced row shows
+    chain, maps, models = [Control(fixed, load, disp)], [], []
+    kept = [_control_arrays(chain[0])]
+
+    def cut_next(node):
+        nonlocal model
+        models.append(copy_model(model))
+        model, nm = rebuild(model, [event(node, (0, 1))])
+        maps.append(nm)
+        chain.append(chain[-1].remapped(nm))
+        kept.append(_control_arrays(chain[-1]))
+
+    for node in (2, 7, 12):
+        cut_next(node)
+    # The remaps after the first wrote the appended rows in place, behind the earlier views.
+    assert all(np.shares_memory(a.node_load, b.node_load) for a, b in zip(chain[1:-1], chain[2:]))
+    other, nm = rebuild(models[1], [event(11, (1, 1))])  # another rebuild of an older mesh
+    branch = chain[1].remapped(nm)
+    np.testing.assert_array_equal(branch.node_fixed_displacement[chain[1].node_count:],
+                                  nm.appended(chain[1].node_fixed_displacement))
+    cut_next(17)  # reaches the top edge: loaded node 22 is copied and shares its load with its copy
+    assert (chain[-1].node_load[:, 1] == 0.5).sum() == 2
+    np.testing.assert_allclose(chain[-1].node_load.sum(axis=0), load.sum(axis=0))
+    for before, after, nm in zip(chain[:-1], chain[1:], maps):
+        expected = _control_arrays(before.copy().remapped(nm))
+        for name, value in _control_arrays(after).items():
+            np.testing.assert_array_equal(value, expected[name], err_msg=name)
+    for control, arrays in zip(chain, kept):
+        for name, value in _control_arrays(control).items():
+            np.testing.assert_array_equal(value, arrays[name], err_msg=name)
+
+
 # -- the interface --------------------------------------------------------------------------------
 
 def test_bad_events_raise_before_any_change():
