@@ -16,7 +16,7 @@ import warp as wp
 
 from ..types import linalg
 
-__all__ = ["FIELDS", "NONE", "first_nonfinite_rows"]
+__all__ = ["FIELDS", "NONE", "first_nonfinite_rows", "first_nonfinite_row"]
 
 FIELDS = ("tri_stress", "tri_stress_tensile", "tri_stress_compressive", "node_force_tensile",
           "node_force_compressive", "node_separation", "node_separation_value", "node_separation_normal")
@@ -77,6 +77,28 @@ def first_nonfinite_rows(fields: dict, device, kernel: bool | None = None) -> np
     wp.launch(_kernel(arrays[6].dtype), dim=max(tri_count, node_count), device=device,
               inputs=[*arrays, tri_count, node_count, first])
     return first.numpy()
+
+
+@functools.lru_cache(maxsize=None)
+def _one_kernel(dtype):
+    @wp.kernel(module="unique")
+    def first_nonfinite_row_kernel(values: wp.array(dtype=dtype), first: wp.array(dtype=wp.int32)):
+        i = wp.tid()
+        if not wp.isfinite(values[i]):
+            wp.atomic_min(first, 0, i)
+
+    return first_nonfinite_row_kernel
+
+
+def first_nonfinite_row(values: wp.array, kernel: bool | None = None) -> int:
+    """The lowest row of the device array ``values`` (of vectors or scalars) holding a NaN or an
+    inf, or :data:`NONE`. kernel: as :func:`first_nonfinite_rows`'s (on a GPU one kernel and one
+    integer read back, no host copy of the array; on the CPU NumPy's test in place)."""
+    if not (not values.device.is_cpu if kernel is None else kernel):
+        return int(_host_rows([values.numpy()])[0])
+    first = wp.full(1, int(NONE), dtype=wp.int32, device=values.device)
+    wp.launch(_one_kernel(values.dtype), dim=values.shape[0], device=values.device, inputs=[values, first])
+    return int(first.numpy()[0])
 
 
 def _host_rows(arrays: list) -> np.ndarray:

@@ -8,6 +8,7 @@ import warp as wp
 from warp_paper.errors import SimulationError
 from warp_paper.kernels.fracture import finite
 from warp_paper.kernels.types import linalg, scalar_type
+from warp_paper.solvers.base import SolveResult
 
 SHAPES = {"tri_stress": (2, 2), "tri_stress_tensile": (2, 2), "tri_stress_compressive": (2, 2),
           "node_force_tensile": (2,), "node_force_compressive": (2,), "node_separation": (2, 2),
@@ -42,6 +43,22 @@ def test_the_first_bad_row_of_each_field_matches_numpy(device, rng, dtype, kerne
     assert rows.tolist() == reference_rows(host)
 
 
+@pytest.mark.parametrize("shape", [(2,), ()])
+@pytest.mark.parametrize("kernel", [True, False])
+def test_the_first_bad_row_of_one_array_matches_numpy(device, rng, shape, kernel):
+    """first_nonfinite_row, the check of a solver's device displacement, on fresh arrays with 0 to 3
+    bad values."""
+    la = linalg(scalar_type("float64"))
+    for bad in range(4):
+        host = rng.normal(size=(int(rng.integers(1, 500)),) + shape)
+        flat = host.reshape(len(host), -1)
+        for _ in range(bad):
+            flat[rng.integers(len(flat)), rng.integers(flat.shape[1])] = rng.choice([np.nan, np.inf, -np.inf])
+        values = wp.array(host, dtype=la.vec2 if shape else la.scalar, device=device)
+        rows = np.flatnonzero(~np.isfinite(flat).all(axis=1))
+        assert finite.first_nonfinite_row(values, kernel=kernel) == (int(rows[0]) if rows.size else finite.NONE)
+
+
 def test_clean_fields_report_none(device, rng):
     host = {k: rng.normal(size=((9 if k.startswith("tri_") else 13),) + s) for k, s in SHAPES.items()}
     rows = finite.first_nonfinite_rows(device_fields(host, device, "float64"), device)
@@ -55,4 +72,21 @@ def test_clean_fields_report_none(device, rng):
 def test_a_run_whose_results_overflow_stops_naming_the_field_and_step(device, overrides, field, scenario):
     sim = scenario("paper-fig1b", "mesh.grid=6", *overrides, run_device=device).simulator()
     with pytest.raises(SimulationError, match=f"step 0: {field} is not finite"):
+        sim.step()
+
+
+def test_a_solve_whose_device_displacement_is_not_finite_stops_the_step(device, scenario, monkeypatch):
+    """Where the solver keeps its solution on the device (warp-amg), the step checks that copy."""
+    sim = scenario("paper-fig1b", "mesh.grid=6", 'run.solver="warp-amg"', run_device=device).simulator()
+    solve = sim.solver.solve
+
+    def broken(system):
+        good = solve(system)
+        u = good.device_displacement.numpy()
+        u[3, 1] = np.nan
+        bad = wp.array(u, dtype=good.device_displacement.dtype, device=good.device_displacement.device)
+        return SolveResult(good.node_displacement, device_position=good.device_position, device_displacement=bad)
+
+    monkeypatch.setattr(sim.solver, "solve", broken)
+    with pytest.raises(SimulationError, match="step 0: the solve produced non-finite displacements"):
         sim.step()

@@ -352,7 +352,12 @@ class Simulator:
 
     def _solve(self, system: LinearSystem) -> SolveResult:
         solution = self.solver.solve(system)
-        if not np.all(np.isfinite(solution.node_displacement)):
+        u = solution.device_displacement  # where the solver keeps a device copy (the analysis reads it), that one
+        if u is None:
+            finite_u = bool(np.all(np.isfinite(solution.node_displacement)))
+        else:
+            finite_u = finite.first_nonfinite_row(u) == finite.NONE
+        if not finite_u:
             raise SimulationError(f"step {self.state.step}: the solve produced non-finite displacements")
         return solution
 
