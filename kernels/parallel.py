@@ -7,6 +7,10 @@ ranges run on a pool of host threads side by side. PARTS is fixed, not the machi
 so that a kernel whose ranges accumulate into outputs of their own (summed in range order after)
 gives the same bits on every machine; with a single core the ranges run one after another.
 A GPU launch is never cut.
+
+Host passes over per-node rows (NumPy adds and copies of a step on a large mesh) are cut the same
+way by :func:`host_rows`, over as many of the host's cores as HOST_PARTS allows: an elementwise
+pass gives the same bits however its rows are cut, so their count may follow the machine.
 """
 
 from __future__ import annotations
@@ -18,7 +22,8 @@ from typing import Callable, Sequence
 
 import warp as wp
 
-__all__ = ["PARTS", "SPLIT_FROM", "ranges", "launch", "executor"]
+__all__ = ["PARTS", "SPLIT_FROM", "HOST_PARTS", "HOST_SPLIT_FROM", "ranges", "launch", "executor", "host_rows",
+           "host_executor"]
 
 PARTS = 2
 """Ranges of a cut launch (the development machine and CI have two cores)."""
@@ -26,9 +31,17 @@ SPLIT_FROM = 1 << 15
 """Elements from which a CPU launch is cut: at 2e4 triangles the hand-over to a thread and the
 ranges' sums cost what the second core saves (bench/results/README.md)."""
 
+HOST_PARTS = 8
+"""At most this many ranges of a host pass: the memory bandwidth of a few cores is about all there is."""
+HOST_SPLIT_FROM = 1 << 17
+"""Rows from which a host pass is cut (grid 317's 1e5 nodes and up)."""
+
 _lock = threading.Lock()
 _pool: ThreadPoolExecutor | None = None
 _pool_pid: int | None = None
+_host_pool: ThreadPoolExecutor | None = None
+_host_workers = 0
+_host_pool_pid: int | None = None
 
 
 def ranges(device: wp.Device, dim: int) -> list[tuple[int, int]]:
@@ -74,3 +87,34 @@ def executor() -> ThreadPoolExecutor | None:
             _pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="warp-paper-cpu") if workers else None
             _pool_pid = os.getpid()
         return _pool
+
+
+def host_rows(pass_: Callable[[int, int], object], rows: int) -> None:
+    """``pass_(first, end)`` over ranges of ``rows`` rows that cover them, side by side on the host's
+    cores from HOST_SPLIT_FROM rows (at most HOST_PARTS ranges; the calling thread runs the first),
+    else once over all of them; all have finished on return. For elementwise NumPy passes, which
+    release the GIL while they run and give the same bits however the rows are cut."""
+    pool, workers = host_executor()
+    parts = 1 if pool is None or rows < HOST_SPLIT_FROM else workers + 1
+    if parts == 1:
+        pass_(0, rows)
+        return
+    bounds = [rows * k // parts for k in range(parts + 1)]
+    pending = [pool.submit(pass_, a, b) for a, b in zip(bounds[1:-1], bounds[2:])]
+    pass_(bounds[0], bounds[1])
+    for future in pending:
+        future.result()
+
+
+def host_executor() -> tuple:
+    """(the pool of host_rows' ranges after the first, its thread count): min(HOST_PARTS, cores) - 1
+    threads, None on a single core; made anew in a forked child."""
+    global _host_pool, _host_workers, _host_pool_pid
+    with _lock:
+        if _host_pool_pid != os.getpid():
+            cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+            _host_workers = min(HOST_PARTS, cores) - 1
+            _host_pool = (ThreadPoolExecutor(max_workers=_host_workers, thread_name_prefix="warp-paper-host")
+                          if _host_workers else None)
+            _host_pool_pid = os.getpid()
+        return _host_pool, _host_workers

@@ -136,3 +136,29 @@ def test_cut_wrappers_make_their_own_buffers_when_given_none(rng, cut, cores, mo
     expected = run()
     for a, b in zip(got, expected):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * (np.abs(b).max() or 1.0))
+
+
+def test_host_rows_cover_the_rows_once_on_the_hosts_cores(rng, monkeypatch):
+    """host_rows cuts a large pass into ranges that tile its rows (as many as the pool's threads
+    and the caller), runs a small one whole, and an elementwise pass gives NumPy's bits."""
+    seen = []
+    parallel.host_rows(lambda a, b: seen.append((a, b)), 100)
+    assert seen == [(0, 100)]
+    seen.clear()
+    rows = parallel.HOST_SPLIT_FROM + int(rng.integers(1, 1000))
+    parallel.host_rows(lambda a, b: seen.append((a, b)), rows)
+    pool, workers = parallel.host_executor()
+    assert len(seen) == (workers + 1 if pool is not None else 1)
+    covered = np.zeros(rows, dtype=np.int64)
+    for a, b in seen:
+        covered[a:b] += 1
+    assert (covered == 1).all()
+    x, u = rng.normal(size=(rows, 2)), rng.normal(size=(rows, 2))
+    out = np.empty_like(x)
+    parallel.host_rows(lambda a, b: np.add(x[a:b], u[a:b], out=out[a:b]), rows)
+    np.testing.assert_array_equal(out, x + u)
+    monkeypatch.setattr(parallel, "HOST_SPLIT_FROM", 8)
+    monkeypatch.setattr(parallel, "host_executor", lambda: (None, 0))  # one core: the pass runs whole
+    seen.clear()
+    parallel.host_rows(lambda a, b: seen.append((a, b)), 50)
+    assert seen == [(0, 50)]

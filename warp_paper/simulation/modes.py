@@ -13,6 +13,8 @@ from typing import Optional
 
 import numpy as np
 
+from warp_paper.kernels import parallel
+
 from ..errors import SimulationError
 from ..fem.pattern import StiffnessPattern
 from ..model import Control, Model, NodeMap, State
@@ -74,8 +76,13 @@ class PaperMode:
         x = frame.x
         n, k = x.shape[0], 0 if node_map is None else node_map.node_source.shape[0]
         position, displacement = np.empty((n + k, 2)), np.empty((n + k, 2))
-        np.add(x, u, out=position[:n])
-        np.add(state.node_displacement, u, out=displacement[:n])
+        d = state.node_displacement
+
+        def add(a: int, b: int) -> None:  # the two sums of a range of rows (on the host's cores on a large mesh)
+            np.add(x[a:b], u[a:b], out=position[a:b])
+            np.add(d[a:b], u[a:b], out=displacement[a:b])
+
+        parallel.host_rows(add, n)
         if k:
             position[n:] = node_map.appended(position[:n])
             displacement[n:] = node_map.appended(displacement[:n])

@@ -28,6 +28,7 @@ from typing import Callable, Optional
 import numpy as np
 import warp as wp
 
+from warp_paper.kernels import parallel
 from warp_paper.kernels.solvers import krylov
 
 from ...errors import SingularSystemError
@@ -193,11 +194,15 @@ class WarpAMGSolver:
         if pattern.free_count == 0 or not np.any(node_load):  # no set-up, the warm start kept
             return SolveResult(np.zeros((pattern.node_count, 2)))
 
+        load = node_load.reshape(-1)
+
         def stage_load(staged, solved):
-            staged[:] = node_load.reshape(-1)
+            parallel.host_rows(lambda a, b: np.copyto(staged[a:b], load[a:b]), load.shape[0])
 
         full, (xd, x) = self._solve(system, stage_load)
-        u = full.copy().reshape(-1, 2)
+        u = np.empty_like(full)  # the download buffer's copy, which the next solve overwrites
+        parallel.host_rows(lambda a, b: np.copyto(u[a:b], full[a:b]), full.shape[0])
+        u = u.reshape(-1, 2)
         if system.mesh.dtype != np.float64:
             return SolveResult(u)
         view = wp.array(ptr=x.ptr, dtype=krylov.vec2d, shape=(xd.shape[0],), device=x.device, copy=False)
