@@ -349,6 +349,12 @@ class Control:
     def node_count(self) -> int:
         return int(self.node_fixed.shape[0])
 
+    @functools.cached_property
+    def prescribes_displacement(self) -> bool:
+        """Whether some fixed DOF has a nonzero prescribed displacement (found once per control:
+        its arrays are never changed in place)."""
+        return bool(np.any(self.node_fixed_displacement[self.node_fixed_dof]))
+
     @property
     def has_rollers(self) -> bool:
         """Whether some node has exactly one of its two DOFs fixed."""
@@ -397,6 +403,8 @@ class Control:
         out.regions = None if self.regions is None else self.regions.remapped(node_map)
         out.node_fixed_dof, out.edge_traction = fixed_dof, self.edge_traction  # rest coordinates: unchanged
         out._spare = spare
+        if "prescribes_displacement" in self.__dict__:  # known here: from the appended rows alone
+            out.prescribes_displacement = self.prescribes_displacement or bool(np.any(disp[n_old:][fixed_dof[n_old:]]))
         return out
 
 

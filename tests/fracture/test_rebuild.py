@@ -322,6 +322,22 @@ def test_control_remapped_in_a_chain_leaves_every_earlier_control_as_it_was():
     for control, arrays in zip(chain, kept):
         for name, value in _control_arrays(control).items():
             np.testing.assert_array_equal(value, arrays[name], err_msg=name)
+        assert control.prescribes_displacement == control.copy().prescribes_displacement
+
+
+def test_prescribes_displacement_follows_the_remaps():
+    """Control.prescribes_displacement (found once, then carried by each remap) against the arrays."""
+    model = grid5()
+    fixed = model.node_rest_position[:, 1] == 0.0
+    clamped, pulled, free_only = np.zeros((25, 2)), np.where(fixed[:, None], [0.0, -0.1], 0.0), 1.0 - fixed[:, None]
+    for disp in (clamped, pulled, free_only * [1.0, 1.0]):
+        control, m = Control(fixed, np.zeros((25, 2)), disp), model
+        assert control.prescribes_displacement == bool(np.any(disp[fixed]))
+        for node in (2, 7):
+            m, nm = rebuild(m, [event(node, (0, 1))])
+            control = control.remapped(nm)
+            given = control.node_fixed_displacement[control.node_fixed_dof]
+            assert control.prescribes_displacement == bool(np.any(given))
 
 
 # -- the interface --------------------------------------------------------------------------------

@@ -446,10 +446,10 @@ class Simulator:
         """(N, 2) the fixed DOFs' prescribed displacements scaled by lam, or None when all are 0
         (the usual case: then the step skips the K u_p product). Per DOF: a roller's free DOF is
         never prescribed."""
+        if lam == 0.0 or not self.control.prescribes_displacement:
+            return None
         fixed = self.control.node_fixed_dof
         given = self.control.node_fixed_displacement[fixed] * lam
-        if not np.any(given):
-            return None
         prescribed = np.zeros_like(self.control.node_fixed_displacement)
         prescribed[fixed] = given
         return prescribed
