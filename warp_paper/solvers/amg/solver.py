@@ -47,16 +47,15 @@ __all__ = ["WarpAMGSolver", "AMGStats", "resetup_after"]
 
 OMEGA = 4.0 / 3.0
 """The damped Jacobi sweeps' weight, divided by each level's spectral radius of D^-1 A."""
-RESETUP_GPU = ((2e4, 300.0), (2e5, 8500.0), (1e6, 22000.0))
+RESETUP_GPU = ((2e4, 300.0), (2e5, 4400.0), (1e6, 14000.0))
 """(DOFs, CG iterations) a set-up costs on a GPU, interpolated in log-log between these sizes and held
 beyond them: its host work grows with the DOFs, an iteration on the device less than linearly
-(launch-bound on small sheets). At 2e5 and 1e6 DOFs a set-up's time over an iteration's on H100 and
-H200 hosts. At 2e4 a set-up (0.3 s) is worth some 1900 iterations, but there a fresh hierarchy saves
-more than the count rule assumes (the iterations grow fast with a crack that is long for the sheet):
-setting up after 1400 extra iterations kept 52 at the median against 36 after about 300, so 300
-(bench/results/README.md). Measured before each level's spectral radius was estimated once
-(hierarchy._shared_radii), which made a set-up about a third cheaper (bench/results/gpu/h200-radii):
-the counts are high by that much until measured again."""
+(launch-bound on small sheets). At 2e5 and 1e6 DOFs a set-up's time over an iteration's on one H100
+host (bench/gpu/setup_time.py, bench/results/gpu/h100-passes): 1.7 s against 0.39 ms at 2e5, 9.6 to
+14.5 s against 0.91 to 1.02 ms at 1e6 (12300 and 15900 in two processes). At 2e4 a set-up (0.3 s) is
+worth some 1900 iterations, but there a fresh hierarchy saves more than the count rule assumes (the
+iterations grow fast with a crack that is long for the sheet): setting up after 1400 extra
+iterations kept 52 at the median against 36 after about 300, so 300 (bench/results/README.md)."""
 RESETUP_CPU = 15
 """On the CPU a set-up costs about this many CG iterations: 0.13 s against 8.4 ms at 2e4 DOFs, 6.4 s
 against 0.45 s at 1e6, on the 2-core development VM."""
