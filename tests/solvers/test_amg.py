@@ -730,9 +730,9 @@ def test_a_set_up_is_worth_about_its_measured_iterations_on_a_gpu_and_fifteen_on
     from warp_paper.solvers.amg.solver import RESETUP_CPU, RESETUP_GPU, resetup_after
 
     # the measured sizes, held beyond them, log-log between (the geometric mean halfway)
-    assert [resetup_after(True, n) for n, _ in RESETUP_GPU] == [300, 4400, 14000]
+    assert [resetup_after(True, n) for n, _ in RESETUP_GPU] == [300, 5000, 14000]
     assert resetup_after(True, 1000) == 300 and resetup_after(True, 10**7) == 14000
-    assert resetup_after(True, round((2e4 * 2e5) ** 0.5)) == round((300 * 4400) ** 0.5)
+    assert resetup_after(True, round((2e4 * 2e5) ** 0.5)) == round((300 * 5000) ** 0.5)
     assert resetup_after(False, 20000) == resetup_after(False, 10**6) == RESETUP_CPU == 15
     assert SolverConfig().amg_resetup_after is None
     with pytest.raises(InputError, match="amg_resetup_after"):

@@ -77,7 +77,7 @@ class SolverConfig(Table):
                                       "then the solve fails", integer_at_least(1))
     amg_resetup_after: Optional[int] = setting(
         None, "warp-amg: set up a fresh hierarchy once the CG iterations past the first solve's count since the "
-        "last set-up add up to this many (what a set-up costs, in iterations); unset: on a GPU 300 at 2e4 DOFs, 4400 "
+        "last set-up add up to this many (what a set-up costs, in iterations); unset: on a GPU 300 at 2e4 DOFs, 5000 "
         "at 2e5, 14000 at 1e6 (log-log between), on the CPU 15", optional(integer_at_least(1)))
     amg_sweeps: int = setting(1, "warp-amg: damped Jacobi sweeps on the fine level before and after the coarse "
                               "correction", integer_at_least(1))

@@ -47,15 +47,18 @@ __all__ = ["WarpAMGSolver", "AMGStats", "resetup_after"]
 
 OMEGA = 4.0 / 3.0
 """The damped Jacobi sweeps' weight, divided by each level's spectral radius of D^-1 A."""
-RESETUP_GPU = ((2e4, 300.0), (2e5, 4400.0), (1e6, 14000.0))
+RESETUP_GPU = ((2e4, 300.0), (2e5, 5000.0), (1e6, 14000.0))
 """(DOFs, CG iterations) a set-up costs on a GPU, interpolated in log-log between these sizes and held
 beyond them: its host work grows with the DOFs, an iteration on the device less than linearly
-(launch-bound on small sheets). At 2e5 and 1e6 DOFs a set-up's time over an iteration's on one H100
-host (bench/gpu/setup_time.py, bench/results/gpu/h100-passes): 1.7 s against 0.39 ms at 2e5, 9.6 to
-14.5 s against 0.91 to 1.02 ms at 1e6 (12300 and 15900 in two processes). At 2e4 a set-up (0.3 s) is
-worth some 1900 iterations, but there a fresh hierarchy saves more than the count rule assumes (the
-iterations grow fast with a crack that is long for the sheet): setting up after 1400 extra
-iterations kept 52 at the median against 36 after about 300, so 300 (bench/results/README.md)."""
+(launch-bound on small sheets). At 2e5 and 1e6 DOFs a set-up's time over an iteration's, measured
+on two hosts (bench/gpu/setup_time.py; bench/results/gpu/h100-passes, gpu/h200-passes): at 2e5
+1.7 s against 0.39 ms on an H100 host (4410) and 2.1 s against 0.38 ms on an H200 host (5595); at
+1e6 9.6 to 14.5 s against 0.91 to 1.02 ms (12300 and 15900 in two processes) and 16 s against
+0.87 ms (18400). The host's CPU sets the hierarchy up, so the count differs by host; these sit
+between them. At 2e4 a set-up (0.3 s) is worth some 1900 iterations, but there a fresh hierarchy
+saves more than the count rule assumes (the iterations grow fast with a crack that is long for
+the sheet): setting up after 1400 extra iterations kept 52 at the median against 36 after about
+300, so 300 (bench/results/README.md)."""
 RESETUP_CPU = 15
 """On the CPU a set-up costs about this many CG iterations: 0.13 s against 8.4 ms at 2e4 DOFs, 6.4 s
 against 0.45 s at 1e6, on the 2-core development VM."""
