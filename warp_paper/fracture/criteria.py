@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from ..geometry import node_edge_length
-from ..model import Model
+from ..geometry import node_edge_length, node_edge_length_at
+from ..model import Model, NodeMap
 from .material import MaterialCriterion
 
 __all__ = ["CRITERIA", "PaperCriterion", "ScaledCriterion", "make_criterion"]
@@ -54,11 +54,28 @@ class ScaledCriterion:
     def node_toughness(self, model: Model) -> np.ndarray:
         return model.material.tau * np.sqrt(node_edge_length(model.node_rest_position, model.edges()) / self.h_ref)
 
+    def grown_toughness(self, previous: np.ndarray, model: Model, node_map: NodeMap, touched: np.ndarray,
+                        corner_table: np.ndarray) -> np.ndarray:
+        """:meth:`node_toughness` of the rebuilt ``model`` (bit for bit) from ``previous``, the
+        toughness before the rebuild of ``node_map``: only the ``touched`` nodes (those whose
+        triangles changed, the appended ones among them) have new edges, and only theirs are
+        measured, from the mesh's corner table (N, W). A tear then costs its own nodes, not a
+        pass over every edge of the mesh."""
+        out = np.empty(model.node_count)
+        out[: previous.shape[0]] = previous
+        nodes = np.union1d(touched, np.arange(node_map.old_node_count, model.node_count))
+        if nodes.size:
+            h = node_edge_length_at(model.node_rest_position, model.tri_nodes, corner_table, nodes)
+            out[nodes] = model.material.tau * np.sqrt(h / self.h_ref)
+        return out
+
 
 CRITERIA = {"paper": PaperCriterion, "scaled": ScaledCriterion, "material": MaterialCriterion}
 """Criterion name (``run.criterion``) -> its class. A new criterion is a class here with a
 ``name``, ``from_settings(settings)`` (reading the [run] keys it takes from a RunConfig) and
-``node_toughness(model)``, and one line in this table."""
+``node_toughness(model)``, and one line in this table. One whose tau_i depends on the mesh also
+has ``grown_toughness`` (as ScaledCriterion), so that a rebuild updates the nodes it touched alone;
+without it the toughness is made afresh after each rebuild."""
 
 
 def make_criterion(name: str, settings):

@@ -506,7 +506,15 @@ class Simulator:
         self._control = control.remapped(node_map)  # the rebuild's own remap: the topology follows it below
         self.solver.notify_topology_changed(node_map, touched)
         self.mesh.update_topology(model.tri_nodes, changed, model.node_count, touched)
-        self.topology.rebuilt(model, node_map, changed, touched, self.mesh, control, self.control)
+        cache = self.topology
+        toughness, material = cache.node_toughness, cache.toughness_material
+        cache.rebuilt(model, node_map, changed, touched, self.mesh, control, self.control)
+        grown = getattr(self.criterion, "grown_toughness", None)
+        if grown is not None and toughness is not None and material == model.material:
+            # a criterion whose tau_i follows the mesh updates the touched nodes' alone
+            table = self.mesh.corners(model.tri_nodes, model.node_count).table[: model.node_count]
+            cache.node_toughness = grown(toughness, model, node_map, touched, table)
+            cache.toughness_material = material
         return node_map, events
 
     # -- runs ------------------------------------------------------------------------------------
