@@ -92,8 +92,10 @@ def executor() -> ThreadPoolExecutor | None:
 def host_rows(pass_: Callable[[int, int], object], rows: int) -> None:
     """``pass_(first, end)`` over ranges of ``rows`` rows that cover them, side by side on the host's
     cores from HOST_SPLIT_FROM rows (at most HOST_PARTS ranges; the calling thread runs the first),
-    else once over all of them; all have finished on return. For elementwise NumPy passes, which
-    release the GIL while they run and give the same bits however the rows are cut."""
+    else once over all of them; all have finished on return, also when one raised (the first
+    error is raised then). For elementwise NumPy passes, which release the GIL while they run and
+    give the same bits however the rows are cut. Not to be called from inside a pass (the pool's
+    threads would wait on themselves)."""
     pool, workers = host_executor()
     parts = 1 if pool is None or rows < HOST_SPLIT_FROM else workers + 1
     if parts == 1:
@@ -101,9 +103,13 @@ def host_rows(pass_: Callable[[int, int], object], rows: int) -> None:
         return
     bounds = [rows * k // parts for k in range(parts + 1)]
     pending = [pool.submit(pass_, a, b) for a, b in zip(bounds[1:-1], bounds[2:])]
-    pass_(bounds[0], bounds[1])
-    for future in pending:
-        future.result()
+    try:
+        pass_(bounds[0], bounds[1])
+    finally:  # every range has ended before an error goes up (none still writes the caller's arrays)
+        errors = [future.exception() for future in pending]
+    for error in errors:
+        if error is not None:
+            raise error
 
 
 def host_executor() -> tuple:

@@ -302,6 +302,10 @@ class Control:
     edge_traction: (S, 6) float64 rows (x0, y0, x1, y1, tx, ty): the part of node_load that is a
     traction [N/m] on segments of the outline, in rest coordinates (docs/method.md section 21), so
     that a solve on a refined mesh can load its own boundary edges; None when there is none.
+
+    Its arrays are not changed in place once it drives a run: a changed control is a new one
+    (``dataclasses.replace``), and the controls a run's rebuilds make share their rows
+    (:meth:`remapped`).
     """
 
     node_fixed: np.ndarray
@@ -378,6 +382,9 @@ class Control:
         exception: the loads are copied then, since this control's must stay as they are."""
         s, w = node_map.node_source, node_map.node_weight
         n_old, k = node_map.old_node_count, int(s.shape[0])
+        if n_old != self.node_count:
+            raise ValueError(f"Control.remapped: the node map is of a mesh of {n_old} nodes, the control has "
+                             f"{self.node_count}")
         m = n_old + k
         is_copy = (s[:, 0] == s[:, 1]) | (w == 0.0)
         src = np.where(w == 0.0, s[:, 0], s[:, 1])

@@ -325,6 +325,15 @@ def test_control_remapped_in_a_chain_leaves_every_earlier_control_as_it_was():
         assert control.prescribes_displacement == control.copy().prescribes_displacement
 
 
+def test_control_remapped_through_a_map_of_another_mesh_raises():
+    model = grid5()
+    control = Control(model.node_rest_position[:, 1] == 0.0, np.zeros((25, 2)))
+    model, nm = rebuild(model, [event(12, (0, 1))])
+    grown = control.remapped(nm)
+    with pytest.raises(ValueError, match="node map is of a mesh of 25 nodes"):
+        grown.remapped(nm)
+
+
 def test_prescribes_displacement_follows_the_remaps():
     """Control.prescribes_displacement (found once, then carried by each remap) against the arrays."""
     model = grid5()

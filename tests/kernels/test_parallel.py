@@ -162,3 +162,29 @@ def test_host_rows_cover_the_rows_once_on_the_hosts_cores(rng, monkeypatch):
     seen.clear()
     parallel.host_rows(lambda a, b: seen.append((a, b)), 50)
     assert seen == [(0, 50)]
+
+
+def test_host_rows_raises_a_ranges_error_after_every_range_has_ended(monkeypatch):
+    """A pass that raises in one range: the error reaches the caller, and only once every other
+    range has run to its end (none still writes the caller's arrays)."""
+    import threading
+    import time
+    from concurrent.futures import ThreadPoolExecutor
+
+    workers = 3
+    pool = ThreadPoolExecutor(max_workers=workers)  # the ranges' threads whatever this machine's cores
+    monkeypatch.setattr(parallel, "HOST_SPLIT_FROM", 8)
+    monkeypatch.setattr(parallel, "host_executor", lambda: (pool, workers))
+    done, lock = [], threading.Lock()
+
+    def pass_(a, b):
+        if a == 0:
+            raise RuntimeError("first range")
+        time.sleep(0.05)
+        with lock:
+            done.append((a, b))
+
+    with pytest.raises(RuntimeError, match="first range"):
+        parallel.host_rows(pass_, 100)
+    assert len(done) == workers  # every range past the first ended before the error came up
+    pool.shutdown()

@@ -183,7 +183,7 @@ class Simulator:
         model, control = self._initial
         self._derive_anew(0)
         self.model = model.copy()
-        self.control = replace(control, node_load=control.node_load.copy())  # the caller's array stays theirs
+        self.control = control.copy()  # the caller's arrays stay theirs (the run's remaps share the copy's rows)
         self.state = State.at_rest(self.model)
         self.events: list = []
         self.detached: list = []
