@@ -71,20 +71,11 @@ def node_edge_length_at(node_position: np.ndarray, tri_nodes: np.ndarray, corner
                         nodes: np.ndarray) -> np.ndarray:
     """:func:`node_edge_length` of ``nodes`` alone, bit for bit, from their triangles:
     ``corner_table`` (N, W) lists each node's corners 3 t + k, then -1 (the mesh's NodeCorners
-    table). Costs the nodes' triangles, not the mesh's. The edges at the nodes, each once and in
-    the lexicographic order :func:`unique_edges` gives, go through the same sums in the same order."""
+    table). Costs the nodes' triangles, not the mesh's: their edges hold every edge at the nodes,
+    once each and in the order :func:`unique_edges` gives the whole mesh's, so the same sums run in
+    the same order (on the positions of the edges' ends alone)."""
     nodes = np.asarray(nodes, dtype=np.int64)
     rows = corner_table[nodes]
-    owner = np.repeat(nodes, (rows >= 0).sum(axis=1))
-    tri = np.asarray(tri_nodes, dtype=np.int64)[rows[rows >= 0] // 3]  # each owner's triangles, (C, 3)
-    other = tri[tri != owner[:, None]].reshape(-1, 2)  # the two other nodes of each
-    a, b = np.repeat(owner, 2), other.ravel()
-    key = np.unique((np.minimum(a, b) << 32) | np.maximum(a, b))
-    edges = np.stack([key >> 32, key & 0xFFFFFFFF], axis=1)
+    edges = unique_edges(np.asarray(tri_nodes)[np.unique(rows[rows >= 0] // 3)])
     ends, local = np.unique(edges, return_inverse=True)
-    local = local.reshape(edges.shape)
-    length = np.linalg.norm(node_position[edges[:, 0]] - node_position[edges[:, 1]], axis=1)
-    total = np.bincount(local.ravel(), weights=np.repeat(length, 2), minlength=ends.size)
-    count = np.bincount(local.ravel(), minlength=ends.size)
-    at = np.searchsorted(ends, nodes)
-    return total[at] / np.maximum(count[at], 1)
+    return node_edge_length(node_position[ends], local.reshape(edges.shape))[np.searchsorted(ends, nodes)]
